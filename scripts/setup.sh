@@ -1,0 +1,39 @@
+#!/usr/bin/env bash
+# Installs every Debian 12 package UnderLoc needs to build, test and run.
+# Idempotent and non-interactive; quiet unless something fails (the apt log is printed then).
+# Usage: scripts/setup.sh            (must run as root, or with sudo available)
+set -euo pipefail
+
+PACKAGES=(
+  build-essential cmake ninja-build pkg-config git ca-certificates
+  libopencv-dev            # image I/O, SIFT/ORB/AKAZE, MAGSAC++ homography, warping
+  libeigen3-dev            # GEMM for exact retrieval, k-means, VLAD
+  nlohmann-json3-dev       # JSON artefacts and --json output
+  libyaml-cpp-dev          # calibration.yaml (VSLAM-LAB), simulator configs
+  libcli11-dev             # command line
+  libspdlog-dev libfmt-dev # logging
+  libgtest-dev libgmock-dev # unit and integration tests
+  libbenchmark-dev         # micro-benchmarks
+  libcairo2-dev            # plots (PNG and SVG)
+  libgeographiclib-dev     # WGS84 -> UTM for SQUIDLE+ imports
+  python3-opencv python3-numpy # only for the side-by-side Python baseline in bench/
+)
+
+SUDO=""
+if [ "$(id -u)" -ne 0 ]; then SUDO="sudo"; fi
+
+missing=()
+for p in "${PACKAGES[@]}"; do
+  dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
+done
+
+if [ ${#missing[@]} -gt 0 ]; then
+  log=$(mktemp)
+  export DEBIAN_FRONTEND=noninteractive
+  if ! { $SUDO apt-get update -qq && $SUDO apt-get install -y -qq --no-install-recommends "${missing[@]}"; } >"$log" 2>&1; then
+    echo "setup: apt-get failed installing: ${missing[*]}" >&2
+    cat "$log" >&2
+    exit 1
+  fi
+  rm -f "$log"
+fi

@@ -1,0 +1,55 @@
+// The `underloc` command line: a thin layer over the stage libraries. See cli/command.h.
+#include <algorithm>
+#include <iostream>
+
+#include <spdlog/spdlog.h>
+
+#include "underloc/cli/command.h"
+#include "underloc/core/error.h"
+#include "underloc/core/version.h"
+
+namespace underloc::cli {
+std::vector<CommandSpec>& CommandRegistry() {
+  static std::vector<CommandSpec> registry;
+  return registry;
+}
+}  // namespace underloc::cli
+
+int main(int argc, char** argv) {
+  using namespace underloc;
+  CLI::App app{
+      "UnderLoc: find the same patch of seafloor again across image surveys, register the two "
+      "images and measure what changed."};
+  app.set_version_flag("--version", Version() + " (git " + GitRevision() + ")");
+  app.require_subcommand(1);
+  bool verbose = false;
+  app.add_flag("-v,--verbose", verbose, "Verbose logging");
+
+  auto& registry = cli::CommandRegistry();
+  std::sort(registry.begin(), registry.end(),
+            [](const auto& a, const auto& b) { return a.name < b.name; });
+  std::vector<std::pair<CLI::App*, cli::RunFn>> runs;
+  for (auto& spec : registry) {
+    CLI::App* sub = app.add_subcommand(spec.name, spec.description);
+    runs.emplace_back(sub, spec.setup(*sub));
+  }
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::ParseError& e) {
+    return app.exit(e);
+  }
+  spdlog::set_level(verbose ? spdlog::level::debug : spdlog::level::info);
+  spdlog::set_pattern("[%l] %v");
+  try {
+    for (auto& [sub, run] : runs) {
+      if (sub->parsed()) return run();
+    }
+  } catch (const Error& e) {
+    std::cerr << "error: " << e.what() << "\n";
+    return 2;
+  } catch (const std::exception& e) {
+    std::cerr << "error (unexpected): " << e.what() << "\n";
+    return 3;
+  }
+  return 1;
+}

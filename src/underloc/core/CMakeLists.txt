@@ -1,0 +1,11 @@
+execute_process(COMMAND git rev-parse --short HEAD WORKING_DIRECTORY ${PROJECT_SOURCE_DIR}
+                OUTPUT_VARIABLE UNDERLOC_GIT_REV OUTPUT_STRIP_TRAILING_WHITESPACE ERROR_QUIET)
+if(NOT UNDERLOC_GIT_REV)
+  set(UNDERLOC_GIT_REV unknown)
+endif()
+underloc_add_library(core
+  SOURCES fs.cc progress.cc version.cc
+  PUBLIC_DEPS nlohmann_json::nlohmann_json)
+target_compile_definitions(underloc_core PRIVATE
+  UNDERLOC_VERSION="${PROJECT_VERSION}" UNDERLOC_GIT_REVISION="${UNDERLOC_GIT_REV}")
+underloc_add_test(core/fs_test SOURCES fs_test.cc DEPS underloc_core)
