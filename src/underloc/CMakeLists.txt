@@ -14,9 +14,10 @@
 #   report     plots and Markdown reports
 #   pipeline   index / query / register orchestration, the index store
 #   cli        the `underloc` binary, a thin layer over the libraries
+# UNDERLOC_SKIP_STAGES (a CMake list) leaves optional stages out of a build.
 foreach(stage core io features matching geometry retrieval datasets onnx simulate change eval report
               pipeline cli)
-  if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/${stage}/CMakeLists.txt)
+  if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/${stage}/CMakeLists.txt AND NOT stage IN_LIST UNDERLOC_SKIP_STAGES)
     add_subdirectory(${stage})
   endif()
 endforeach()

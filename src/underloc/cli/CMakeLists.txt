@@ -1,13 +1,37 @@
 # Every cmd_<name>.cc registers one subcommand (see command.h); they are compiled straight into the
-# executable so their static registrars are never dropped by the linker.
+# executable so their static registrars are never dropped by the linker. A command file that needs
+# an optional stage says so in a line `// requires: underloc_<stage> [underloc_<stage2> ...]`; it is
+# left out when one of those targets is not part of this build.
 file(GLOB UNDERLOC_CMD_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/cmd_*.cc)
-add_executable(underloc_cli main.cc ${UNDERLOC_CMD_SOURCES})
-set_target_properties(underloc_cli PROPERTIES OUTPUT_NAME underloc)
-target_include_directories(underloc_cli PRIVATE ${PROJECT_SOURCE_DIR}/src)
-target_link_libraries(underloc_cli PRIVATE CLI11::CLI11 spdlog::spdlog underloc_core)
-foreach(stage io features matching geometry retrieval simulate eval change onnx datasets report pipeline)
-  if(TARGET underloc_${stage})
-    target_link_libraries(underloc_cli PRIVATE underloc_${stage})
+set(UNDERLOC_CLI_LIBS)
+set(UNDERLOC_ENABLED_CMDS)
+foreach(src ${UNDERLOC_CMD_SOURCES})
+  file(STRINGS ${src} req_lines REGEX "^// requires:")
+  set(ok TRUE)
+  foreach(line ${req_lines})
+    string(REGEX REPLACE "^// requires:[ ]*" "" reqs "${line}")
+    separate_arguments(reqs)
+    foreach(t ${reqs})
+      if(NOT TARGET ${t})
+        set(ok FALSE)
+      else()
+        list(APPEND UNDERLOC_CLI_LIBS ${t})
+      endif()
+    endforeach()
+  endforeach()
+  if(ok)
+    list(APPEND UNDERLOC_ENABLED_CMDS ${src})
   endif()
 endforeach()
+add_executable(underloc_cli main.cc flags.cc inputs.cc ${UNDERLOC_ENABLED_CMDS})
+set_target_properties(underloc_cli PROPERTIES OUTPUT_NAME underloc)
+target_include_directories(underloc_cli PRIVATE ${PROJECT_SOURCE_DIR}/src)
+target_link_libraries(underloc_cli PRIVATE CLI11::CLI11 spdlog::spdlog yaml-cpp underloc_pipeline
+                      underloc_core ${UNDERLOC_CLI_LIBS})
 install(TARGETS underloc_cli RUNTIME DESTINATION bin)
+
+underloc_add_test(cli/cli_test SOURCES cli_test.cc
+  DEPS underloc_core underloc_geometry underloc_testsupport nlohmann_json::nlohmann_json)
+if(UNDERLOC_BUILD_TESTS)
+  add_dependencies(cli_cli_test underloc_cli)
+endif()

@@ -1,0 +1,9 @@
+#!/usr/bin/env bash
+# Configures and builds UnderLoc into build/ (Release, Ninja). Extra arguments go to CMake.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+cmake -S . -B build -G Ninja -DCMAKE_BUILD_TYPE=Release "$@" > build-configure.log 2>&1 || {
+  cat build-configure.log >&2
+  exit 1
+}
+cmake --build build -j "$(nproc)"

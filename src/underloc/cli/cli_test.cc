@@ -1,0 +1,209 @@
+// Integration tests through the `underloc` binary.
+#include <gtest/gtest.h>
+#include <signal.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <chrono>
+#include <cstdio>
+#include <fstream>
+#include <nlohmann/json.hpp>
+#include <opencv2/imgcodecs.hpp>
+#include <thread>
+
+#include "underloc/core/fs.h"
+#include "underloc/geometry/homography.h"
+#include "underloc/pipeline/synthetic_views.h"
+
+namespace underloc {
+namespace {
+namespace fs = std::filesystem;
+
+struct Result {
+  int code = -1;
+  std::string out;
+};
+
+// Runs the CLI with `args` (shell-quoted by the caller), capturing stdout and stderr.
+Result Cli(const std::string& args) {
+  const std::string cmd = std::string(UNDERLOC_CLI_PATH) + " " + args + " 2>&1";
+  Result r;
+  FILE* p = popen(cmd.c_str(), "r");
+  char buf[4096];
+  while (std::fgets(buf, sizeof(buf), p)) r.out += buf;
+  const int st = pclose(p);
+  r.code = WIFEXITED(st) ? WEXITSTATUS(st) : -1;
+  return r;
+}
+
+fs::path Tmp(const std::string& n) {
+  const fs::path d = fs::path(UNDERLOC_TEST_TMP) / "cli" / n;
+  fs::remove_all(d);
+  fs::create_directories(d);
+  return d;
+}
+
+fs::path Shared() { return fs::path(UNDERLOC_SHARED_DATA); }
+
+TEST(Cli, HelpAndVersion) {
+  auto r = Cli("--help");
+  EXPECT_EQ(r.code, 0);
+  for (const char* c : {"register", "index", "query"}) EXPECT_NE(r.out.find(c), std::string::npos);
+  r = Cli("query --help");
+  EXPECT_EQ(r.code, 0);
+  EXPECT_NE(r.out.find("--top-k"), std::string::npos);
+  r = Cli("--version");
+  EXPECT_EQ(r.code, 0);
+  EXPECT_NE(r.out.find("0."), std::string::npos);
+}
+
+double GrafCornerError(int n) {
+  const fs::path g = Shared() / "graf";
+  const fs::path out = Tmp("graf") / ("r" + std::to_string(n) + ".json");
+  const auto r =
+      Cli("register " + (g / "img1.png").string() + " " +
+          (g / ("img" + std::to_string(n) + ".png")).string() + " --json --out " + out.string());
+  EXPECT_EQ(r.code, 0) << r.out;
+  const auto j = ReadJsonFile(out);
+  EXPECT_TRUE(j["accepted"].get<bool>()) << j.dump();
+  EXPECT_EQ(j["features"], "rootsift");
+  EXPECT_EQ(j["matcher"], "mnn");
+  cv::Matx33d H;
+  for (int i = 0; i < 9; ++i) H.val[i] = j["H"][i];
+  const auto T = ReadHomographyText((g / ("H1to" + std::to_string(n) + "p")).string());
+  return MeanCornerError(H, T, 800, 640);
+}
+
+TEST(CliGraf, RegisterMatchesGroundTruth) {
+  if (!fs::exists(Shared() / "graf" / "img1.png"))
+    GTEST_SKIP() << "../shared/data/graf not present: skipping the real-image accuracy test";
+  EXPECT_LT(GrafCornerError(2), 2.0);
+  EXPECT_LT(GrafCornerError(3), 2.0);
+}
+
+TEST(CliGraf, RetrievalOfGraf1AmongUnrelatedImages) {
+  if (!fs::exists(Shared() / "graf" / "img1.png") || !fs::exists(Shared() / "euvp"))
+    GTEST_SKIP() << "../shared/data/graf or euvp not present: skipping";
+  const fs::path root = Tmp("graf_retrieval");
+  fs::create_directories(root / "db");
+  fs::create_directories(root / "q");
+  for (int i = 2; i <= 6; ++i)
+    fs::copy_file(Shared() / "graf" / ("img" + std::to_string(i) + ".png"),
+                  root / "db" / ("graf" + std::to_string(i) + ".png"));
+  for (const auto& e : fs::directory_iterator(Shared() / "euvp"))
+    if (e.path().extension() == ".jpg")
+      fs::copy_file(e.path(), root / "db" / ("euvp_" + e.path().filename().string()));
+  fs::copy_file(Shared() / "graf" / "img1.png", root / "q" / "graf1.png");
+  auto r = Cli("index --quiet --images " + (root / "db").string() + " --out " +
+               (root / "idx").string() + " --vlad-clusters 32");
+  ASSERT_EQ(r.code, 0) << r.out;
+  r = Cli("query --quiet --index " + (root / "idx").string() + " --images " +
+          (root / "q").string() + " --out " + (root / "out").string());
+  ASSERT_EQ(r.code, 0) << r.out;
+  std::ifstream in(root / "out" / "matches.csv");
+  std::string line, best;
+  // Parse rows: query,rank,db,global_score,num_inliers,reprojection_error_px,accepted,is_best,...
+  std::getline(in, line);
+  while (std::getline(in, line)) {
+    std::vector<std::string> f;
+    std::stringstream ss(line);
+    for (std::string x; std::getline(ss, x, ',');) f.push_back(x);
+    if (f.size() > 7 && f[7] == "1") best = f[2];
+  }
+  EXPECT_TRUE(best == "graf2.png" || best == "graf3.png") << best;
+}
+
+TEST(Cli, IndexQueryAndResumeAfterKill) {
+  const auto s = testing::WriteSyntheticSurvey(Tmp("survey"), 10, {2, 7});
+  const fs::path clean = Tmp("idx_clean"), killed = Tmp("idx_killed");
+  auto r = Cli("index --quiet --vlad-clusters 16 --images " + s.db.string() + " --out " +
+               clean.string());
+  ASSERT_EQ(r.code, 0) << r.out;
+  // Start an index run, kill it hard once it has written a feature file, then rerun it.
+  const pid_t pid = fork();
+  if (pid == 0) {
+    execl(UNDERLOC_CLI_PATH, UNDERLOC_CLI_PATH, "index", "--quiet", "--threads", "1",
+          "--vlad-clusters", "16", "--images", s.db.c_str(), "--out", killed.c_str(),
+          static_cast<char*>(nullptr));
+    _exit(127);
+  }
+  const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(60);
+  auto count = [&] {
+    int n = 0;
+    if (fs::exists(killed / "features"))
+      for (const auto& e : fs::directory_iterator(killed / "features"))
+        n += e.path().extension() == ".ulf";
+    return n;
+  };
+  while (count() < 2 && std::chrono::steady_clock::now() < deadline)
+    std::this_thread::sleep_for(std::chrono::milliseconds(5));
+  kill(pid, SIGKILL);
+  int st = 0;
+  waitpid(pid, &st, 0);
+  EXPECT_FALSE(fs::exists(killed / "index.json")) << "the run finished before it was killed";
+  r = Cli("index --quiet --vlad-clusters 16 --images " + s.db.string() + " --out " +
+          killed.string());
+  ASSERT_EQ(r.code, 0) << r.out;
+  EXPECT_NE(r.out.find("reused"), std::string::npos);
+  EXPECT_EQ(ReadFileToString(clean / "global.bin"), ReadFileToString(killed / "global.bin"));
+
+  const fs::path out = Tmp("query_out");
+  r = Cli("query --quiet --top-k 3 --index " + clean.string() + " --images " + s.queries.string() +
+          " --out " + out.string());
+  ASSERT_EQ(r.code, 0) << r.out;
+  const auto sum = ReadJsonFile(out / "summary.json");
+  EXPECT_EQ(sum["queries_ok"], 2);
+  EXPECT_EQ(sum["accepted"], 2);
+  const auto hj = ReadJsonFile(out / "homographies.json");
+  ASSERT_EQ(hj["pairs"].size(), 2u);
+  EXPECT_EQ(hj["pairs"][0]["db"], "db_02.jpg");
+  EXPECT_EQ(hj["pairs"][1]["db"], "db_07.jpg");
+}
+
+TEST(Cli, BadInputsGiveClearErrors) {
+  const auto s = testing::WriteSyntheticSurvey(Tmp("survey_bad"), 6, {1});
+  const fs::path empty = Tmp("empty_dir");
+  auto r = Cli("index --images " + empty.string() + " --out " + Tmp("idx_e").string());
+  EXPECT_EQ(r.code, 2);
+  EXPECT_NE(r.out.find("no images"), std::string::npos) << r.out;
+  // Mixed-in junk is skipped and reported; --strict makes it fatal.
+  std::ofstream(s.db / "broken.jpg") << "not a jpeg";
+  std::ofstream(s.db / "README.txt") << "notes";
+  const fs::path idx = Tmp("idx_bad");
+  r = Cli("index --quiet --vlad-clusters 16 --images " + s.db.string() + " --out " + idx.string());
+  EXPECT_EQ(r.code, 0) << r.out;
+  EXPECT_NE(r.out.find("broken.jpg"), std::string::npos) << r.out;
+  r = Cli("index --quiet --strict --vlad-clusters 16 --images " + s.db.string() + " --out " +
+          Tmp("idx_strict").string());
+  EXPECT_EQ(r.code, 2);
+  EXPECT_NE(r.out.find("broken.jpg"), std::string::npos) << r.out;
+  // Other features than the index holds.
+  r = Cli("query --features orb --index " + idx.string() + " --images " + s.queries.string() +
+          " --out " + Tmp("q1").string());
+  EXPECT_EQ(r.code, 2);
+  EXPECT_NE(r.out.find("rootsift"), std::string::npos) << r.out;
+  // --top-k larger than the database is clamped with a warning.
+  r = Cli("query --quiet --top-k 50 --index " + idx.string() + " --images " + s.queries.string() +
+          " --out " + Tmp("q2").string());
+  EXPECT_EQ(r.code, 0) << r.out;
+  EXPECT_NE(r.out.find("larger than the database"), std::string::npos) << r.out;
+  // Textureless pair: rejected with a reason, exit 0.
+  const fs::path flat = Tmp("flat") / "flat.png";
+  cv::imwrite(flat.string(), cv::Mat(480, 640, CV_8UC3, cv::Scalar(100, 120, 90)));
+  r = Cli("register --json " + flat.string() + " " + flat.string());
+  EXPECT_EQ(r.code, 0) << r.out;
+  const auto j = nlohmann::json::parse(r.out);
+  EXPECT_FALSE(j["accepted"].get<bool>());
+  EXPECT_NE(j["reason"].get<std::string>().find("no keypoints"), std::string::npos);
+  // An index folder from an older schema.
+  auto m = ReadJsonFile(idx / "index.json");
+  m["schema_version"] = 0;
+  WriteJsonAtomic(idx / "index.json", m);
+  r = Cli("query --index " + idx.string() + " --images " + s.queries.string() + " --out " +
+          Tmp("q3").string());
+  EXPECT_EQ(r.code, 2);
+  EXPECT_NE(r.out.find("schema version 0"), std::string::npos) << r.out;
+}
+
+}  // namespace
+}  // namespace underloc

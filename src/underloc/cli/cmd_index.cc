@@ -1,0 +1,56 @@
+// `underloc index`: compute and store local features and global descriptors of a database.
+#include <spdlog/spdlog.h>
+
+#include <iostream>
+
+#include "underloc/cli/command.h"
+#include "underloc/cli/flags.h"
+#include "underloc/cli/inputs.h"
+#include "underloc/core/fs.h"
+
+namespace underloc::cli {
+namespace {
+
+struct IndexArgs {
+  std::string images, dataset, out;
+  IndexOptions options;
+};
+
+int Run(IndexArgs& a) {
+  std::vector<std::filesystem::path> skipped;
+  const auto items = CollectImages(a.images, a.dataset, &skipped, &a.options.preprocess);
+  for (const auto& s : skipped) spdlog::warn("not an image, skipped: {}", s.string());
+  const auto summary = BuildIndex(items, a.out, a.options);
+  nlohmann::json j = summary.ToJson();
+  j["skipped_non_images"] = nlohmann::json::array();
+  for (const auto& s : skipped) j["skipped_non_images"].push_back(s.string());
+  WriteJsonAtomic(std::filesystem::path(a.out) / "index_summary.json", j);
+  std::cout << "indexed " << (summary.extracted + summary.reused) << "/" << summary.total
+            << " images into " << a.out << " (" << summary.extracted << " new, " << summary.reused
+            << " reused, " << summary.failed << " failed) in " << summary.total_ms / 1000 << " s\n";
+  for (const auto& e : summary.errors)
+    std::cout << "  failed: " << e.key << ": " << e.error << "\n";
+  return 0;
+}
+
+CommandRegistrar reg(
+    "index", "Index database images: local features + VLAD global descriptors (resumable)",
+    [](CLI::App& app) {
+      auto a = std::make_shared<IndexArgs>();
+      auto* g = app.add_option_group("input", "Database images");
+      g->add_option("--images", a->images, "Folder of images")->check(CLI::ExistingDirectory);
+      g->add_option("--dataset", a->dataset, "VSLAM-LAB sequence folder (rgb.csv / rgb.txt)")
+          ->check(CLI::ExistingDirectory);
+      g->require_option(1);
+      app.add_option("--out", a->out, "Index folder (created; rerun to resume)")->required();
+      app.add_option("--threads", a->options.threads, "Worker threads")->default_val(2);
+      app.add_flag("--strict", a->options.strict, "Abort on the first bad image");
+      app.add_flag("--quiet", a->options.quiet, "No progress output");
+      AddPreprocessFlags(app, a->options.preprocess);
+      AddFeatureFlags(app, a->options.features);
+      AddVladFlags(app, a->options.vlad);
+      return [a]() { return Run(*a); };
+    });
+
+}  // namespace
+}  // namespace underloc::cli

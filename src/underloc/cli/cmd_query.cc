@@ -1,0 +1,76 @@
+// `underloc query`: relocalise query images against an index.
+#include <spdlog/spdlog.h>
+
+#include <iostream>
+
+#include "underloc/cli/command.h"
+#include "underloc/cli/flags.h"
+#include "underloc/cli/inputs.h"
+#include "underloc/core/error.h"
+
+namespace underloc::cli {
+namespace {
+
+struct QueryArgs {
+  std::string index, images, dataset, out, features;
+  QueryOptions options;
+};
+
+int Run(QueryArgs& a) {
+  const Index index = Index::Open(a.index);
+  const auto& have = index.options().features.type;
+  if (!a.features.empty() && a.features != have)
+    throw Error("index " + a.index + " was built with features '" + have +
+                "', this query asks for '" + a.features + "': rebuild the index with --features " +
+                a.features + " or drop --features");
+  std::vector<std::filesystem::path> skipped;
+  PreprocessOptions pre;
+  const auto items = CollectImages(a.images, a.dataset, &skipped, &pre);
+  for (const auto& s : skipped) spdlog::warn("not an image, skipped: {}", s.string());
+  const auto run = RunQueries(index, items, a.options);
+  WriteQueryOutputs(index, run, a.options, a.out);
+  int ok = 0, acc = 0;
+  for (const auto& r : run.results) {
+    ok += r.ok;
+    acc += r.accepted();
+    if (!r.ok) std::cout << "  failed: " << r.query.key << ": " << r.error << "\n";
+  }
+  for (const auto& w : run.warnings) std::cout << "  warning: " << w << "\n";
+  std::cout << "queried " << ok << "/" << run.results.size() << " images against " << index.size()
+            << " (top-" << run.top_k_used << "), " << acc << " accepted, "
+            << run.wall_ms / std::max<std::size_t>(1, run.results.size())
+            << " ms/query wall; wrote " << a.out
+            << "/{matches.csv,homographies.json,summary.json}\n";
+  return 0;
+}
+
+CommandRegistrar reg(
+    "query", "Relocalise query images: global top-K, rerank by inliers, reprojection gate",
+    [](CLI::App& app) {
+      auto a = std::make_shared<QueryArgs>();
+      app.add_option("--index", a->index, "Index folder from `underloc index`")
+          ->required()
+          ->check(CLI::ExistingDirectory);
+      auto* g = app.add_option_group("input", "Query images");
+      g->add_option("--images", a->images, "Folder of query images")->check(CLI::ExistingDirectory);
+      g->add_option("--dataset", a->dataset, "VSLAM-LAB sequence folder")
+          ->check(CLI::ExistingDirectory);
+      g->require_option(1);
+      app.add_option("--out", a->out, "Output folder")->required();
+      app.add_option("--top-k", a->options.top_k, "Candidates from global retrieval")
+          ->default_val(10);
+      app.add_flag("--rerank,!--no-rerank", a->options.rerank, "Rerank candidates by inlier count")
+          ->default_val(true);
+      app.add_option("--features", a->features,
+                     "Expected local features (must match the index; default: the index's)");
+      app.add_option("--threads", a->options.threads, "Queries processed in parallel")
+          ->default_val(2);
+      app.add_flag("--strict", a->options.strict, "Abort on the first bad query image");
+      app.add_flag("--quiet", a->options.quiet, "No progress output");
+      AddMatcherFlags(app, a->options.matcher);
+      AddRegistrationFlags(app, a->options.registration);
+      return [a]() { return Run(*a); };
+    });
+
+}  // namespace
+}  // namespace underloc::cli

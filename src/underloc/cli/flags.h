@@ -1,0 +1,20 @@
+#pragma once
+// Flags shared by several subcommands, bound directly to the option structs' fields.
+#include <CLI/CLI.hpp>
+
+#include "underloc/pipeline/index.h"
+#include "underloc/pipeline/query.h"
+
+namespace underloc::cli {
+
+void AddPreprocessFlags(CLI::App& app, PreprocessOptions& o);
+void AddFeatureFlags(CLI::App& app, FeatureOptions& o);
+void AddMatcherFlags(CLI::App& app, MatcherOptions& o);
+void AddRegistrationFlags(CLI::App& app, RegistrationOptions& o);
+void AddVladFlags(CLI::App& app, VladOptions& o);
+
+// Reads a calibration for undistortion: an OpenCV/VSLAM-LAB calibration.yaml (legacy Camera.* keys
+// or the current `cameras:` list). Throws Error naming the file.
+PinholeCalibration ReadCalibrationYaml(const std::string& path);
+
+}  // namespace underloc::cli

@@ -1,0 +1,240 @@
+#include "underloc/features/features.h"
+
+#include <algorithm>
+#include <cmath>
+#include <cstring>
+#include <map>
+#include <mutex>
+#include <numeric>
+#include <opencv2/features2d.hpp>
+#include <sstream>
+
+#include "underloc/core/error.h"
+#include "underloc/core/fs.h"
+
+namespace underloc {
+
+void FeatureOptions::Check() const {
+  if (type.empty()) throw OptionError("features.type must not be empty");
+  if (max_keypoints < 16 || max_keypoints > 100000)
+    throw OptionError("features.max_keypoints must be in [16, 100000], got " +
+                      std::to_string(max_keypoints));
+  if (!(sift_contrast_threshold > 0 && sift_contrast_threshold < 1))
+    throw OptionError("features.sift_contrast_threshold must be in (0, 1)");
+  if (orb_fast_threshold < 1 || orb_fast_threshold > 255)
+    throw OptionError("features.orb_fast_threshold must be in [1, 255]");
+  if (!(akaze_threshold > 0)) throw OptionError("features.akaze_threshold must be > 0");
+}
+
+std::string FeatureOptions::Tag() const {
+  std::ostringstream s;
+  s << type << ",n" << max_keypoints;
+  if (type == "sift" || type == "rootsift") s << ",ct" << sift_contrast_threshold;
+  if (type == "orb") s << ",fast" << orb_fast_threshold;
+  if (type == "akaze") s << ",th" << akaze_threshold;
+  return s.str();
+}
+
+nlohmann::json FeatureOptions::ToJson() const {
+  return {{"type", type},
+          {"max_keypoints", max_keypoints},
+          {"sift_contrast_threshold", sift_contrast_threshold},
+          {"orb_fast_threshold", orb_fast_threshold},
+          {"akaze_threshold", akaze_threshold},
+          {"tag", Tag()}};
+}
+
+namespace {
+
+// Keeps the `n` strongest keypoints (ties broken by index, so the result is deterministic).
+void KeepStrongest(std::vector<cv::KeyPoint>& kps, cv::Mat* desc, int n) {
+  if (static_cast<int>(kps.size()) <= n) return;
+  std::vector<int> idx(kps.size());
+  std::iota(idx.begin(), idx.end(), 0);
+  std::stable_sort(idx.begin(), idx.end(),
+                   [&](int a, int b) { return kps[a].response > kps[b].response; });
+  idx.resize(n);
+  std::sort(idx.begin(), idx.end());
+  std::vector<cv::KeyPoint> k2;
+  cv::Mat d2(n, desc->cols, desc->type());
+  for (int i = 0; i < n; ++i) {
+    k2.push_back(kps[idx[i]]);
+    desc->row(idx[i]).copyTo(d2.row(i));
+  }
+  kps.swap(k2);
+  *desc = d2;
+}
+
+LocalFeatures Pack(const std::string& type, const std::vector<cv::KeyPoint>& kps, cv::Mat desc,
+                   const ImageFrame& frame) {
+  LocalFeatures f;
+  f.type = type;
+  f.frame = frame;
+  f.keypoints.reserve(kps.size());
+  for (const auto& k : kps) {
+    f.keypoints.push_back(k.pt);
+    f.scores.push_back(k.response);
+  }
+  f.descriptors =
+      desc.empty() ? cv::Mat(0, type == "orb" ? 32 : 128, type == "orb" ? CV_8U : CV_32F) : desc;
+  return f;
+}
+
+class OpenCvExtractor : public FeatureExtractor {
+ public:
+  explicit OpenCvExtractor(const FeatureOptions& o) : opt_(o) {
+    if (o.type == "sift" || o.type == "rootsift") {
+      // Detect more than needed, keep the strongest: SIFT's own nfeatures cut is by response too.
+      detector_ = cv::SIFT::create(o.max_keypoints, 3, o.sift_contrast_threshold, 10.0, 1.6);
+    } else if (o.type == "orb") {
+      detector_ = cv::ORB::create(o.max_keypoints, 1.2f, 8, 31, 0, 2, cv::ORB::HARRIS_SCORE, 31,
+                                  o.orb_fast_threshold);
+    } else if (o.type == "akaze") {
+      detector_ = cv::AKAZE::create(cv::AKAZE::DESCRIPTOR_MLDB, 0, 3,
+                                    static_cast<float>(o.akaze_threshold));
+    } else {
+      throw OptionError("unknown built-in feature type: " + o.type);
+    }
+  }
+  std::string Name() const override { return opt_.type; }
+
+  LocalFeatures Extract(const PreparedImage& img) override {
+    std::vector<cv::KeyPoint> kps;
+    cv::Mat desc;
+    detector_->detectAndCompute(img.gray, cv::noArray(), kps, desc);
+    if (!kps.empty()) KeepStrongest(kps, &desc, opt_.max_keypoints);
+    if (opt_.type == "rootsift" && !desc.empty()) {
+      // RootSIFT (Arandjelovic & Zisserman 2012): L1-normalise, then element-wise sqrt; the result
+      // has unit L2 norm, so Euclidean distance compares Hellinger kernels.
+      for (int i = 0; i < desc.rows; ++i) {
+        float* r = desc.ptr<float>(i);
+        double l1 = 0;
+        for (int j = 0; j < desc.cols; ++j) l1 += std::abs(r[j]);
+        const float inv = l1 > 0 ? static_cast<float>(1.0 / l1) : 0.f;
+        for (int j = 0; j < desc.cols; ++j) r[j] = std::sqrt(std::abs(r[j]) * inv);
+      }
+    }
+    return Pack(opt_.type, kps, desc, img.frame);
+  }
+
+ private:
+  FeatureOptions opt_;
+  cv::Ptr<cv::Feature2D> detector_;
+};
+
+std::mutex& RegistryMutex() {
+  static std::mutex m;
+  return m;
+}
+std::map<std::string, FeatureExtractorFactory>& Registry() {
+  static std::map<std::string, FeatureExtractorFactory> r = [] {
+    std::map<std::string, FeatureExtractorFactory> m;
+    for (const char* t : {"sift", "rootsift", "orb", "akaze"})
+      m[t] = [](const FeatureOptions& o) { return std::make_unique<OpenCvExtractor>(o); };
+    return m;
+  }();
+  return r;
+}
+
+}  // namespace
+
+void RegisterFeatureExtractor(const std::string& type, FeatureExtractorFactory factory) {
+  std::lock_guard lock(RegistryMutex());
+  Registry()[type] = std::move(factory);
+}
+
+std::vector<std::string> FeatureExtractorTypes() {
+  std::lock_guard lock(RegistryMutex());
+  std::vector<std::string> out;
+  for (const auto& [k, v] : Registry()) out.push_back(k);
+  return out;
+}
+
+std::unique_ptr<FeatureExtractor> CreateFeatureExtractor(const FeatureOptions& options) {
+  options.Check();
+  FeatureExtractorFactory f;
+  {
+    std::lock_guard lock(RegistryMutex());
+    auto it = Registry().find(options.type);
+    if (it == Registry().end()) {
+      std::string known;
+      for (const auto& [k, v] : Registry()) known += (known.empty() ? "" : ", ") + k;
+      throw OptionError("unknown feature type '" + options.type + "' (known: " + known + ")");
+    }
+    f = it->second;
+  }
+  return f(options);
+}
+
+// ---- feature files ---------------------------------------------------------------------------
+
+namespace {
+constexpr char kMagic[8] = {'U', 'L', 'F', 'E', 'A', 'T', '\0', '\0'};
+template <typename T>
+void Append(std::string& s, const T& v) {
+  s.append(reinterpret_cast<const char*>(&v), sizeof(T));
+}
+}  // namespace
+
+void WriteFeatureFile(const std::filesystem::path& path, const LocalFeatures& f,
+                      const nlohmann::json& provenance) {
+  cv::Mat desc = f.descriptors.isContinuous() ? f.descriptors : f.descriptors.clone();
+  nlohmann::json h = {{"schema_version", kFeatureFileSchema},
+                      {"type", f.type},
+                      {"num_keypoints", f.size()},
+                      {"descriptor_dim", desc.cols},
+                      {"descriptor_dtype", f.binary() ? "uint8" : "float32"},
+                      {"frame", f.frame.ToJson()},
+                      {"provenance", provenance}};
+  const std::string header = h.dump();
+  std::string out(kMagic, sizeof(kMagic));
+  Append(out, static_cast<uint32_t>(header.size()));
+  out += header;
+  out.append(reinterpret_cast<const char*>(f.keypoints.data()), f.keypoints.size() * 8);
+  out.append(reinterpret_cast<const char*>(f.scores.data()), f.scores.size() * 4);
+  out.append(reinterpret_cast<const char*>(desc.data), desc.total() * desc.elemSize());
+  WriteFileAtomic(path, out);
+}
+
+LocalFeatures ReadFeatureFile(const std::filesystem::path& path, nlohmann::json* provenance) {
+  const std::string s = ReadFileToString(path);
+  const auto fail = [&](const std::string& why) {
+    return Error("corrupt feature file " + path.string() + ": " + why);
+  };
+  if (s.size() < 12 || std::memcmp(s.data(), kMagic, 8) != 0) throw fail("bad magic");
+  uint32_t hlen;
+  std::memcpy(&hlen, s.data() + 8, 4);
+  if (12 + static_cast<std::size_t>(hlen) > s.size()) throw fail("header past end of file");
+  nlohmann::json h;
+  try {
+    h = nlohmann::json::parse(s.substr(12, hlen));
+  } catch (const std::exception& e) {
+    throw fail(e.what());
+  }
+  if (h.value("schema_version", -1) != kFeatureFileSchema)
+    throw Error("feature file " + path.string() + " has schema version " +
+                std::to_string(h.value("schema_version", -1)) + ", this build reads version " +
+                std::to_string(kFeatureFileSchema) + ": rebuild the index");
+  LocalFeatures f;
+  f.type = h.at("type");
+  f.frame = ImageFrame::FromJson(h.at("frame"));
+  const int n = h.at("num_keypoints"), d = h.at("descriptor_dim");
+  const bool binary = h.at("descriptor_dtype") == "uint8";
+  const std::size_t esz = binary ? 1 : 4;
+  const std::size_t need = 12 + hlen + static_cast<std::size_t>(n) * (12 + d * esz);
+  if (s.size() != need)
+    throw fail("size " + std::to_string(s.size()) + " != " + std::to_string(need));
+  const char* p = s.data() + 12 + hlen;
+  f.keypoints.resize(n);
+  std::memcpy(f.keypoints.data(), p, n * 8);
+  p += n * 8;
+  f.scores.resize(n);
+  std::memcpy(f.scores.data(), p, n * 4);
+  p += n * 4;
+  f.descriptors.create(n, d, binary ? CV_8U : CV_32F);
+  if (n > 0) std::memcpy(f.descriptors.data, p, n * d * esz);
+  if (provenance) *provenance = h.value("provenance", nlohmann::json::object());
+  return f;
+}
+
+}  // namespace underloc

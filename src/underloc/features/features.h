@@ -1,0 +1,66 @@
+#pragma once
+// Local features: keypoints + descriptors of one image, and the extractors that make them.
+//
+// Keypoints are stored in WORKING-image pixel coordinates (after preprocessing), pixel centres at
+// integer coordinates; ImageFrame (io/image.h) converts them to original pixels.
+#include <functional>
+#include <memory>
+#include <nlohmann/json.hpp>
+#include <opencv2/core.hpp>
+#include <string>
+#include <vector>
+
+#include "underloc/io/image.h"
+
+namespace underloc {
+
+struct LocalFeatures {
+  std::string type;                    // producer, e.g. "rootsift", "orb", "xfeat"
+  std::vector<cv::Point2f> keypoints;  // working-image pixels
+  std::vector<float> scores;           // detector response, same length as keypoints
+  cv::Mat descriptors;                 // N x D, CV_32F (float) or CV_8U (binary, Hamming)
+  ImageFrame frame;                    // working <-> original geometry
+
+  int size() const { return static_cast<int>(keypoints.size()); }
+  bool binary() const { return descriptors.type() == CV_8U; }
+};
+
+struct FeatureOptions {
+  std::string type = "rootsift";  // rootsift | sift | orb | akaze (learned ones via onnx stage)
+  int max_keypoints = 4096;       // strongest kept (>= 16)
+  double sift_contrast_threshold = 0.02;  // SIFT: lower finds more keypoints in low-contrast water
+  int orb_fast_threshold = 10;            // ORB FAST threshold
+  double akaze_threshold = 0.0005;        // AKAZE detector threshold
+  std::string model_dir;                  // learned extractors: folder with model files
+
+  void Check() const;
+  std::string Tag() const;  // stable description of everything that changes the output
+  nlohmann::json ToJson() const;
+};
+
+class FeatureExtractor {
+ public:
+  virtual ~FeatureExtractor() = default;
+  // `image` is the preprocessed working image; extractors use image.gray or image.bgr.
+  virtual LocalFeatures Extract(const PreparedImage& image) = 0;
+  virtual std::string Name() const = 0;
+};
+
+using FeatureExtractorFactory =
+    std::function<std::unique_ptr<FeatureExtractor>(const FeatureOptions&)>;
+// Registers an extractor type (used by optional stages such as onnx); built-ins are always there.
+void RegisterFeatureExtractor(const std::string& type, FeatureExtractorFactory factory);
+std::vector<std::string> FeatureExtractorTypes();
+// Throws OptionError naming the type and the known types when it is unknown.
+std::unique_ptr<FeatureExtractor> CreateFeatureExtractor(const FeatureOptions& options);
+
+// Feature file (.ulf): magic "ULFEAT", schema version, JSON header (type, tag, frame, counts),
+// then raw keypoints (float32 x,y), scores (float32) and descriptors. Written atomically.
+inline constexpr int kFeatureFileSchema = 1;
+void WriteFeatureFile(const std::filesystem::path& path, const LocalFeatures& f,
+                      const nlohmann::json& provenance);
+// Throws Error naming the file when it is corrupt or of another schema version.
+LocalFeatures ReadFeatureFile(const std::filesystem::path& path,
+                              nlohmann::json* provenance = nullptr);
+
+}  // namespace underloc

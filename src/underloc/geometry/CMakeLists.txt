@@ -1,0 +1,4 @@
+underloc_add_library(geometry
+  SOURCES homography.cc
+  PUBLIC_DEPS underloc_core ${OpenCV_LIBS})
+underloc_add_test(geometry/homography_test SOURCES homography_test.cc DEPS underloc_geometry)

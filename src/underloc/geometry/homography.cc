@@ -1,0 +1,161 @@
+#include "underloc/geometry/homography.h"
+
+#include <cmath>
+#include <fstream>
+#include <limits>
+#include <opencv2/calib3d.hpp>
+
+#include "underloc/core/error.h"
+
+namespace underloc {
+
+void HomographyOptions::Check() const {
+  if (method != "magsac" && method != "ransac")
+    throw OptionError("homography.method must be magsac or ransac, got '" + method + "'");
+  if (!(threshold_px > 0 && threshold_px < 100))
+    throw OptionError("homography.threshold_px must be in (0, 100)");
+  if (!(confidence > 0 && confidence < 1))
+    throw OptionError("homography.confidence must be in (0, 1)");
+  if (max_iterations < 10) throw OptionError("homography.max_iterations must be >= 10");
+  if (min_inliers < 4) throw OptionError("homography.min_inliers must be >= 4");
+}
+
+nlohmann::json HomographyOptions::ToJson() const {
+  return {{"method", method},
+          {"threshold_px", threshold_px},
+          {"confidence", confidence},
+          {"max_iterations", max_iterations},
+          {"min_inliers", min_inliers}};
+}
+
+cv::Point2d ApplyHomography(const cv::Matx33d& H, const cv::Point2d& p) {
+  const double w = H(2, 0) * p.x + H(2, 1) * p.y + H(2, 2);
+  return {(H(0, 0) * p.x + H(0, 1) * p.y + H(0, 2)) / w,
+          (H(1, 0) * p.x + H(1, 1) * p.y + H(1, 2)) / w};
+}
+
+HomographyReport EstimateHomography(const std::vector<cv::Point2d>& p1,
+                                    const std::vector<cv::Point2d>& p2,
+                                    const HomographyOptions& opt) {
+  if (p1.size() != p2.size()) throw Error("EstimateHomography: point vectors differ in size");
+  HomographyReport r;
+  if (p1.size() < 4 || static_cast<int>(p1.size()) < opt.min_inliers) {
+    r.failure = "too few matches (" + std::to_string(p1.size()) + ", need " +
+                std::to_string(std::max(4, opt.min_inliers)) + ")";
+    r.inlier_mask.assign(p1.size(), 0);
+    return r;
+  }
+  cv::Mat mask;
+  cv::Mat H;
+  try {
+    const int method = opt.method == "magsac" ? cv::USAC_MAGSAC : cv::RANSAC;
+    H = cv::findHomography(p1, p2, method, opt.threshold_px, mask, opt.max_iterations,
+                           opt.confidence);
+  } catch (const cv::Exception& e) {
+    r.failure = std::string("homography estimation failed: ") + e.what();
+    r.inlier_mask.assign(p1.size(), 0);
+    return r;
+  }
+  if (H.empty()) {
+    r.failure = "no homography found (degenerate or inconsistent correspondences)";
+    r.inlier_mask.assign(p1.size(), 0);
+    return r;
+  }
+  r.H = cv::Matx33d(H.ptr<double>());
+  if (std::abs(r.H(2, 2)) > 1e-12) r.H *= 1.0 / r.H(2, 2);
+  r.inlier_mask.assign(mask.ptr<unsigned char>(), mask.ptr<unsigned char>() + mask.total());
+  for (unsigned char m : r.inlier_mask) r.num_inliers += m != 0;
+  if (r.num_inliers < opt.min_inliers) {
+    r.failure = "too few inliers (" + std::to_string(r.num_inliers) + " < " +
+                std::to_string(opt.min_inliers) + ")";
+    return r;
+  }
+  r.success = true;
+  return r;
+}
+
+ReprojectionError BidirectionalReprojectionError(const cv::Matx33d& H,
+                                                 const std::vector<cv::Point2d>& p1,
+                                                 const std::vector<cv::Point2d>& p2,
+                                                 const std::vector<unsigned char>& mask) {
+  if (p1.size() != p2.size() || (!mask.empty() && mask.size() != p1.size()))
+    throw Error("BidirectionalReprojectionError: sizes differ");
+  ReprojectionError e;
+  const double inf = std::numeric_limits<double>::infinity();
+  const double det = cv::determinant(H);
+  const bool invertible = std::isfinite(det) && std::abs(det) > 1e-12;
+  const cv::Matx33d Hi = invertible ? H.inv() : cv::Matx33d::eye();
+  double sf = 0, sb = 0;
+  for (std::size_t i = 0; i < p1.size(); ++i) {
+    if (!mask.empty() && !mask[i]) continue;
+    ++e.count;
+    const cv::Point2d f = ApplyHomography(H, p1[i]) - p2[i];
+    const cv::Point2d b = ApplyHomography(Hi, p2[i]) - p1[i];
+    sf += f.dot(f);
+    sb += b.dot(b);
+  }
+  if (e.count == 0) return e;
+  if (!invertible) {
+    e.forward_rmse_px = e.backward_rmse_px = e.bidirectional_px = inf;
+    return e;
+  }
+  e.forward_rmse_px = std::sqrt(sf / e.count);
+  e.backward_rmse_px = std::sqrt(sb / e.count);
+  if (!std::isfinite(e.forward_rmse_px)) e.forward_rmse_px = inf;
+  if (!std::isfinite(e.backward_rmse_px)) e.backward_rmse_px = inf;
+  e.bidirectional_px = 0.5 * (e.forward_rmse_px + e.backward_rmse_px);
+  return e;
+}
+
+std::string HomographyDegeneracy(const cv::Matx33d& H, int width, int height, double max_scale) {
+  for (int i = 0; i < 9; ++i)
+    if (!std::isfinite(H.val[i])) return "homography has non-finite entries";
+  const double det = cv::determinant(H);
+  if (std::abs(det) < 1e-12) return "homography is not invertible";
+  const cv::Point2d c[4] = {
+      {-0.5, -0.5}, {width - 0.5, -0.5}, {width - 0.5, height - 0.5}, {-0.5, height - 0.5}};
+  cv::Point2d q[4];
+  for (int i = 0; i < 4; ++i) {
+    const double w = H(2, 0) * c[i].x + H(2, 1) * c[i].y + H(2, 2);
+    if (!(w > 0)) return "image corner maps behind the camera (w <= 0)";
+    q[i] = ApplyHomography(H, c[i]);
+  }
+  // Convex and same orientation as the source: all cross products positive.
+  for (int i = 0; i < 4; ++i) {
+    const cv::Point2d a = q[(i + 1) % 4] - q[i], b = q[(i + 2) % 4] - q[(i + 1) % 4];
+    if (a.x * b.y - a.y * b.x <= 0) return "homography folds or mirrors the image (non-convex)";
+  }
+  double area = 0;
+  for (int i = 0; i < 4; ++i) area += q[i].x * q[(i + 1) % 4].y - q[(i + 1) % 4].x * q[i].y;
+  const double ratio = 0.5 * std::abs(area) / (static_cast<double>(width) * height);
+  if (ratio > max_scale * max_scale || ratio < 1.0 / (max_scale * max_scale))
+    return "homography scales the image area by " + std::to_string(ratio) + " (outside 1/" +
+           std::to_string(max_scale * max_scale) + ".." + std::to_string(max_scale * max_scale) +
+           ")";
+  return {};
+}
+
+double MeanCornerError(const cv::Matx33d& He, const cv::Matx33d& Ht, int width, int height) {
+  const cv::Point2d c[4] = {
+      {0, 0}, {width - 1.0, 0}, {width - 1.0, height - 1.0}, {0, height - 1.0}};
+  double s = 0;
+  for (const auto& p : c) s += cv::norm(ApplyHomography(He, p) - ApplyHomography(Ht, p));
+  return s / 4;
+}
+
+cv::Matx33d ReadHomographyText(const std::string& path) {
+  std::ifstream in(path);
+  if (!in) throw Error("cannot read homography file: " + path);
+  cv::Matx33d H;
+  for (int i = 0; i < 9; ++i)
+    if (!(in >> H.val[i])) throw Error("homography file needs 9 numbers: " + path);
+  return H;
+}
+
+nlohmann::json HomographyToJson(const cv::Matx33d& H) {
+  nlohmann::json j = nlohmann::json::array();
+  for (int i = 0; i < 9; ++i) j.push_back(H.val[i]);
+  return j;
+}
+
+}  // namespace underloc

@@ -1,0 +1,75 @@
+#pragma once
+// Homography estimation and verification.
+//
+// CONVENTION (project-wide, written here once):
+//   A homography H maps a pixel (x, y, 1) of the FIRST image to the SECOND image:
+//     [x', y', w']^T = H [x, y, 1]^T,   (x'/w', y'/w') is the pixel in the second image.
+//   Pixel centres are at integer coordinates: the centre of the top-left pixel is (0, 0), the image
+//   spans [-0.5, W-0.5] x [-0.5, H-0.5]. In a query run, "first" is the query and "second" the
+//   database image, so H maps query pixels into the database image (the direction the warping and
+//   change stages use). H is normalised so that H(2,2) = 1 when possible.
+#include <nlohmann/json.hpp>
+#include <opencv2/core.hpp>
+#include <string>
+#include <vector>
+
+namespace underloc {
+
+struct HomographyOptions {
+  std::string method = "magsac";  // magsac (cv::USAC_MAGSAC, MAGSAC++) | ransac (cv::RANSAC)
+  double threshold_px = 3.0;      // inlier threshold in working-image pixels (> 0)
+  double confidence = 0.999;      // in (0, 1)
+  int max_iterations = 10000;     // >= 10
+  int min_inliers = 15;           // fewer inliers -> the pair is rejected (>= 4)
+
+  void Check() const;
+  nlohmann::json ToJson() const;
+};
+
+struct HomographyReport {
+  bool success = false;
+  std::string failure;                     // why not, when !success
+  cv::Matx33d H = cv::Matx33d::eye();      // first -> second
+  std::vector<unsigned char> inlier_mask;  // one per correspondence
+  int num_inliers = 0;
+};
+
+// Robust estimate from correspondences p1[i] <-> p2[i]. Never throws for data problems (too few
+// points, degenerate configuration): returns success=false with a reason. Throws Error when the
+// two vectors differ in size. Deterministic (OpenCV's estimators use a fixed seed).
+HomographyReport EstimateHomography(const std::vector<cv::Point2d>& p1,
+                                    const std::vector<cv::Point2d>& p2,
+                                    const HomographyOptions& options);
+
+// Applies H with projective division.
+cv::Point2d ApplyHomography(const cv::Matx33d& H, const cv::Point2d& p);
+
+struct ReprojectionError {
+  double forward_rmse_px = 0;   // sqrt(mean ||H p1 - p2||^2)
+  double backward_rmse_px = 0;  // sqrt(mean ||H^-1 p2 - p1||^2)
+  double bidirectional_px = 0;  // the paper's e_r = (forward + backward) / 2
+  int count = 0;                // correspondences used
+};
+// The paper's bidirectional reprojection error (paper §IV-C, Eq. 4) over the correspondences whose
+// mask entry is non-zero (all when `mask` is empty). Infinite when H is not invertible or a point
+// maps to infinity; zero correspondences give count = 0 and NaN-free zeros.
+ReprojectionError BidirectionalReprojectionError(const cv::Matx33d& H,
+                                                 const std::vector<cv::Point2d>& p1,
+                                                 const std::vector<cv::Point2d>& p2,
+                                                 const std::vector<unsigned char>& mask = {});
+
+// Checks that H is usable for an image of size width x height: finite, invertible, the image
+// corners map to a convex, correctly oriented quadrilateral in front of the camera (w' > 0), with
+// an area ratio within [1/max_scale^2, max_scale^2]. Returns an empty string when fine, else why.
+std::string HomographyDegeneracy(const cv::Matx33d& H, int width, int height,
+                                 double max_scale = 8.0);
+
+// Mean distance between the four image corners mapped by H_est and by H_true (pixels of the
+// second image): the usual registration accuracy measure (e.g. for the Oxford graf pairs).
+double MeanCornerError(const cv::Matx33d& H_est, const cv::Matx33d& H_true, int width, int height);
+
+// Reads a 3x3 matrix from a plain-text file of nine numbers (the Oxford H1toNp format).
+cv::Matx33d ReadHomographyText(const std::string& path);
+nlohmann::json HomographyToJson(const cv::Matx33d& H);  // 9 numbers, row-major
+
+}  // namespace underloc

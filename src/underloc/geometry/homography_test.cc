@@ -1,0 +1,119 @@
+#include "underloc/geometry/homography.h"
+
+#include <gtest/gtest.h>
+
+#include <random>
+
+#include "underloc/core/error.h"
+
+namespace underloc {
+namespace {
+
+const cv::Matx33d kH(0.9, 0.15, 30, -0.1, 1.05, 12, 2e-4, -1e-4, 1);
+
+std::vector<cv::Point2d> Grid(int n) {
+  std::vector<cv::Point2d> p;
+  std::mt19937_64 rng(7);
+  std::uniform_real_distribution<double> u(0, 600);
+  for (int i = 0; i < n; ++i) p.emplace_back(u(rng), u(rng) * 0.8);
+  return p;
+}
+
+TEST(Reprojection, GoldenTranslation) {
+  // p2 = p1 + (10, 5) + d with |d| = 1 for every point: forward and backward RMSE are exactly 1.
+  const cv::Matx33d H(1, 0, 10, 0, 1, 5, 0, 0, 1);
+  std::vector<cv::Point2d> p1 = {{0, 0}, {10, 0}, {0, 10}, {7, 3}};
+  std::vector<cv::Point2d> d = {{1, 0}, {0, 1}, {-1, 0}, {0.6, -0.8}};
+  std::vector<cv::Point2d> p2;
+  for (int i = 0; i < 4; ++i) p2.push_back(p1[i] + cv::Point2d(10, 5) + d[i]);
+  const auto e = BidirectionalReprojectionError(H, p1, p2);
+  EXPECT_DOUBLE_EQ(e.forward_rmse_px, 1.0);
+  EXPECT_NEAR(e.backward_rmse_px, 1.0, 1e-12);
+  EXPECT_NEAR(e.bidirectional_px, 1.0, 1e-12);
+  EXPECT_EQ(e.count, 4);
+}
+
+TEST(Reprojection, GoldenScaleIsAsymmetric) {
+  // H = 2x: offsets of length 2 in image 2 are length 1 back in image 1 -> e_r = (2 + 1) / 2.
+  const cv::Matx33d H(2, 0, 0, 0, 2, 0, 0, 0, 1);
+  std::vector<cv::Point2d> p1 = {{1, 1}, {5, 2}}, p2 = {{4, 2}, {10, 6}};
+  const auto e = BidirectionalReprojectionError(H, p1, p2);
+  EXPECT_NEAR(e.forward_rmse_px, 2.0, 1e-12);
+  EXPECT_NEAR(e.backward_rmse_px, 1.0, 1e-12);
+  EXPECT_NEAR(e.bidirectional_px, 1.5, 1e-12);
+  // Mask selects the first point only.
+  EXPECT_EQ(BidirectionalReprojectionError(H, p1, p2, {1, 0}).count, 1);
+}
+
+TEST(Reprojection, ProjectiveDivisionIncluded) {
+  std::vector<cv::Point2d> p1 = Grid(50), p2;
+  for (const auto& p : p1) p2.push_back(ApplyHomography(kH, p));
+  const auto e = BidirectionalReprojectionError(kH, p1, p2);
+  EXPECT_LT(e.bidirectional_px, 1e-9);
+  const auto singular = BidirectionalReprojectionError(cv::Matx33d::zeros(), p1, p2);
+  EXPECT_TRUE(std::isinf(singular.bidirectional_px));
+  EXPECT_EQ(BidirectionalReprojectionError(kH, {}, {}).count, 0);
+}
+
+TEST(Homography, ExactNoiseAndOutliers) {
+  std::vector<cv::Point2d> p1 = Grid(300), p2;
+  std::mt19937_64 rng(11);
+  std::normal_distribution<double> noise(0, 0.5);
+  std::uniform_real_distribution<double> u(0, 600);
+  std::vector<bool> outlier(p1.size());
+  for (std::size_t i = 0; i < p1.size(); ++i) {
+    outlier[i] = i % 10 < 4;  // 40 % outliers
+    p2.push_back(outlier[i] ? cv::Point2d(u(rng), u(rng))
+                            : ApplyHomography(kH, p1[i]) + cv::Point2d(noise(rng), noise(rng)));
+  }
+  for (const char* method : {"magsac", "ransac"}) {
+    HomographyOptions o;
+    o.method = method;
+    const auto r = EstimateHomography(p1, p2, o);
+    ASSERT_TRUE(r.success) << method << r.failure;
+    EXPECT_LT(MeanCornerError(r.H, kH, 640, 480), 1.0) << method;
+    int wrong = 0;
+    for (std::size_t i = 0; i < p1.size(); ++i) wrong += outlier[i] && r.inlier_mask[i];
+    EXPECT_LE(wrong, 3) << method;
+    EXPECT_GE(r.num_inliers, 160) << method;
+    // Over the inliers the bidirectional error is of the order of the noise (sigma 0.5, 2-D).
+    const auto e = BidirectionalReprojectionError(r.H, p1, p2, r.inlier_mask);
+    EXPECT_LT(e.bidirectional_px, 1.0) << method;
+    EXPECT_GT(e.bidirectional_px, 0.4) << method;
+  }
+}
+
+TEST(Homography, FailuresAreReportsNotThrows) {
+  HomographyOptions o;
+  auto r = EstimateHomography({{0, 0}, {1, 0}, {0, 1}}, {{0, 0}, {1, 0}, {0, 1}}, o);
+  EXPECT_FALSE(r.success);
+  EXPECT_NE(r.failure.find("too few"), std::string::npos);
+  // All points on a line: degenerate.
+  std::vector<cv::Point2d> line1, line2;
+  for (int i = 0; i < 40; ++i) {
+    line1.emplace_back(i, 2 * i);
+    line2.emplace_back(i + 1, 2 * i + 1);
+  }
+  r = EstimateHomography(line1, line2, o);
+  EXPECT_FALSE(r.success && HomographyDegeneracy(r.H, 640, 480).empty());
+  EXPECT_THROW(EstimateHomography({{0, 0}}, {}, o), Error);
+  o.method = "lmeds";
+  EXPECT_THROW(o.Check(), OptionError);
+}
+
+TEST(Homography, Degeneracy) {
+  EXPECT_EQ(HomographyDegeneracy(kH, 640, 480), "");
+  EXPECT_NE(HomographyDegeneracy(cv::Matx33d::zeros(), 640, 480), "");
+  EXPECT_NE(HomographyDegeneracy(cv::Matx33d(-1, 0, 640, 0, 1, 0, 0, 0, 1), 640, 480),
+            "");  // mirror
+  EXPECT_NE(HomographyDegeneracy(cv::Matx33d(20, 0, 0, 0, 20, 0, 0, 0, 1), 640, 480), "");  // scale
+  EXPECT_NE(HomographyDegeneracy(cv::Matx33d(1, 0, 0, 0, 1, 0, -0.01, 0, 1), 640, 480), "");
+}
+
+TEST(Homography, CornerErrorGolden) {
+  const cv::Matx33d T(1, 0, 3, 0, 1, 4, 0, 0, 1);
+  EXPECT_DOUBLE_EQ(MeanCornerError(T, cv::Matx33d::eye(), 640, 480), 5.0);
+}
+
+}  // namespace
+}  // namespace underloc

@@ -1,0 +1,165 @@
+#include "underloc/io/image.h"
+
+#include <algorithm>
+#include <cctype>
+#include <cmath>
+#include <fstream>
+#include <opencv2/calib3d.hpp>
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
+#include <sstream>
+
+#include "underloc/core/error.h"
+
+namespace underloc {
+namespace fs = std::filesystem;
+
+bool HasImageExtension(const fs::path& p) {
+  std::string ext = p.extension().string();
+  std::transform(ext.begin(), ext.end(), ext.begin(),
+                 [](unsigned char c) { return std::tolower(c); });
+  return ext == ".jpg" || ext == ".jpeg" || ext == ".png" || ext == ".tif" || ext == ".tiff" ||
+         ext == ".bmp" || ext == ".webp";
+}
+
+ImageListing ListImages(const fs::path& dir) {
+  if (!fs::is_directory(dir)) throw Error("not a folder: " + dir.string());
+  ImageListing out;
+  for (const auto& e : fs::directory_iterator(dir)) {
+    if (!e.is_regular_file()) continue;
+    const auto name = e.path().filename().string();
+    if (!name.empty() && name[0] == '.') continue;
+    (HasImageExtension(e.path()) ? out.images : out.skipped).push_back(e.path());
+  }
+  std::sort(out.images.begin(), out.images.end());
+  std::sort(out.skipped.begin(), out.skipped.end());
+  if (out.images.empty())
+    throw Error("no images (jpg/png/tif/bmp/webp) in folder: " + dir.string());
+  return out;
+}
+
+namespace {
+// Cheap truncation check for the two formats whose decoders silently accept truncated files.
+void CheckNotTruncated(const fs::path& path, const std::string& bytes) {
+  const auto u = [&](std::size_t i) { return static_cast<unsigned char>(bytes[i]); };
+  if (bytes.size() >= 3 && u(0) == 0xFF && u(1) == 0xD8 && u(2) == 0xFF) {
+    // JPEG: end-of-image marker FFD9 must appear near the end (trailing padding allowed).
+    const std::size_t from = bytes.size() > 4096 ? bytes.size() - 4096 : 0;
+    if (bytes.rfind("\xFF\xD9", std::string::npos) == std::string::npos ||
+        bytes.rfind("\xFF\xD9") < from)
+      throw Error("truncated JPEG (no end-of-image marker): " + path.string());
+  } else if (bytes.size() >= 8 && bytes.compare(1, 3, "PNG") == 0) {
+    if (bytes.find("IEND", bytes.size() > 64 ? bytes.size() - 64 : 0) == std::string::npos)
+      throw Error("truncated PNG (no IEND chunk): " + path.string());
+  }
+}
+}  // namespace
+
+cv::Mat LoadImageBgr(const fs::path& path) {
+  std::error_code ec;
+  if (!fs::is_regular_file(path, ec)) throw Error("image not found: " + path.string());
+  const auto size = fs::file_size(path, ec);
+  if (ec || size == 0) throw Error("empty image file (0 bytes): " + path.string());
+  std::ifstream in(path, std::ios::binary);
+  std::string bytes((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  if (bytes.size() != size) throw Error("cannot read image: " + path.string());
+  CheckNotTruncated(path, bytes);
+  cv::Mat buf(1, static_cast<int>(bytes.size()), CV_8U, bytes.data());
+  cv::Mat img = cv::imdecode(buf, cv::IMREAD_COLOR);
+  if (img.empty()) throw Error("cannot decode image (not an image or corrupt): " + path.string());
+  return img;
+}
+
+void PreprocessOptions::Check() const {
+  if (max_long_side < 16 || max_long_side > 16384)
+    throw OptionError("preprocess.max_long_side must be in [16, 16384], got " +
+                      std::to_string(max_long_side));
+  if (max_short_side < 16 || max_short_side > max_long_side)
+    throw OptionError("preprocess.max_short_side must be in [16, max_long_side], got " +
+                      std::to_string(max_short_side));
+  if (clahe && !(clahe_clip > 0)) throw OptionError("preprocess.clahe_clip must be > 0");
+  if (clahe && (clahe_tiles < 1 || clahe_tiles > 64))
+    throw OptionError("preprocess.clahe_tiles must be in [1, 64]");
+}
+
+std::string PreprocessOptions::Tag() const {
+  std::ostringstream s;
+  s << "fit" << max_long_side << "x" << max_short_side << (allow_upscale ? "+up" : "");
+  if (clahe) s << ",clahe" << clahe_clip << "/" << clahe_tiles;
+  if (calibration && calibration->HasDistortion()) s << ",undistort";
+  return s.str();
+}
+
+nlohmann::json PreprocessOptions::ToJson() const {
+  return {{"max_long_side", max_long_side},
+          {"max_short_side", max_short_side},
+          {"allow_upscale", allow_upscale},
+          {"clahe", clahe},
+          {"clahe_clip", clahe_clip},
+          {"clahe_tiles", clahe_tiles},
+          {"undistort", calibration.has_value() && calibration->HasDistortion()},
+          {"tag", Tag()}};
+}
+
+cv::Matx33d ImageFrame::OriginalToWorking() const {
+  return {sx, 0, 0.5 * sx - 0.5, 0, sy, 0.5 * sy - 0.5, 0, 0, 1};
+}
+cv::Matx33d ImageFrame::WorkingToOriginal() const {
+  return {1 / sx, 0, 0.5 / sx - 0.5, 0, 1 / sy, 0.5 / sy - 0.5, 0, 0, 1};
+}
+
+nlohmann::json ImageFrame::ToJson() const {
+  return {{"orig_width", orig_width},
+          {"orig_height", orig_height},
+          {"work_width", work_width},
+          {"work_height", work_height},
+          {"sx", sx},
+          {"sy", sy}};
+}
+ImageFrame ImageFrame::FromJson(const nlohmann::json& j) {
+  ImageFrame f;
+  f.orig_width = j.at("orig_width");
+  f.orig_height = j.at("orig_height");
+  f.work_width = j.at("work_width");
+  f.work_height = j.at("work_height");
+  f.sx = j.at("sx");
+  f.sy = j.at("sy");
+  return f;
+}
+
+PreparedImage Preprocess(const cv::Mat& bgr_in, const PreprocessOptions& opt) {
+  if (bgr_in.empty()) throw Error("Preprocess: empty image");
+  cv::Mat bgr = bgr_in;
+  if (opt.calibration && opt.calibration->HasDistortion()) {
+    const auto& c = *opt.calibration;
+    const cv::Matx33d K(c.fx, 0, c.cx, 0, c.fy, c.cy, 0, 0, 1);
+    const cv::Vec<double, 5> d(c.k1, c.k2, c.p1, c.p2, c.k3);
+    cv::Mat und;
+    cv::undistort(bgr, und, K, d, K);
+    bgr = und;
+  }
+  PreparedImage out;
+  const int w = bgr.cols, h = bgr.rows;
+  const int lo = std::max(w, h), sh = std::min(w, h);
+  double s = std::min(static_cast<double>(opt.max_long_side) / lo,
+                      static_cast<double>(opt.max_short_side) / sh);
+  if (!opt.allow_upscale) s = std::min(s, 1.0);
+  const int ww = std::max(1, static_cast<int>(std::lround(w * s)));
+  const int wh = std::max(1, static_cast<int>(std::lround(h * s)));
+  if (ww != w || wh != h) {
+    cv::resize(bgr, out.bgr, cv::Size(ww, wh), 0, 0, s < 1 ? cv::INTER_AREA : cv::INTER_LINEAR);
+  } else {
+    out.bgr = bgr.clone();
+  }
+  out.frame = {w, h, ww, wh, static_cast<double>(ww) / w, static_cast<double>(wh) / h};
+  cv::cvtColor(out.bgr, out.gray, cv::COLOR_BGR2GRAY);
+  if (opt.clahe) {
+    auto clahe = cv::createCLAHE(opt.clahe_clip, cv::Size(opt.clahe_tiles, opt.clahe_tiles));
+    cv::Mat eq;
+    clahe->apply(out.gray, eq);
+    out.gray = eq;
+  }
+  return out;
+}
+
+}  // namespace underloc

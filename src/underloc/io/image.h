@@ -1,0 +1,83 @@
+#pragma once
+// Image listing, loading and preprocessing.
+//
+// Coordinate convention (project-wide): pixel centres at integer coordinates, the centre of the
+// top-left pixel is (0, 0). Resizing by per-axis factors (sx, sy) maps an original coordinate u to
+// the working image as u_w = (u + 0.5) * s - 0.5 (the convention cv::resize uses), see
+// ImageFrame::ToOriginal / ToWorking.
+#include <filesystem>
+#include <nlohmann/json.hpp>
+#include <opencv2/core.hpp>
+#include <optional>
+#include <string>
+#include <vector>
+
+namespace underloc {
+
+// True for file names with an image extension UnderLoc reads (jpg, jpeg, png, tif, tiff, bmp,
+// webp).
+bool HasImageExtension(const std::filesystem::path& p);
+
+struct ImageListing {
+  std::vector<std::filesystem::path> images;   // sorted by path
+  std::vector<std::filesystem::path> skipped;  // non-image files found (reported, not fatal)
+};
+// Lists images directly inside `dir` (not recursive). Throws Error when `dir` is not a folder or
+// holds no image at all.
+ImageListing ListImages(const std::filesystem::path& dir);
+
+// Loads an image as 8-bit BGR. Throws Error naming the file when it is missing, empty (zero bytes),
+// truncated (JPEG without end marker, PNG without IEND) or cannot be decoded.
+cv::Mat LoadImageBgr(const std::filesystem::path& path);
+
+// Pinhole calibration with OpenCV's distortion model (k1, k2, p1, p2, k3), in original pixels.
+struct PinholeCalibration {
+  double fx = 0, fy = 0, cx = 0, cy = 0;
+  double k1 = 0, k2 = 0, p1 = 0, p2 = 0, k3 = 0;
+  int width = 0, height = 0;
+  bool HasDistortion() const { return k1 != 0 || k2 != 0 || p1 != 0 || p2 != 0 || k3 != 0; }
+};
+
+struct PreprocessOptions {
+  int max_long_side = 640;     // working image fits in max_long_side x max_short_side (aspect kept)
+  int max_short_side = 480;    //
+  bool allow_upscale = false;  // smaller images are used as they are unless true
+  bool clahe = false;          // contrast-limited adaptive histogram equalisation on luminance
+  double clahe_clip = 2.0;     // CLAHE clip limit (> 0)
+  int clahe_tiles = 8;         // CLAHE tile grid (tiles per side, >= 1)
+  std::optional<PinholeCalibration> calibration;  // undistort first when set and distorted
+
+  void Check() const;
+  // Stable text tag of every setting that changes pixels; stored in artefacts so mixing is refused.
+  std::string Tag() const;
+  nlohmann::json ToJson() const;
+};
+
+// Geometry of the working image relative to the original.
+struct ImageFrame {
+  int orig_width = 0, orig_height = 0;
+  int work_width = 0, work_height = 0;
+  double sx = 1.0, sy = 1.0;  // work / orig, per axis
+
+  cv::Point2d ToOriginal(cv::Point2d w) const {
+    return {(w.x + 0.5) / sx - 0.5, (w.y + 0.5) / sy - 0.5};
+  }
+  cv::Point2d ToWorking(cv::Point2d o) const {
+    return {(o.x + 0.5) * sx - 0.5, (o.y + 0.5) * sy - 0.5};
+  }
+  // 3x3 affine matrix mapping original pixel coordinates to working ones (and its inverse).
+  cv::Matx33d OriginalToWorking() const;
+  cv::Matx33d WorkingToOriginal() const;
+  nlohmann::json ToJson() const;
+  static ImageFrame FromJson(const nlohmann::json& j);
+};
+
+struct PreparedImage {
+  cv::Mat bgr;   // working-resolution colour image (after undistortion / resize)
+  cv::Mat gray;  // working-resolution grey image (after CLAHE when enabled)
+  ImageFrame frame;
+};
+
+PreparedImage Preprocess(const cv::Mat& bgr, const PreprocessOptions& opt);
+
+}  // namespace underloc

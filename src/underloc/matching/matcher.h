@@ -1,0 +1,49 @@
+#pragma once
+// Descriptor matching between two images' local features.
+#include <functional>
+#include <memory>
+#include <nlohmann/json.hpp>
+#include <string>
+#include <vector>
+
+#include "underloc/features/features.h"
+
+namespace underloc {
+
+struct FeatureMatch {
+  int i0 = 0;         // keypoint index in the first image
+  int i1 = 0;         // keypoint index in the second image
+  float score = 0.f;  // matcher-specific: descriptor distance (classical) or probability (learned)
+};
+
+struct MatcherOptions {
+  std::string type = "mnn";  // mnn: mutual nearest neighbour + ratio (classical); learned via onnx
+  double ratio = 0.8;        // Lowe ratio test: d1 < ratio * d2; 1.0 disables it (in (0, 1])
+  bool mutual = true;        // keep only mutual nearest neighbours
+  std::string backend =
+      "gemm";             // float descriptors: gemm (exact, Eigen) | flann (approximate kd-tree)
+  std::string model_dir;  // learned matchers: folder with model files
+
+  void Check() const;
+  std::string Tag() const;
+  nlohmann::json ToJson() const;
+};
+
+class Matcher {
+ public:
+  virtual ~Matcher() = default;
+  // Thread-safe: may be called concurrently for different pairs.
+  virtual std::vector<FeatureMatch> Match(const LocalFeatures& a, const LocalFeatures& b) const = 0;
+  virtual std::string Name() const = 0;
+};
+
+using MatcherFactory = std::function<std::unique_ptr<Matcher>(const MatcherOptions&)>;
+void RegisterMatcher(const std::string& type, MatcherFactory factory);
+std::unique_ptr<Matcher> CreateMatcher(const MatcherOptions& options);
+
+// The classical matcher as a free function (exact, deterministic).
+std::vector<FeatureMatch> MatchMutualNearestNeighbour(const LocalFeatures& a,
+                                                      const LocalFeatures& b,
+                                                      const MatcherOptions& options);
+
+}  // namespace underloc

@@ -1,0 +1,11 @@
+underloc_add_library(pipeline
+  SOURCES registration.cc index.cc query.cc
+  PUBLIC_DEPS underloc_features underloc_matching underloc_geometry underloc_retrieval underloc_io
+              underloc_core
+  PRIVATE_DEPS OpenMP::OpenMP_CXX spdlog::spdlog)
+
+# Synthetic images with exact geometry, for tests of this and later stages.
+underloc_add_library(testsupport SOURCES synthetic_views.cc PUBLIC_DEPS ${OpenCV_LIBS})
+
+underloc_add_test(pipeline/pipeline_test SOURCES pipeline_test.cc
+  DEPS underloc_pipeline underloc_testsupport)

@@ -1,0 +1,189 @@
+#include <gtest/gtest.h>
+
+#include <fstream>
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
+
+#include "underloc/core/error.h"
+#include "underloc/core/fs.h"
+#include "underloc/pipeline/index.h"
+#include "underloc/pipeline/query.h"
+#include "underloc/pipeline/synthetic_views.h"
+
+namespace underloc {
+namespace {
+namespace fs = std::filesystem;
+
+using testing::RandomSeafloor;
+using testing::Similarity;
+cv::Mat View(const cv::Mat& f, const cv::Matx33d& V, cv::Size size = {640, 480}) {
+  return testing::RenderView(f, V, size);
+}
+
+fs::path Tmp(const std::string& n) {
+  const fs::path d = fs::path(UNDERLOC_TEST_TMP) / "pipeline" / n;
+  fs::remove_all(d);
+  fs::create_directories(d);
+  return d;
+}
+
+TEST(Registration, RecoversKnownHomographyInOriginalPixels) {
+  const cv::Mat floor = RandomSeafloor(1);
+  const cv::Matx33d Va = Similarity(-200, -150, 0, 1.0);
+  const cv::Matx33d Vb =
+      cv::Matx33d(1, 0.02, 0, -0.01, 1, 0, 1e-5, 2e-5, 1) * Similarity(-100, -350, 25, 0.9);
+  // Views rendered at 800x600: the working image is 640x480, so H must be mapped back.
+  const cv::Mat A = View(floor, Va, {800, 600}), B = View(floor, Vb, {800, 600});
+  const cv::Matx33d H_true = Vb * Va.inv();
+  auto ex = CreateFeatureExtractor(FeatureOptions{});
+  const auto fa = ex->Extract(Preprocess(A, {})), fb = ex->Extract(Preprocess(B, {}));
+  EXPECT_EQ(fa.frame.work_width, 640);
+  const MatcherOptions mo;
+  const RegistrationOptions ro;
+  const auto m = CreateMatcher(mo);
+  const auto r = RegisterFeatures(fa, fb, *m, ro);
+  ASSERT_TRUE(r.accepted) << r.reason;
+  EXPECT_LT(MeanCornerError(r.H, H_true, 800, 600), 1.0);
+  EXPECT_GT(r.num_inliers, 100);
+  EXPECT_LT(r.error.bidirectional_px, 2.0);
+  EXPECT_GE(r.error_all_matches_px, r.error.bidirectional_px);
+}
+
+TEST(Registration, TexturelessAndUnrelatedPairsAreRejectedNotCrashes) {
+  const cv::Mat flat(480, 640, CV_8UC3, cv::Scalar(90, 120, 100));
+  auto ex = CreateFeatureExtractor(FeatureOptions{});
+  const MatcherOptions mo;
+  const RegistrationOptions ro;
+  const auto m = CreateMatcher(mo);
+  const auto ff = ex->Extract(Preprocess(flat, {}));
+  auto r = RegisterFeatures(ff, ff, *m, ro);
+  EXPECT_FALSE(r.accepted);
+  EXPECT_NE(r.reason.find("no keypoints"), std::string::npos);
+  const auto f1 = ex->Extract(Preprocess(View(RandomSeafloor(2), Similarity(0, 0, 0, 1)), {}));
+  const auto f2 = ex->Extract(Preprocess(View(RandomSeafloor(3), Similarity(0, 0, 0, 1)), {}));
+  r = RegisterFeatures(f1, f2, *m, ro);
+  EXPECT_FALSE(r.accepted);
+  EXPECT_FALSE(r.reason.empty());
+}
+
+struct Survey {
+  fs::path db, queries;
+  int n = 8;
+};
+Survey MakeSurvey(const std::string& name) {
+  const auto ss = testing::WriteSyntheticSurvey(fs::path(UNDERLOC_TEST_TMP) / "pipeline" / name);
+  return {ss.db, ss.queries, ss.num_db};
+}
+
+IndexOptions SmallIndex() {
+  IndexOptions o;
+  o.vlad.num_clusters = 16;
+  o.quiet = true;
+  return o;
+}
+
+TEST(Pipeline, IndexQueryFindsTheRightPlace) {
+  const auto s = MakeSurvey("e2e");
+  const fs::path idx = Tmp("e2e_idx");
+  const auto sum = BuildIndex(ImageItemsFromFolder(s.db), idx, SmallIndex());
+  EXPECT_EQ(sum.extracted, s.n);
+  const Index index = Index::Open(idx);
+  QueryOptions q;
+  q.top_k = 5;
+  q.quiet = true;
+  const auto run = RunQueries(index, ImageItemsFromFolder(s.queries), q);
+  ASSERT_EQ(run.results.size(), 3u);
+  const char* expect[] = {"db_01.jpg", "db_04.jpg", "db_06.jpg"};
+  for (int i = 0; i < 3; ++i) {
+    const auto& r = run.results[i];
+    ASSERT_TRUE(r.ok) << r.error;
+    ASSERT_GE(r.best, 0);
+    EXPECT_EQ(index.key(r.candidates[r.best].db), expect[i]);
+    EXPECT_TRUE(r.accepted());
+  }
+  const fs::path out = Tmp("e2e_out");
+  WriteQueryOutputs(index, run, q, out);
+  const std::string csv = ReadFileToString(out / "matches.csv");
+  EXPECT_EQ(csv.substr(0, csv.find('\n')),
+            "query,rank,db,global_score,num_inliers,reprojection_error_px,accepted,is_best,"
+            "num_matches,reason");
+  const auto hj = ReadJsonFile(out / "homographies.json");
+  EXPECT_EQ(hj["pairs"].size(), 3u);
+  const auto sj = ReadJsonFile(out / "summary.json");
+  EXPECT_EQ(sj["accepted"], 3);
+}
+
+TEST(Pipeline, ResumeAfterInterruptionGivesTheSameIndex) {
+  const auto s = MakeSurvey("resume");
+  const fs::path a = Tmp("resume_a"), b = Tmp("resume_b");
+  const auto items = ImageItemsFromFolder(s.db);
+  BuildIndex(items, a, SmallIndex());
+  // Interrupted run: only some feature files, no manifest, plus a stray temporary file.
+  BuildIndex({items.begin(), items.begin() + 3}, b, SmallIndex());
+  fs::remove(b / "index.json");
+  std::ofstream(b / "features" / "x.ulf.tmp.123.0") << "partial";
+  const auto sum = BuildIndex(items, b, SmallIndex());
+  EXPECT_EQ(sum.reused, 3);
+  EXPECT_EQ(sum.extracted, s.n - 3);
+  EXPECT_EQ(ReadFileToString(a / "global.bin"), ReadFileToString(b / "global.bin"));
+  EXPECT_EQ(ReadFileToString(a / "vocabulary.bin"), ReadFileToString(b / "vocabulary.bin"));
+}
+
+TEST(Pipeline, RefusesMixingAndOldSchemas) {
+  const auto s = MakeSurvey("mix");
+  const fs::path idx = Tmp("mix_idx");
+  BuildIndex(ImageItemsFromFolder(s.db), idx, SmallIndex());
+  auto other = SmallIndex();
+  other.features.type = "orb";
+  try {
+    BuildIndex(ImageItemsFromFolder(s.db), idx, other);
+    FAIL();
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("orb"), std::string::npos) << e.what();
+  }
+  auto m = ReadJsonFile(idx / "index.json");
+  m["schema_version"] = 0;
+  WriteJsonAtomic(idx / "index.json", m);
+  try {
+    Index::Open(idx);
+    FAIL();
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("schema version 0"), std::string::npos) << e.what();
+  }
+}
+
+TEST(Pipeline, BadImagesAreSkippedAndReportedOrFatalInStrictMode) {
+  const auto s = MakeSurvey("bad");
+  std::ofstream(s.db / "zz_zero.jpg").close();
+  std::ofstream(s.db / "zz_junk.png") << "junk";
+  const fs::path idx = Tmp("bad_idx");
+  const auto sum = BuildIndex(ImageItemsFromFolder(s.db), idx, SmallIndex());
+  EXPECT_EQ(sum.failed, 2);
+  EXPECT_EQ(sum.extracted, s.n);
+  ASSERT_EQ(sum.errors.size(), 2u);
+  EXPECT_NE(sum.errors[0].error.find("zz_junk.png"), std::string::npos);
+  auto strict = SmallIndex();
+  strict.strict = true;
+  EXPECT_THROW(BuildIndex(ImageItemsFromFolder(s.db), Tmp("bad_idx2"), strict), Error);
+  // Queries: a broken query is reported, the others still run; top-k > |DB| is clamped.
+  std::ofstream(s.queries / "q_zero.jpg").close();
+  const Index index = Index::Open(idx);
+  QueryOptions q;
+  q.top_k = 100;
+  q.quiet = true;
+  const auto run = RunQueries(index, ImageItemsFromFolder(s.queries), q);
+  EXPECT_EQ(run.top_k_used, s.n);
+  EXPECT_FALSE(run.warnings.empty());
+  int ok = 0;
+  for (const auto& r : run.results) ok += r.ok;
+  EXPECT_EQ(ok, 3);
+  // A query identical to a database image is flagged.
+  const auto same = RunQueries(index, {{"copy", s.db / "db_02.jpg"}}, q);
+  ASSERT_TRUE(same.results[0].ok);
+  ASSERT_FALSE(same.results[0].warnings.empty());
+  EXPECT_NE(same.results[0].warnings[0].find("db_02.jpg"), std::string::npos);
+  EXPECT_TRUE(same.results[0].accepted());
+}
+
+}  // namespace
+}  // namespace underloc

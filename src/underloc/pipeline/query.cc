@@ -1,0 +1,225 @@
+#include "underloc/pipeline/query.h"
+
+#include <omp.h>
+
+#include <atomic>
+#include <cmath>
+#include <mutex>
+#include <opencv2/core/utility.hpp>
+#include <sstream>
+#include <unordered_map>
+
+#include "underloc/core/error.h"
+#include "underloc/core/fs.h"
+#include "underloc/core/progress.h"
+#include "underloc/core/version.h"
+#include "underloc/retrieval/search.h"
+
+namespace underloc {
+namespace fs = std::filesystem;
+
+void QueryOptions::Check() const {
+  if (top_k < 1) throw OptionError("top_k must be >= 1, got " + std::to_string(top_k));
+  if (threads < 1 || threads > 1024) throw OptionError("threads must be in [1, 1024]");
+  matcher.Check();
+  registration.Check();
+}
+
+nlohmann::json QueryOptions::ToJson() const {
+  return {{"top_k", top_k},
+          {"rerank", rerank},
+          {"matcher", matcher.ToJson()},
+          {"registration", registration.ToJson()},
+          {"threads", threads},
+          {"strict", strict}};
+}
+
+QueryRun RunQueries(const Index& index, const std::vector<ImageItem>& queries,
+                    const QueryOptions& opt) {
+  opt.Check();
+  QueryRun run;
+  run.results.resize(queries.size());
+  const int k = std::min(opt.top_k, index.size());
+  run.top_k_used = k;
+  if (opt.top_k > index.size()) {
+    run.warnings.push_back("--top-k " + std::to_string(opt.top_k) +
+                           " is larger than the database (" + std::to_string(index.size()) +
+                           " images): using " + std::to_string(k));
+  }
+  std::unordered_multimap<uint64_t, int> by_hash;
+  for (int i = 0; i < index.size(); ++i) by_hash.emplace(index.content_hash(i), i);
+  const auto matcher = CreateMatcher(opt.matcher);
+  const IndexOptions& iopt = index.options();
+
+  Stopwatch wall;
+  Progress progress("query", queries.size(), opt.quiet);
+  std::atomic<bool> abort{false};
+  std::mutex mu;
+  std::string abort_msg;
+  const int saved_cv_threads = cv::getNumThreads();
+  cv::setNumThreads(1);
+#pragma omp parallel num_threads(opt.threads)
+  {
+    auto extractor = CreateFeatureExtractor(iopt.features);
+#pragma omp for schedule(dynamic, 1)
+    for (std::size_t qi = 0; qi < queries.size(); ++qi) {
+      if (abort) continue;
+      QueryResult& r = run.results[qi];
+      r.query = queries[qi];
+      try {
+        Stopwatch sw;
+        const auto hash = FileContentHash(queries[qi].path);
+        const cv::Mat bgr = LoadImageBgr(queries[qi].path);
+        const auto prepared = Preprocess(bgr, iopt.preprocess);
+        r.times.load_ms = sw.ElapsedMs();
+        sw.Reset();
+        const LocalFeatures qf = extractor->Extract(prepared);
+        r.times.extract_ms = sw.ElapsedMs();
+        sw.Reset();
+        const Eigen::VectorXf g = GlobalDescriptor(index.vocabulary(), qf);
+        if (!g.allFinite())
+          throw Error("non-finite global descriptor for " + queries[qi].path.string());
+        r.times.global_ms = sw.ElapsedMs();
+        sw.Reset();
+        const RowMatrixXf gq = g.transpose();
+        const auto nn = ExactTopK(index.global(), gq, k)[0];
+        r.times.retrieve_ms = sw.ElapsedMs();
+        auto range = by_hash.equal_range(hash);
+        for (auto it = range.first; it != range.second; ++it)
+          r.warnings.push_back("query is byte-identical to database image " +
+                               index.key(it->second));
+        for (std::size_t c = 0; c < nn.size(); ++c) {
+          CandidateResult cr;
+          cr.db = nn[c].index;
+          cr.rank = static_cast<int>(c) + 1;
+          cr.global_score = nn[c].similarity;
+          sw.Reset();
+          const auto dbf = index.Features(cr.db);  // cached DB features, never recomputed
+          cr.registration = RegisterFeatures(qf, *dbf, *matcher, opt.registration);
+          r.times.match_ms += sw.ElapsedMs();
+          r.candidates.push_back(std::move(cr));
+        }
+        sw.Reset();
+        // Rerank: most inliers wins; ties keep the better global rank.
+        for (std::size_t c = 0; c < r.candidates.size(); ++c) {
+          if (r.best < 0 || (opt.rerank && r.candidates[c].registration.num_inliers >
+                                               r.candidates[r.best].registration.num_inliers))
+            r.best = static_cast<int>(c);
+        }
+        r.times.verify_ms = sw.ElapsedMs();
+        r.ok = true;
+      } catch (const std::exception& e) {
+        r.ok = false;
+        r.error = e.what();
+        if (opt.strict) {
+          std::lock_guard lock(mu);
+          abort = true;
+          abort_msg = queries[qi].key + ": " + e.what();
+        }
+      }
+#pragma omp critical(query_progress)
+      progress.Tick();
+    }
+  }
+  cv::setNumThreads(saved_cv_threads);
+  progress.Finish();
+  if (abort) throw Error("strict mode: " + abort_msg);
+  run.wall_ms = wall.ElapsedMs();
+  return run;
+}
+
+namespace {
+std::string Fmt(double v) {
+  if (!std::isfinite(v)) return "inf";
+  std::ostringstream s;
+  s.precision(6);
+  s << v;
+  return s.str();
+}
+}  // namespace
+
+void WriteQueryOutputs(const Index& index, const QueryRun& run, const QueryOptions& opt,
+                       const fs::path& out) {
+  fs::create_directories(out);
+  std::ostringstream csv;
+  csv << "query,rank,db,global_score,num_inliers,reprojection_error_px,accepted,is_best,"
+         "num_matches,reason\n";
+  nlohmann::json pairs = nlohmann::json::array();
+  nlohmann::json errors = nlohmann::json::array();
+  nlohmann::json warnings = run.warnings;
+  int ok = 0, accepted = 0;
+  StageTimes sum;
+  for (const auto& r : run.results) {
+    if (!r.ok) {
+      errors.push_back(
+          {{"query", r.query.key}, {"path", r.query.path.string()}, {"error", r.error}});
+      continue;
+    }
+    ++ok;
+    for (const auto& w : r.warnings) warnings.push_back(r.query.key + ": " + w);
+    sum.load_ms += r.times.load_ms;
+    sum.extract_ms += r.times.extract_ms;
+    sum.global_ms += r.times.global_ms;
+    sum.retrieve_ms += r.times.retrieve_ms;
+    sum.match_ms += r.times.match_ms;
+    sum.verify_ms += r.times.verify_ms;
+    for (std::size_t c = 0; c < r.candidates.size(); ++c) {
+      const auto& cr = r.candidates[c];
+      const auto& reg = cr.registration;
+      csv << CsvEscape(r.query.key) << ',' << cr.rank << ',' << CsvEscape(index.key(cr.db)) << ','
+          << Fmt(cr.global_score) << ',' << reg.num_inliers << ','
+          << (reg.has_homography ? Fmt(reg.error.bidirectional_px) : "") << ','
+          << (reg.accepted ? 1 : 0) << ',' << (static_cast<int>(c) == r.best ? 1 : 0) << ','
+          << reg.num_matches << ',' << CsvEscape(reg.accepted ? "" : reg.reason) << '\n';
+    }
+    if (r.accepted()) {
+      ++accepted;
+      const auto& b = r.candidates[r.best];
+      pairs.push_back({{"query", r.query.key},
+                       {"db", index.key(b.db)},
+                       {"H", HomographyToJson(b.registration.H)},
+                       {"H_working", HomographyToJson(b.registration.H_working)},
+                       {"num_inliers", b.registration.num_inliers},
+                       {"reprojection_error_px", b.registration.error.bidirectional_px}});
+    }
+  }
+  WriteFileAtomic(out / "matches.csv", csv.str());
+  WriteJsonAtomic(
+      out / "homographies.json",
+      {{"schema_version", 1},
+       {"convention",
+        "H maps a query pixel (x, y, 1) to the database image, original-image pixels, "
+        "pixel centres at integer coordinates; H_working maps working-resolution pixels"},
+       {"producer", index.manifest().at("producer").at("producer_tag")},
+       {"pairs", pairs}});
+  const double n = std::max(ok, 1);
+  nlohmann::json summary = {
+      {"schema_version", 1},
+      {"underloc_version", Version()},
+      {"git_revision", GitRevision()},
+      {"index", fs::absolute(index.dir()).string()},
+      {"database_images", index.size()},
+      {"queries", run.results.size()},
+      {"queries_ok", ok},
+      {"queries_failed", run.results.size() - ok},
+      {"accepted", accepted},
+      {"top_k_used", run.top_k_used},
+      {"timing_ms",
+       {{"wall_total", run.wall_ms},
+        {"wall_per_query", run.wall_ms / std::max<std::size_t>(run.results.size(), 1)},
+        {"per_query_mean",
+         {{"load", sum.load_ms / n},
+          {"extract", sum.extract_ms / n},
+          {"global", sum.global_ms / n},
+          {"retrieve", sum.retrieve_ms / n},
+          {"match_and_homography", sum.match_ms / n},
+          {"rerank", sum.verify_ms / n},
+          {"total", sum.total_ms() / n}}}}},
+      {"configuration",
+       {{"query", opt.ToJson()}, {"index_producer", index.manifest().at("producer")}}},
+      {"errors", errors},
+      {"warnings", warnings}};
+  WriteJsonAtomic(out / "summary.json", summary);
+}
+
+}  // namespace underloc

@@ -1,0 +1,66 @@
+#pragma once
+// Hierarchical relocalisation of query images against an index (paper §IV): global top-K, rerank
+// by homography inlier count, bidirectional-reprojection gate on the best candidate.
+#include <filesystem>
+#include <nlohmann/json.hpp>
+#include <string>
+#include <vector>
+
+#include "underloc/pipeline/index.h"
+#include "underloc/pipeline/registration.h"
+
+namespace underloc {
+
+struct QueryOptions {
+  int top_k = 10;      // candidates from global retrieval (>= 1; clamped to |DB|)
+  bool rerank = true;  // false: global ranking only (best = rank 1, still verified)
+  MatcherOptions matcher;
+  RegistrationOptions registration;
+  int threads = 2;      // queries processed in parallel (>= 1)
+  bool strict = false;  // a bad query image aborts the run
+  bool quiet = false;
+  void Check() const;
+  nlohmann::json ToJson() const;
+};
+
+struct CandidateResult {
+  int db = -1;             // database row in the index
+  int rank = 0;            // 1-based global retrieval rank
+  float global_score = 0;  // cosine similarity of the global descriptors
+  RegistrationResult registration;
+};
+
+struct StageTimes {
+  double load_ms = 0, extract_ms = 0, global_ms = 0, retrieve_ms = 0, match_ms = 0, verify_ms = 0;
+  double total_ms() const {
+    return load_ms + extract_ms + global_ms + retrieve_ms + match_ms + verify_ms;
+  }
+};
+
+struct QueryResult {
+  ImageItem query;
+  bool ok = false;  // false: the query image itself failed (see error)
+  std::string error;
+  std::vector<CandidateResult> candidates;  // in global rank order
+  int best = -1;  // index into candidates (most inliers; ties: better rank)
+  bool accepted() const { return best >= 0 && candidates[best].registration.accepted; }
+  std::vector<std::string> warnings;  // e.g. identical to a database image
+  StageTimes times;
+};
+
+struct QueryRun {
+  std::vector<QueryResult> results;
+  double wall_ms = 0;
+  int top_k_used = 0;
+  std::vector<std::string> warnings;
+};
+
+// Runs every query. Never throws for a bad query image unless options.strict.
+QueryRun RunQueries(const Index& index, const std::vector<ImageItem>& queries,
+                    const QueryOptions& options);
+
+// Writes matches.csv, homographies.json and summary.json into `out` (atomically, each).
+void WriteQueryOutputs(const Index& index, const QueryRun& run, const QueryOptions& options,
+                       const std::filesystem::path& out);
+
+}  // namespace underloc

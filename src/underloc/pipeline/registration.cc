@@ -1,0 +1,93 @@
+#include "underloc/pipeline/registration.h"
+
+#include <cmath>
+
+#include "underloc/core/error.h"
+
+namespace underloc {
+
+void RegistrationOptions::Check() const {
+  homography.Check();
+  if (!(max_reprojection_error_px > 0))
+    throw OptionError("registration.max_reprojection_error_px must be > 0");
+  if (reprojection_over != "inliers" && reprojection_over != "matches")
+    throw OptionError("registration.reprojection_over must be inliers or matches, got '" +
+                      reprojection_over + "'");
+}
+
+nlohmann::json RegistrationOptions::ToJson() const {
+  return {{"homography", homography.ToJson()},
+          {"max_reprojection_error_px", max_reprojection_error_px},
+          {"reprojection_over", reprojection_over}};
+}
+
+namespace {
+nlohmann::json Num(double v) {
+  return std::isfinite(v) ? nlohmann::json(v) : nlohmann::json(nullptr);
+}
+}  // namespace
+
+nlohmann::json RegistrationResult::ToJson() const {
+  nlohmann::json j = {
+      {"num_matches", num_matches},
+      {"num_inliers", num_inliers},
+      {"has_homography", has_homography},
+      {"reprojection_error_px", error.count ? Num(error.bidirectional_px) : nullptr},
+      {"reprojection_error_forward_px", error.count ? Num(error.forward_rmse_px) : nullptr},
+      {"reprojection_error_backward_px", error.count ? Num(error.backward_rmse_px) : nullptr},
+      {"reprojection_error_all_matches_px", has_homography ? Num(error_all_matches_px) : nullptr},
+      {"accepted", accepted}};
+  j["H"] = has_homography ? HomographyToJson(H) : nlohmann::json(nullptr);
+  j["H_working"] = has_homography ? HomographyToJson(H_working) : nlohmann::json(nullptr);
+  if (!accepted) j["reason"] = reason;
+  return j;
+}
+
+RegistrationResult RegisterFeatures(const LocalFeatures& a, const LocalFeatures& b,
+                                    const Matcher& matcher, const RegistrationOptions& opt) {
+  RegistrationResult r;
+  if (a.size() == 0 || b.size() == 0) {
+    r.reason = "no keypoints in " + std::string(a.size() == 0 ? "first" : "second") +
+               " image (textureless?)";
+    return r;
+  }
+  const auto matches = matcher.Match(a, b);
+  r.num_matches = static_cast<int>(matches.size());
+  std::vector<cv::Point2d> p1, p2;
+  p1.reserve(matches.size());
+  p2.reserve(matches.size());
+  for (const auto& m : matches) {
+    p1.emplace_back(a.keypoints[m.i0]);
+    p2.emplace_back(b.keypoints[m.i1]);
+  }
+  const auto h = EstimateHomography(p1, p2, opt.homography);
+  r.num_inliers = h.success ? h.num_inliers : 0;
+  if (!h.success) {
+    r.reason = h.failure;
+    return r;
+  }
+  const std::string degenerate = HomographyDegeneracy(h.H, a.frame.work_width, a.frame.work_height);
+  if (!degenerate.empty()) {
+    r.reason = degenerate;
+    r.num_inliers = 0;
+    return r;
+  }
+  r.has_homography = true;
+  r.H_working = h.H;
+  r.H = b.frame.WorkingToOriginal() * h.H * a.frame.OriginalToWorking();
+  if (std::abs(r.H(2, 2)) > 1e-12) r.H *= 1.0 / r.H(2, 2);
+  const auto all = BidirectionalReprojectionError(h.H, p1, p2);
+  r.error_all_matches_px = all.bidirectional_px;
+  r.error = opt.reprojection_over == "matches"
+                ? all
+                : BidirectionalReprojectionError(h.H, p1, p2, h.inlier_mask);
+  if (!(r.error.bidirectional_px <= opt.max_reprojection_error_px)) {
+    r.reason = "reprojection error " + std::to_string(r.error.bidirectional_px) + " px > chi " +
+               std::to_string(opt.max_reprojection_error_px) + " px";
+    return r;
+  }
+  r.accepted = true;
+  return r;
+}
+
+}  // namespace underloc

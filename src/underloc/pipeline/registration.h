@@ -1,0 +1,43 @@
+#pragma once
+// Pairwise registration: match local features, estimate the homography, gate it with the paper's
+// bidirectional reprojection error (paper §IV-B/C). H follows geometry/homography.h: it maps a
+// pixel of the FIRST image (the query) to the SECOND (the database image).
+#include <nlohmann/json.hpp>
+#include <string>
+
+#include "underloc/features/features.h"
+#include "underloc/geometry/homography.h"
+#include "underloc/matching/matcher.h"
+
+namespace underloc {
+
+struct RegistrationOptions {
+  HomographyOptions homography;
+  double max_reprojection_error_px = 10.0;  // the paper's chi, in working-image pixels (> 0)
+  // Which correspondences the reprojection error averages over: "inliers" (the robust estimator's
+  // inliers; the default for the classical matcher, whose ratio-test matches keep outliers that a
+  // learned matcher would drop) or "matches" (every match the matcher kept, the paper's literal
+  // reading, the natural choice for LightGlue-like matchers).
+  std::string reprojection_over = "inliers";
+  void Check() const;
+  nlohmann::json ToJson() const;
+};
+
+struct RegistrationResult {
+  int num_matches = 0;  // correspondences from the matcher
+  int num_inliers = 0;  // of those, inliers of the robust homography (0 when it failed)
+  bool has_homography = false;
+  cv::Matx33d H_working = cv::Matx33d::eye();  // working-image pixels, first -> second
+  cv::Matx33d H = cv::Matx33d::eye();          // ORIGINAL-image pixels, first -> second
+  ReprojectionError error;                     // over `reprojection_over`, working pixels
+  double error_all_matches_px = 0;             // over every match, working pixels
+  bool accepted = false;
+  std::string reason;  // why not accepted
+  nlohmann::json ToJson() const;
+};
+
+// Registers two images' features (any extractor; both must be of one type).
+RegistrationResult RegisterFeatures(const LocalFeatures& first, const LocalFeatures& second,
+                                    const Matcher& matcher, const RegistrationOptions& options);
+
+}  // namespace underloc

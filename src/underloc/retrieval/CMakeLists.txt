@@ -1,0 +1,5 @@
+underloc_add_library(retrieval
+  SOURCES vlad.cc search.cc
+  PUBLIC_DEPS underloc_core Eigen3::Eigen ${OpenCV_LIBS}
+  PRIVATE_DEPS OpenMP::OpenMP_CXX)
+underloc_add_test(retrieval/vlad_test SOURCES vlad_test.cc DEPS underloc_retrieval)

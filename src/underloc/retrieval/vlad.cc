@@ -1,0 +1,236 @@
+#include "underloc/retrieval/vlad.h"
+
+#include <algorithm>
+#include <cmath>
+#include <cstring>
+#include <limits>
+#include <numeric>
+#include <random>
+#include <sstream>
+
+#include "underloc/core/error.h"
+#include "underloc/core/fs.h"
+
+namespace underloc {
+
+void KMeansOptions::Check() const {
+  if (num_clusters < 1) throw OptionError("kmeans.num_clusters must be >= 1");
+  if (max_iterations < 1) throw OptionError("kmeans.max_iterations must be >= 1");
+}
+
+std::vector<int> AssignNearest(const RowMatrixXf& data, const RowMatrixXf& centers) {
+  std::vector<int> out(data.rows(), 0);
+  const Eigen::VectorXf cn = centers.rowwise().squaredNorm();
+  constexpr Eigen::Index kBlock = 4096;
+  for (Eigen::Index s = 0; s < data.rows(); s += kBlock) {
+    const Eigen::Index n = std::min(kBlock, data.rows() - s);
+    const RowMatrixXf dots = data.middleRows(s, n) * centers.transpose();
+    for (Eigen::Index i = 0; i < n; ++i) {
+      float best = std::numeric_limits<float>::max();
+      int bi = 0;
+      for (Eigen::Index c = 0; c < centers.rows(); ++c) {
+        const float d = cn[c] - 2.f * dots(i, c);  // |x|^2 is common to all centres
+        if (d < best) {
+          best = d;
+          bi = static_cast<int>(c);
+        }
+      }
+      out[s + i] = bi;
+    }
+  }
+  return out;
+}
+
+RowMatrixXf KMeans(const RowMatrixXf& data, const KMeansOptions& opt) {
+  opt.Check();
+  const Eigen::Index n = data.rows(), d = data.cols(), k = opt.num_clusters;
+  if (n < k)
+    throw Error("k-means: " + std::to_string(n) + " points are fewer than " + std::to_string(k) +
+                " clusters (index more images or lower --vlad-clusters)");
+  std::mt19937_64 rng(opt.seed);
+  RowMatrixXf centers(k, d);
+  // k-means++ seeding.
+  std::vector<double> dist(n, std::numeric_limits<double>::max());
+  Eigen::Index first = std::uniform_int_distribution<Eigen::Index>(0, n - 1)(rng);
+  centers.row(0) = data.row(first);
+  for (Eigen::Index c = 1; c < k; ++c) {
+    double total = 0;
+    for (Eigen::Index i = 0; i < n; ++i) {
+      dist[i] =
+          std::min(dist[i], static_cast<double>((data.row(i) - centers.row(c - 1)).squaredNorm()));
+      total += dist[i];
+    }
+    Eigen::Index pick = 0;
+    if (total > 0) {
+      double r = std::uniform_real_distribution<double>(0, total)(rng);
+      for (Eigen::Index i = 0; i < n; ++i) {
+        r -= dist[i];
+        if (r <= 0) {
+          pick = i;
+          break;
+        }
+        pick = i;
+      }
+    } else {
+      pick = std::uniform_int_distribution<Eigen::Index>(0, n - 1)(rng);
+    }
+    centers.row(c) = data.row(pick);
+  }
+  std::vector<int> assign;
+  for (int it = 0; it < opt.max_iterations; ++it) {
+    auto next = AssignNearest(data, centers);
+    const bool converged = next == assign;
+    assign = std::move(next);
+    if (converged) break;
+    RowMatrixXf sums = RowMatrixXf::Zero(k, d);
+    std::vector<int> counts(k, 0);
+    for (Eigen::Index i = 0; i < n; ++i) {
+      sums.row(assign[i]) += data.row(i);
+      ++counts[assign[i]];
+    }
+    for (Eigen::Index c = 0; c < k; ++c) {
+      if (counts[c] > 0) {
+        centers.row(c) = sums.row(c) / static_cast<float>(counts[c]);
+      } else {
+        // Empty cluster: re-seed at the point farthest from its centre (deterministic).
+        Eigen::Index far = 0;
+        float fd = -1;
+        for (Eigen::Index i = 0; i < n; ++i) {
+          const float dd = (data.row(i) - centers.row(assign[i])).squaredNorm();
+          if (dd > fd) {
+            fd = dd;
+            far = i;
+          }
+        }
+        centers.row(c) = data.row(far);
+      }
+    }
+  }
+  return centers;
+}
+
+void VladOptions::Check() const {
+  if (num_clusters < 1 || num_clusters > 4096)
+    throw OptionError("vlad.num_clusters must be in [1, 4096], got " +
+                      std::to_string(num_clusters));
+  if (max_training_descriptors < num_clusters)
+    throw OptionError("vlad.max_training_descriptors must be >= num_clusters");
+  if (kmeans_iterations < 1) throw OptionError("vlad.kmeans_iterations must be >= 1");
+}
+
+std::string VladOptions::Tag() const {
+  std::ostringstream s;
+  s << "vlad" << num_clusters << (power_norm ? ",ssr" : "") << (intra_norm ? ",intra" : "")
+    << ",seed" << seed;
+  return s.str();
+}
+
+nlohmann::json VladOptions::ToJson() const {
+  return {{"num_clusters", num_clusters},
+          {"power_norm", power_norm},
+          {"intra_norm", intra_norm},
+          {"max_training_descriptors", max_training_descriptors},
+          {"kmeans_iterations", kmeans_iterations},
+          {"seed", seed},
+          {"tag", Tag()}};
+}
+
+VladVocabulary VladVocabulary::Train(const RowMatrixXf& desc, const VladOptions& opt) {
+  opt.Check();
+  RowMatrixXf sample;
+  if (desc.rows() > opt.max_training_descriptors) {
+    std::vector<Eigen::Index> idx(desc.rows());
+    std::iota(idx.begin(), idx.end(), 0);
+    std::mt19937_64 rng(opt.seed ^ 0x9E3779B97F4A7C15ULL);
+    // Partial Fisher-Yates: the first m entries are a uniform sample.
+    const Eigen::Index m = opt.max_training_descriptors;
+    for (Eigen::Index i = 0; i < m; ++i) {
+      std::uniform_int_distribution<Eigen::Index> u(i, desc.rows() - 1);
+      std::swap(idx[i], idx[u(rng)]);
+    }
+    idx.resize(m);
+    std::sort(idx.begin(), idx.end());
+    sample.resize(m, desc.cols());
+    for (Eigen::Index i = 0; i < m; ++i) sample.row(i) = desc.row(idx[i]);
+  } else {
+    sample = desc;
+  }
+  KMeansOptions ko;
+  ko.num_clusters = opt.num_clusters;
+  ko.max_iterations = opt.kmeans_iterations;
+  ko.seed = opt.seed;
+  return VladVocabulary(KMeans(sample, ko), opt);
+}
+
+Eigen::VectorXf VladVocabulary::Encode(const cv::Mat& descriptors) const {
+  const Eigen::Index k = centers_.rows(), d = centers_.cols();
+  Eigen::VectorXf v = Eigen::VectorXf::Zero(k * d);
+  if (descriptors.rows == 0) return v;
+  if (descriptors.type() != CV_32F || descriptors.cols != d)
+    throw Error("VLAD: descriptors are " + std::to_string(descriptors.cols) + "-d (type " +
+                std::to_string(descriptors.type()) + "), vocabulary is " + std::to_string(d) +
+                "-d float");
+  cv::Mat c = descriptors.isContinuous() ? descriptors : descriptors.clone();
+  Eigen::Map<const RowMatrixXf> X(c.ptr<float>(), c.rows, c.cols);
+  const RowMatrixXf Xm = X;
+  const auto assign = AssignNearest(Xm, centers_);
+  for (Eigen::Index i = 0; i < Xm.rows(); ++i) {
+    if (!Xm.row(i).allFinite()) continue;  // a NaN descriptor contributes nothing
+    v.segment(assign[i] * d, d) += (Xm.row(i) - centers_.row(assign[i])).transpose();
+  }
+  if (options_.power_norm)
+    for (Eigen::Index i = 0; i < v.size(); ++i)
+      v[i] = std::copysign(std::sqrt(std::abs(v[i])), v[i]);
+  if (options_.intra_norm) {
+    for (Eigen::Index c2 = 0; c2 < k; ++c2) {
+      const float nrm = v.segment(c2 * d, d).norm();
+      if (nrm > 0) v.segment(c2 * d, d) /= nrm;
+    }
+  }
+  const float nrm = v.norm();
+  if (nrm > 0) v /= nrm;
+  return v;
+}
+
+namespace {
+constexpr char kMatMagic[8] = {'U', 'L', 'M', 'A', 'T', '\0', '\0', '\0'};
+}
+
+void WriteMatrixFile(const std::filesystem::path& path, const RowMatrixXf& m,
+                     const std::vector<std::string>& row_names, const nlohmann::json& provenance) {
+  if (!row_names.empty() && static_cast<Eigen::Index>(row_names.size()) != m.rows())
+    throw Error("WriteMatrixFile: row names do not match rows for " + path.string());
+  const std::string header = nlohmann::json{
+      {"rows", m.rows()},
+      {"cols", m.cols()},
+      {"row_names", row_names},
+      {"provenance", provenance}}.dump();
+  std::string out(kMatMagic, 8);
+  const uint64_t hl = header.size();
+  out.append(reinterpret_cast<const char*>(&hl), 8);
+  out += header;
+  out.append(reinterpret_cast<const char*>(m.data()), m.size() * sizeof(float));
+  WriteFileAtomic(path, out);
+}
+
+RowMatrixXf ReadMatrixFile(const std::filesystem::path& path, std::vector<std::string>* row_names,
+                           nlohmann::json* provenance) {
+  const std::string s = ReadFileToString(path);
+  if (s.size() < 16 || std::memcmp(s.data(), kMatMagic, 8) != 0)
+    throw Error("not an UnderLoc matrix file: " + path.string());
+  uint64_t hl;
+  std::memcpy(&hl, s.data() + 8, 8);
+  if (16 + hl > s.size()) throw Error("corrupt matrix file (header): " + path.string());
+  const auto h = nlohmann::json::parse(s.substr(16, hl), nullptr, false);
+  if (h.is_discarded()) throw Error("corrupt matrix file (header JSON): " + path.string());
+  const Eigen::Index rows = h.at("rows"), cols = h.at("cols");
+  if (s.size() != 16 + hl + static_cast<std::size_t>(rows * cols) * sizeof(float))
+    throw Error("corrupt matrix file (size): " + path.string());
+  RowMatrixXf m(rows, cols);
+  std::memcpy(m.data(), s.data() + 16 + hl, m.size() * sizeof(float));
+  if (row_names) *row_names = h.at("row_names").get<std::vector<std::string>>();
+  if (provenance) *provenance = h.value("provenance", nlohmann::json::object());
+  return m;
+}
+
+}  // namespace underloc

@@ -1,0 +1,68 @@
+#pragma once
+// Global descriptors from local ones: k-means vocabulary and VLAD aggregation, plus the float
+// matrix file used for vocabularies and descriptor databases.
+#include <Eigen/Core>
+#include <cstdint>
+#include <filesystem>
+#include <nlohmann/json.hpp>
+#include <opencv2/core.hpp>
+#include <string>
+#include <vector>
+
+namespace underloc {
+
+using RowMatrixXf = Eigen::Matrix<float, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
+
+struct KMeansOptions {
+  int num_clusters = 64;    // k (>= 1)
+  int max_iterations = 25;  // Lloyd iterations (>= 1)
+  uint64_t seed = 42;       // k-means++ seeding; the only source of randomness
+  void Check() const;
+};
+// k-means++ seeding then Lloyd iterations; rows of `data` are points. Deterministic for a seed.
+// Throws Error when there are fewer points than clusters.
+RowMatrixXf KMeans(const RowMatrixXf& data, const KMeansOptions& options);
+
+// Index of the nearest row of `centers` for every row of `data` (exact, squared L2).
+std::vector<int> AssignNearest(const RowMatrixXf& data, const RowMatrixXf& centers);
+
+struct VladOptions {
+  int num_clusters = 64;   // vocabulary size; descriptor dim = num_clusters * local dim
+  bool power_norm = true;  // signed square root of every component (SSR)
+  bool intra_norm = true;  // L2-normalise every cluster's residual block
+  int max_training_descriptors = 100000;  // sampled from the database for k-means (>= num_clusters)
+  int kmeans_iterations = 25;
+  uint64_t seed = 42;
+  void Check() const;
+  std::string Tag() const;
+  nlohmann::json ToJson() const;
+};
+
+class VladVocabulary {
+ public:
+  VladVocabulary() = default;
+  VladVocabulary(RowMatrixXf centers, VladOptions options)
+      : centers_(std::move(centers)), options_(std::move(options)) {}
+  // Trains on local descriptors (rows); samples at most options.max_training_descriptors rows with
+  // the options' seed.
+  static VladVocabulary Train(const RowMatrixXf& descriptors, const VladOptions& options);
+  // Encodes one image's local descriptors (N x D float, D = centers' dim). Returns a unit-L2 vector
+  // of num_clusters * D; an image without descriptors gives the zero vector.
+  Eigen::VectorXf Encode(const cv::Mat& descriptors) const;
+  int dim() const { return static_cast<int>(centers_.size()); }
+  const RowMatrixXf& centers() const { return centers_; }
+  const VladOptions& options() const { return options_; }
+
+ private:
+  RowMatrixXf centers_;
+  VladOptions options_;
+};
+
+// Float matrix file: magic "ULMAT", JSON header (rows, cols, row names, provenance), raw float32
+// row-major data. Written atomically; reading checks sizes and names the file on error.
+void WriteMatrixFile(const std::filesystem::path& path, const RowMatrixXf& m,
+                     const std::vector<std::string>& row_names, const nlohmann::json& provenance);
+RowMatrixXf ReadMatrixFile(const std::filesystem::path& path, std::vector<std::string>* row_names,
+                           nlohmann::json* provenance);
+
+}  // namespace underloc

@@ -1,0 +1,109 @@
+#include "underloc/retrieval/vlad.h"
+
+#include <gtest/gtest.h>
+
+#include <random>
+
+#include "underloc/core/error.h"
+#include "underloc/retrieval/search.h"
+
+namespace underloc {
+namespace {
+
+cv::Mat Rows(const std::vector<std::vector<float>>& r) {
+  cv::Mat m(static_cast<int>(r.size()), static_cast<int>(r[0].size()), CV_32F);
+  for (int i = 0; i < m.rows; ++i)
+    for (int j = 0; j < m.cols; ++j) m.at<float>(i, j) = r[i][j];
+  return m;
+}
+
+VladVocabulary TwoCentres(bool power, bool intra) {
+  RowMatrixXf c(2, 2);
+  c << 0, 0, 10, 0;
+  VladOptions o;
+  o.num_clusters = 2;
+  o.power_norm = power;
+  o.intra_norm = intra;
+  return VladVocabulary(c, o);
+}
+
+TEST(Vlad, PlainResidualsByHand) {
+  // (4,0),(0,1) -> centre 0, residual sum (4,1); (11,0) -> centre 1, residual (1,0).
+  const auto v = TwoCentres(false, false).Encode(Rows({{4, 0}, {0, 1}, {11, 0}}));
+  const float n = std::sqrt(16.f + 1.f + 1.f);
+  EXPECT_NEAR(v[0], 4 / n, 1e-6);
+  EXPECT_NEAR(v[1], 1 / n, 1e-6);
+  EXPECT_NEAR(v[2], 1 / n, 1e-6);
+  EXPECT_NEAR(v[3], 0, 1e-6);
+}
+
+TEST(Vlad, PowerThenIntraByHand) {
+  // SSR: (4,1,1,0) -> (2,1,1,0); intra: (2,1)/sqrt5, (1,0); global L2 divides by sqrt2.
+  const auto v = TwoCentres(true, true).Encode(Rows({{4, 0}, {0, 1}, {11, 0}}));
+  const float s5 = std::sqrt(5.f), s2 = std::sqrt(2.f);
+  EXPECT_NEAR(v[0], 2 / s5 / s2, 1e-6);
+  EXPECT_NEAR(v[1], 1 / s5 / s2, 1e-6);
+  EXPECT_NEAR(v[2], 1 / s2, 1e-6);
+  EXPECT_NEAR(v[3], 0, 1e-6);
+  EXPECT_NEAR(v.norm(), 1.f, 1e-6);
+}
+
+TEST(Vlad, EmptyNaNAndWrongDim) {
+  auto voc = TwoCentres(true, true);
+  EXPECT_EQ(voc.Encode(cv::Mat(0, 2, CV_32F)).norm(), 0.f);
+  const auto v = voc.Encode(Rows({{std::nanf(""), 0}, {11, 0}}));
+  EXPECT_TRUE(v.allFinite());
+  EXPECT_NEAR(v[2], 1.f, 1e-6);
+  EXPECT_THROW(voc.Encode(Rows({{1, 2, 3}})), Error);
+}
+
+TEST(KMeans, SeparatedBlobsAndDeterminism) {
+  std::mt19937_64 rng(3);
+  std::normal_distribution<float> g(0, 0.1f);
+  const float mu[3][2] = {{0, 0}, {5, 5}, {-5, 5}};
+  RowMatrixXf x(300, 2);
+  for (int i = 0; i < 300; ++i) x.row(i) << mu[i % 3][0] + g(rng), mu[i % 3][1] + g(rng);
+  KMeansOptions o;
+  o.num_clusters = 3;
+  const auto c = KMeans(x, o);
+  for (const auto& m : mu) {
+    float best = 1e9;
+    for (int j = 0; j < 3; ++j) best = std::min(best, std::hypot(c(j, 0) - m[0], c(j, 1) - m[1]));
+    EXPECT_LT(best, 0.05f);
+  }
+  EXPECT_EQ(c, KMeans(x, o));
+  o.num_clusters = 400;
+  EXPECT_THROW(KMeans(x, o), Error);
+}
+
+TEST(Search, ExactTopKByHand) {
+  RowMatrixXf db(4, 2), q(2, 2);
+  db << 1, 0, 0, 1, -1, 0, 0.6f, 0.8f;
+  q << 1, 0, 0, 1;
+  const auto r = ExactTopK(db, q, 10);  // clamped to 4
+  ASSERT_EQ(r[0].size(), 4u);
+  EXPECT_EQ(r[0][0].index, 0);
+  EXPECT_EQ(r[0][1].index, 3);
+  EXPECT_NEAR(r[0][1].similarity, 0.6f, 1e-6);
+  EXPECT_NEAR(r[0][1].l2_distance(), std::sqrt(0.8f), 1e-6);
+  EXPECT_EQ(r[0][3].index, 2);
+  EXPECT_EQ(r[1][0].index, 1);
+  EXPECT_EQ(r[1][1].index, 3);
+  // Tie (0 and 2 both at similarity 0 for query 1) broken by lower index.
+  EXPECT_EQ(r[1][2].index, 0);
+}
+
+TEST(MatrixFile, RoundTrip) {
+  const auto p = std::filesystem::path(UNDERLOC_TEST_TMP) / "retrieval" / "m.bin";
+  RowMatrixXf m(2, 3);
+  m << 1, 2, 3, 4, 5, 6;
+  WriteMatrixFile(p, m, {"a", "b"}, {{"x", 1}});
+  std::vector<std::string> names;
+  nlohmann::json prov;
+  EXPECT_EQ(ReadMatrixFile(p, &names, &prov), m);
+  EXPECT_EQ(names[1], "b");
+  EXPECT_EQ(prov["x"], 1);
+}
+
+}  // namespace
+}  // namespace underloc
