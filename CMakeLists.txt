@@ -26,6 +26,11 @@ find_package(CLI11 REQUIRED)
 find_package(spdlog REQUIRED)
 find_package(OpenMP REQUIRED COMPONENTS CXX)
 find_package(Threads REQUIRED)
+# Eigen hands large matrix products (retrieval, descriptor matching, k-means) to OpenBLAS, which
+# picks the CPU's vector instructions at run time (Debian's Eigen build is SSE2-only otherwise).
+set(BLA_VENDOR OpenBLAS)
+find_package(BLAS REQUIRED)
+add_compile_definitions(EIGEN_USE_BLAS)
 
 list(APPEND CMAKE_MODULE_PATH ${CMAKE_CURRENT_SOURCE_DIR}/cmake)
 include(UnderlocHelpers)

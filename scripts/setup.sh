@@ -8,6 +8,7 @@ PACKAGES=(
   build-essential cmake ninja-build pkg-config git ca-certificates
   libopencv-dev            # image I/O, SIFT/ORB/AKAZE, MAGSAC++ homography, warping
   libeigen3-dev            # GEMM for exact retrieval, k-means, VLAD
+  libopenblas-openmp-dev   # BLAS behind Eigen's large products (runtime CPU dispatch)
   nlohmann-json3-dev       # JSON artefacts and --json output
   libyaml-cpp-dev          # calibration.yaml (VSLAM-LAB), simulator configs
   libcli11-dev             # command line

@@ -41,6 +41,9 @@ void AddRegistrationFlags(CLI::App& app, RegistrationOptions& o) {
   app.add_option("--ransac-threshold", o.homography.threshold_px,
                  "Inlier threshold, working-image pixels")
       ->default_val(o.homography.threshold_px);
+  app.add_option("--magsac-restarts", o.homography.restarts,
+                 "Seeded MAGSAC++ runs; the tightest model (truncated error at threshold/3) wins")
+      ->default_val(o.homography.restarts);
   app.add_option("--min-inliers", o.homography.min_inliers, "Fewer inliers -> rejected")
       ->default_val(o.homography.min_inliers);
   app.add_option("--chi", o.max_reprojection_error_px,

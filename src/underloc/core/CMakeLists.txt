@@ -5,7 +5,7 @@ if(NOT UNDERLOC_GIT_REV)
 endif()
 underloc_add_library(core
   SOURCES fs.cc progress.cc version.cc
-  PUBLIC_DEPS nlohmann_json::nlohmann_json)
+  PUBLIC_DEPS nlohmann_json::nlohmann_json BLAS::BLAS)
 target_compile_definitions(underloc_core PRIVATE
   UNDERLOC_VERSION="${PROJECT_VERSION}" UNDERLOC_GIT_REVISION="${UNDERLOC_GIT_REV}")
 underloc_add_test(core/fs_test SOURCES fs_test.cc DEPS underloc_core)

@@ -46,15 +46,14 @@ nlohmann::json FeatureOptions::ToJson() const {
 
 namespace {
 
-// Keeps the `n` strongest keypoints (ties broken by index, so the result is deterministic).
+// Keeps the `n` strongest keypoints, strongest first (ties broken by index: deterministic).
 void KeepStrongest(std::vector<cv::KeyPoint>& kps, cv::Mat* desc, int n) {
-  if (static_cast<int>(kps.size()) <= n) return;
   std::vector<int> idx(kps.size());
   std::iota(idx.begin(), idx.end(), 0);
   std::stable_sort(idx.begin(), idx.end(),
                    [&](int a, int b) { return kps[a].response > kps[b].response; });
+  n = std::min<int>(n, static_cast<int>(kps.size()));
   idx.resize(n);
-  std::sort(idx.begin(), idx.end());
   std::vector<cv::KeyPoint> k2;
   cv::Mat d2(n, desc->cols, desc->type());
   for (int i = 0; i < n; ++i) {
@@ -114,6 +113,12 @@ class OpenCvExtractor : public FeatureExtractor {
         for (int j = 0; j < desc.cols; ++j) r[j] = std::sqrt(std::abs(r[j]) * inv);
       }
     }
+    if (opt_.type == "sift" || opt_.type == "rootsift") {
+      // OpenCV 4.6 SIFT detects on the image upsampled 2x and divides coordinates by 2 without the
+      // half-pixel shift, so every keypoint sits 0.25 px right of and below its true position in
+      // the pixel-centre convention (u_2x = 2u + 0.5). Found with the simulator's exact truth.
+      for (auto& k : kps) k.pt -= cv::Point2f(0.25f, 0.25f);
+    }
     return Pack(opt_.type, kps, desc, img.frame);
   }
 
@@ -137,6 +142,38 @@ std::map<std::string, FeatureExtractorFactory>& Registry() {
 }
 
 }  // namespace
+
+void SortByScore(LocalFeatures* f) {
+  const int n = f->size();
+  bool sorted = true;
+  for (int i = 1; i < n && sorted; ++i) sorted = f->scores[i - 1] >= f->scores[i];
+  if (sorted) return;
+  std::vector<int> idx(n);
+  std::iota(idx.begin(), idx.end(), 0);
+  std::stable_sort(idx.begin(), idx.end(),
+                   [&](int a, int b) { return f->scores[a] > f->scores[b]; });
+  LocalFeatures g;
+  g.type = f->type;
+  g.frame = f->frame;
+  g.descriptors.create(n, f->descriptors.cols, f->descriptors.type());
+  for (int i = 0; i < n; ++i) {
+    g.keypoints.push_back(f->keypoints[idx[i]]);
+    g.scores.push_back(f->scores[idx[i]]);
+    f->descriptors.row(idx[i]).copyTo(g.descriptors.row(i));
+  }
+  *f = std::move(g);
+}
+
+LocalFeatures Strongest(const LocalFeatures& f, int n) {
+  if (n <= 0 || n >= f.size()) return f;
+  LocalFeatures g;
+  g.type = f.type;
+  g.frame = f.frame;
+  g.keypoints.assign(f.keypoints.begin(), f.keypoints.begin() + n);
+  g.scores.assign(f.scores.begin(), f.scores.begin() + n);
+  g.descriptors = f.descriptors.rowRange(0, n);  // shares memory, no copy
+  return g;
+}
 
 void RegisterFeatureExtractor(const std::string& type, FeatureExtractorFactory factory) {
   std::lock_guard lock(RegistryMutex());

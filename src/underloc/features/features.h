@@ -14,6 +14,8 @@
 
 namespace underloc {
 
+// Extractors return keypoints strongest first (descending score); SortByScore enforces it for
+// extractors that do not, so Strongest(f, n) is a prefix.
 struct LocalFeatures {
   std::string type;                    // producer, e.g. "rootsift", "orb", "xfeat"
   std::vector<cv::Point2f> keypoints;  // working-image pixels
@@ -45,6 +47,12 @@ class FeatureExtractor {
   virtual LocalFeatures Extract(const PreparedImage& image) = 0;
   virtual std::string Name() const = 0;
 };
+
+// Sorts keypoints (and their scores and descriptors) by descending score, stable.
+void SortByScore(LocalFeatures* f);
+// The n strongest keypoints of score-sorted features (all when n <= 0 or n >= size); the
+// descriptors share memory with `f`.
+LocalFeatures Strongest(const LocalFeatures& f, int n);
 
 using FeatureExtractorFactory =
     std::function<std::unique_ptr<FeatureExtractor>(const FeatureOptions&)>;

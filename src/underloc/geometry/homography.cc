@@ -18,14 +18,13 @@ void HomographyOptions::Check() const {
     throw OptionError("homography.confidence must be in (0, 1)");
   if (max_iterations < 10) throw OptionError("homography.max_iterations must be >= 10");
   if (min_inliers < 4) throw OptionError("homography.min_inliers must be >= 4");
+  if (restarts < 1 || restarts > 64) throw OptionError("homography.restarts must be in [1, 64]");
 }
 
 nlohmann::json HomographyOptions::ToJson() const {
-  return {{"method", method},
-          {"threshold_px", threshold_px},
-          {"confidence", confidence},
-          {"max_iterations", max_iterations},
-          {"min_inliers", min_inliers}};
+  return {{"method", method},           {"threshold_px", threshold_px},
+          {"confidence", confidence},   {"max_iterations", max_iterations},
+          {"min_inliers", min_inliers}, {"restarts", restarts}};
 }
 
 cv::Point2d ApplyHomography(const cv::Matx33d& H, const cv::Point2d& p) {
@@ -48,9 +47,40 @@ HomographyReport EstimateHomography(const std::vector<cv::Point2d>& p1,
   cv::Mat mask;
   cv::Mat H;
   try {
-    const int method = opt.method == "magsac" ? cv::USAC_MAGSAC : cv::RANSAC;
-    H = cv::findHomography(p1, p2, method, opt.threshold_px, mask, opt.max_iterations,
-                           opt.confidence);
+    if (opt.method == "ransac") {
+      H = cv::findHomography(p1, p2, cv::RANSAC, opt.threshold_px, mask, opt.max_iterations,
+                             opt.confidence);
+    } else {
+      const double t2 = (opt.threshold_px / 3) * (opt.threshold_px / 3);
+      double best_score = std::numeric_limits<double>::infinity();
+      for (int seed = 0; seed < opt.restarts; ++seed) {
+        cv::UsacParams prm;  // what cv::USAC_MAGSAC selects, with an explicit seed
+        prm.confidence = opt.confidence;
+        prm.maxIterations = opt.max_iterations;
+        prm.threshold = opt.threshold_px;
+        prm.sampler = cv::SAMPLING_UNIFORM;
+        prm.score = cv::SCORE_METHOD_MAGSAC;
+        prm.loMethod = cv::LOCAL_OPTIM_SIGMA;
+        prm.loIterations = 10;
+        prm.loSampleSize = 60;
+        prm.randomGeneratorState = seed;
+        cv::Mat m;
+        cv::Mat h = cv::findHomography(p1, p2, m, prm);
+        if (h.empty()) continue;
+        double score = 0;
+        const cv::Matx33d hx(h.ptr<double>());
+        for (std::size_t i = 0; i < p1.size(); ++i) {
+          const cv::Point2d d = ApplyHomography(hx, p1[i]) - p2[i];
+          const double e2 = d.dot(d);
+          score += std::isfinite(e2) ? std::min(e2, t2) : t2;
+        }
+        if (score < best_score) {
+          best_score = score;
+          H = h;
+          mask = m;
+        }
+      }
+    }
   } catch (const cv::Exception& e) {
     r.failure = std::string("homography estimation failed: ") + e.what();
     r.inlier_mask.assign(p1.size(), 0);

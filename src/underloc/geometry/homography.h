@@ -21,6 +21,11 @@ struct HomographyOptions {
   double confidence = 0.999;      // in (0, 1)
   int max_iterations = 10000;     // >= 10
   int min_inliers = 15;           // fewer inliers -> the pair is rejected (>= 4)
+  // magsac: independent MAGSAC++ runs with seeds 0..restarts-1; the model with the lowest
+  // truncated squared transfer error at threshold_px / 3 is kept. On strongly slanted planes a
+  // single run lands in a loose mode about half the time (graf1->graf3: 1-3.5 px corner error);
+  // the tight score prefers the precise one. 1 = a single run (fastest). In [1, 64].
+  int restarts = 4;
 
   void Check() const;
   nlohmann::json ToJson() const;

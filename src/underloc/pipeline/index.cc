@@ -204,7 +204,8 @@ IndexSummary BuildIndex(const std::vector<ImageItem>& images, const fs::path& di
           } else {
             const cv::Mat bgr = LoadImageBgr(images[i].path);
             const auto prepared = Preprocess(bgr, opt.preprocess);
-            const auto feats = extractor->Extract(prepared);
+            auto feats = extractor->Extract(prepared);
+            SortByScore(&feats);
             for (int r = 0; r < feats.descriptors.rows && !feats.binary(); ++r)
               if (!cv::checkRange(feats.descriptors.row(r)))
                 throw Error("non-finite descriptor from " + opt.features.type + " in " +

@@ -91,6 +91,7 @@ TEST(Pipeline, IndexQueryFindsTheRightPlace) {
   QueryOptions q;
   q.top_k = 5;
   q.quiet = true;
+  q.rerank_keypoints = 300;  // coarse-to-fine (the views have ~1000 keypoints)
   const auto run = RunQueries(index, ImageItemsFromFolder(s.queries), q);
   ASSERT_EQ(run.results.size(), 3u);
   const char* expect[] = {"db_01.jpg", "db_04.jpg", "db_06.jpg"};
@@ -100,6 +101,15 @@ TEST(Pipeline, IndexQueryFindsTheRightPlace) {
     ASSERT_GE(r.best, 0);
     EXPECT_EQ(index.key(r.candidates[r.best].db), expect[i]);
     EXPECT_TRUE(r.accepted());
+  }
+  // A single full-keypoint pass agrees with coarse-to-fine on the winners.
+  q.rerank_keypoints = 0;
+  const auto full = RunQueries(index, ImageItemsFromFolder(s.queries), q);
+  for (int i = 0; i < 3; ++i) {
+    EXPECT_EQ(full.results[i].candidates[full.results[i].best].db,
+              run.results[i].candidates[run.results[i].best].db);
+    EXPECT_TRUE(run.results[i].candidates[run.results[i].best].final_pass);
+    EXPECT_FALSE(full.results[i].candidates[full.results[i].best].final_pass);
   }
   const fs::path out = Tmp("e2e_out");
   WriteQueryOutputs(index, run, q, out);

@@ -20,6 +20,7 @@ namespace fs = std::filesystem;
 
 void QueryOptions::Check() const {
   if (top_k < 1) throw OptionError("top_k must be >= 1, got " + std::to_string(top_k));
+  if (rerank_keypoints < 0) throw OptionError("rerank_keypoints must be >= 0");
   if (threads < 1 || threads > 1024) throw OptionError("threads must be in [1, 1024]");
   matcher.Check();
   registration.Check();
@@ -28,6 +29,7 @@ void QueryOptions::Check() const {
 nlohmann::json QueryOptions::ToJson() const {
   return {{"top_k", top_k},
           {"rerank", rerank},
+          {"rerank_keypoints", rerank_keypoints},
           {"matcher", matcher.ToJson()},
           {"registration", registration.ToJson()},
           {"threads", threads},
@@ -49,6 +51,9 @@ QueryRun RunQueries(const Index& index, const std::vector<ImageItem>& queries,
   std::unordered_multimap<uint64_t, int> by_hash;
   for (int i = 0; i < index.size(); ++i) by_hash.emplace(index.content_hash(i), i);
   const auto matcher = CreateMatcher(opt.matcher);
+  // The rerank pass only needs inlier counts: one robust run per candidate.
+  RegistrationOptions coarse_registration = opt.registration;
+  coarse_registration.homography.restarts = 1;
   const IndexOptions& iopt = index.options();
 
   Stopwatch wall;
@@ -73,7 +78,9 @@ QueryRun RunQueries(const Index& index, const std::vector<ImageItem>& queries,
         const auto prepared = Preprocess(bgr, iopt.preprocess);
         r.times.load_ms = sw.ElapsedMs();
         sw.Reset();
-        const LocalFeatures qf = extractor->Extract(prepared);
+        LocalFeatures qf = extractor->Extract(prepared);
+        SortByScore(&qf);
+        const LocalFeatures q_coarse = Strongest(qf, opt.rerank_keypoints);
         r.times.extract_ms = sw.ElapsedMs();
         sw.Reset();
         const Eigen::VectorXf g = GlobalDescriptor(index.vocabulary(), qf);
@@ -95,7 +102,8 @@ QueryRun RunQueries(const Index& index, const std::vector<ImageItem>& queries,
           cr.global_score = nn[c].similarity;
           sw.Reset();
           const auto dbf = index.Features(cr.db);  // cached DB features, never recomputed
-          cr.registration = RegisterFeatures(qf, *dbf, *matcher, opt.registration);
+          cr.registration = RegisterFeatures(q_coarse, Strongest(*dbf, opt.rerank_keypoints),
+                                             *matcher, coarse_registration);
           r.times.match_ms += sw.ElapsedMs();
           r.candidates.push_back(std::move(cr));
         }
@@ -105,6 +113,15 @@ QueryRun RunQueries(const Index& index, const std::vector<ImageItem>& queries,
           if (r.best < 0 || (opt.rerank && r.candidates[c].registration.num_inliers >
                                                r.candidates[r.best].registration.num_inliers))
             r.best = static_cast<int>(c);
+        }
+        if (r.best >= 0) {
+          auto& b = r.candidates[r.best];
+          const auto dbf = index.Features(b.db);
+          const int rk = opt.rerank_keypoints;
+          if (rk > 0 && (qf.size() > rk || dbf->size() > rk)) {
+            b.registration = RegisterFeatures(qf, *dbf, *matcher, opt.registration);
+            b.final_pass = true;
+          }
         }
         r.times.verify_ms = sw.ElapsedMs();
         r.ok = true;
@@ -213,7 +230,7 @@ void WriteQueryOutputs(const Index& index, const QueryRun& run, const QueryOptio
           {"global", sum.global_ms / n},
           {"retrieve", sum.retrieve_ms / n},
           {"match_and_homography", sum.match_ms / n},
-          {"rerank", sum.verify_ms / n},
+          {"final_registration", sum.verify_ms / n},
           {"total", sum.total_ms() / n}}}}},
       {"configuration",
        {{"query", opt.ToJson()}, {"index_producer", index.manifest().at("producer")}}},

@@ -14,6 +14,10 @@ namespace underloc {
 struct QueryOptions {
   int top_k = 10;      // candidates from global retrieval (>= 1; clamped to |DB|)
   bool rerank = true;  // false: global ranking only (best = rank 1, still verified)
+  // Coarse-to-fine: candidates are reranked by matching only the strongest `rerank_keypoints` of
+  // each image (fast), then the winner is registered again with all keypoints for the final H and
+  // the reprojection gate. 0 = rerank with all keypoints (slowest, single pass).
+  int rerank_keypoints = 1024;
   MatcherOptions matcher;
   RegistrationOptions registration;
   int threads = 2;      // queries processed in parallel (>= 1)
@@ -27,11 +31,15 @@ struct CandidateResult {
   int db = -1;             // database row in the index
   int rank = 0;            // 1-based global retrieval rank
   float global_score = 0;  // cosine similarity of the global descriptors
+  // Rerank pass (strongest rerank_keypoints); for the best candidate this is replaced by the final
+  // full-keypoint registration, so its num_inliers / H / error are the final ones.
   RegistrationResult registration;
+  bool final_pass = false;  // registration comes from the full-keypoint pass
 };
 
 struct StageTimes {
-  double load_ms = 0, extract_ms = 0, global_ms = 0, retrieve_ms = 0, match_ms = 0, verify_ms = 0;
+  double load_ms = 0, extract_ms = 0, global_ms = 0, retrieve_ms = 0, match_ms = 0,
+         verify_ms = 0;  // verify: final pass on the best
   double total_ms() const {
     return load_ms + extract_ms + global_ms + retrieve_ms + match_ms + verify_ms;
   }

@@ -1,0 +1,155 @@
+// Per-stage speed of the classical default at 640x480 (see docs/benchmarks.md).
+#include <benchmark/benchmark.h>
+
+#include <opencv2/core/utility.hpp>
+#include <random>
+
+#include "underloc/pipeline/index.h"
+#include "underloc/pipeline/query.h"
+#include "underloc/pipeline/synthetic_views.h"
+#include "underloc/retrieval/search.h"
+
+namespace underloc {
+namespace {
+namespace fs = std::filesystem;
+
+struct Pair {
+  PreparedImage a, b;
+  LocalFeatures fa, fb;
+};
+
+const Pair& TestPair() {
+  static const Pair p = [] {
+    Pair q;
+    const cv::Mat floor = testing::RandomSeafloor(5);
+    q.a = Preprocess(testing::RenderView(floor, testing::Similarity(-100, -100, 0, 1)), {});
+    q.b = Preprocess(testing::RenderView(floor, testing::Similarity(-50, -300, 20, 1.1)), {});
+    auto ex = CreateFeatureExtractor(FeatureOptions{});
+    q.fa = ex->Extract(q.a);
+    q.fb = ex->Extract(q.b);
+    return q;
+  }();
+  return p;
+}
+
+void BM_Extract(benchmark::State& st, const char* type) {
+  cv::setNumThreads(1);
+  FeatureOptions o;
+  o.type = type;
+  auto ex = CreateFeatureExtractor(o);
+  int n = 0;
+  for (auto _ : st) n = ex->Extract(TestPair().a).size();
+  st.counters["keypoints"] = n;
+}
+BENCHMARK_CAPTURE(BM_Extract, rootsift, "rootsift")->Unit(benchmark::kMillisecond);
+BENCHMARK_CAPTURE(BM_Extract, orb, "orb")->Unit(benchmark::kMillisecond);
+BENCHMARK_CAPTURE(BM_Extract, akaze, "akaze")->Unit(benchmark::kMillisecond);
+
+void BM_Match(benchmark::State& st, const char* backend) {
+  MatcherOptions o;
+  o.backend = backend;
+  const auto& p = TestPair();
+  std::size_t n = 0;
+  for (auto _ : st) n = MatchMutualNearestNeighbour(p.fa, p.fb, o).size();
+  st.counters["matches"] = n;
+  st.counters["kp_a"] = p.fa.size();
+  st.counters["kp_b"] = p.fb.size();
+}
+BENCHMARK_CAPTURE(BM_Match, gemm, "gemm")->Unit(benchmark::kMillisecond);
+BENCHMARK_CAPTURE(BM_Match, flann, "flann")->Unit(benchmark::kMillisecond);
+
+void BM_RegisterPair(benchmark::State& st, const char* method) {
+  RegistrationOptions ro;
+  ro.homography.method = method;
+  const auto m = CreateMatcher(MatcherOptions{});
+  const auto& p = TestPair();
+  int inl = 0;
+  for (auto _ : st) inl = RegisterFeatures(p.fa, p.fb, *m, ro).num_inliers;
+  st.counters["inliers"] = inl;
+}
+BENCHMARK_CAPTURE(BM_RegisterPair, magsac, "magsac")->Unit(benchmark::kMillisecond);
+BENCHMARK_CAPTURE(BM_RegisterPair, ransac, "ransac")->Unit(benchmark::kMillisecond);
+
+void BM_VladEncode(benchmark::State& st) {
+  const auto& p = TestPair();
+  RowMatrixXf train(p.fa.size(), 128);
+  for (int i = 0; i < p.fa.size(); ++i)
+    train.row(i) = Eigen::Map<const Eigen::RowVectorXf>(p.fa.descriptors.ptr<float>(i), 128);
+  VladOptions vo;
+  const auto voc = VladVocabulary::Train(train, vo);
+  for (auto _ : st) benchmark::DoNotOptimize(voc.Encode(p.fb.descriptors));
+}
+BENCHMARK(BM_VladEncode)->Unit(benchmark::kMillisecond);
+
+// Exact top-10 of one query against N database descriptors of 8192-d (VLAD 64 x 128).
+void BM_ExactTopK(benchmark::State& st) {
+  const int n = static_cast<int>(st.range(0));
+  std::mt19937_64 rng(1);
+  std::normal_distribution<float> g;
+  RowMatrixXf db(n, 8192), q(1, 8192);
+  for (Eigen::Index i = 0; i < db.size(); ++i) db.data()[i] = g(rng);
+  for (Eigen::Index i = 0; i < q.size(); ++i) q.data()[i] = g(rng);
+  db.rowwise().normalize();
+  q.rowwise().normalize();
+  for (auto _ : st) benchmark::DoNotOptimize(ExactTopK(db, q, 10));
+}
+BENCHMARK(BM_ExactTopK)->Arg(1000)->Arg(10000)->Unit(benchmark::kMillisecond);
+
+// One query end to end (load, extract, VLAD, top-10, 10 x match + MAGSAC++ + gate) against an index
+// of 40 synthetic 640x480 views with cached features; one thread.
+void BM_QueryEndToEnd(benchmark::State& st) {
+  static const fs::path root = fs::temp_directory_path() / "underloc_bench_e2e";
+  static const auto survey = testing::WriteSyntheticSurvey(root / "survey", 40, {3, 17, 30});
+  static const bool built = [] {
+    IndexOptions io;
+    io.quiet = true;
+    BuildIndex(ImageItemsFromFolder(survey.db), root / "idx", io);
+    return true;
+  }();
+  (void)built;
+  const Index index = Index::Open(root / "idx");
+  QueryOptions q;
+  q.quiet = true;
+  q.threads = 1;
+  const auto queries = ImageItemsFromFolder(survey.queries);
+  RunQueries(index, queries, q);  // warm the feature cache
+  StageTimes t;
+  int runs = 0;
+  for (auto _ : st) {
+    const auto run = RunQueries(index, {queries[runs % queries.size()]}, q);
+    const auto& r = run.results[0].times;
+    t.load_ms += r.load_ms;
+    t.extract_ms += r.extract_ms;
+    t.global_ms += r.global_ms;
+    t.retrieve_ms += r.retrieve_ms;
+    t.match_ms += r.match_ms;
+    ++runs;
+  }
+  st.counters["load_ms"] = t.load_ms / runs;
+  st.counters["extract_ms"] = t.extract_ms / runs;
+  st.counters["vlad_ms"] = t.global_ms / runs;
+  st.counters["retrieve_ms"] = t.retrieve_ms / runs;
+  st.counters["match_H_ms"] = t.match_ms / runs;
+}
+BENCHMARK(BM_QueryEndToEnd)->Unit(benchmark::kMillisecond)->Iterations(12);
+
+// Indexing throughput (images/s) on 2 threads, 40 synthetic views.
+void BM_Index(benchmark::State& st) {
+  static const fs::path root = fs::temp_directory_path() / "underloc_bench_index";
+  static const auto survey = testing::WriteSyntheticSurvey(root / "survey", 40, {1});
+  for (auto _ : st) {
+    fs::remove_all(root / "idx");
+    IndexOptions io;
+    io.quiet = true;
+    io.threads = static_cast<int>(st.range(0));
+    BuildIndex(ImageItemsFromFolder(survey.db), root / "idx", io);
+  }
+  st.counters["images_per_s"] =
+      benchmark::Counter(40.0 * st.iterations(), benchmark::Counter::kIsRate);
+}
+BENCHMARK(BM_Index)->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond)->Iterations(2)->UseRealTime();
+
+}  // namespace
+}  // namespace underloc
+
+BENCHMARK_MAIN();
