@@ -1,0 +1,200 @@
+// requires: underloc_datasets
+// `underloc import squidle|dataset …`: convert a dataset into the current VSLAM-LAB layout
+// (rgb_0/, rgb.csv, groundtruth.csv, calibration.yaml) that every other command reads.
+#include <spdlog/spdlog.h>
+
+#include <memory>
+#include <sstream>
+
+#include "underloc/cli/command.h"
+#include "underloc/core/error.h"
+#include "underloc/core/fs.h"
+#include "underloc/datasets/csv.h"
+#include "underloc/datasets/download.h"
+#include "underloc/datasets/open_dataset.h"
+#include "underloc/datasets/squidle.h"
+
+namespace {
+using namespace underloc;
+using namespace underloc::datasets;
+
+struct ImportArgs {
+  std::string input;
+  std::string out;
+  std::string images;
+  std::string utm_zone;
+  std::string origin;  // "E,N"
+  bool strict = false;
+  bool overwrite = false;
+  std::string place = "copy";  // copy | symlink | hardlink
+  bool download = false;
+  int parallel = 4;
+  int retries = 3;
+  long timeout_s = 300;
+  bool undistort = false;
+  int crop_px = 0;
+  int max_long_side_px = 0;
+  std::string format;
+  std::string include_prefix, exclude_prefix;
+};
+
+WriteSequenceOptions WriteOptions(const ImportArgs& a) {
+  WriteSequenceOptions w;
+  w.overwrite = a.overwrite;
+  w.undistort = a.undistort;
+  w.crop_px = a.crop_px;
+  w.max_long_side_px = a.max_long_side_px;
+  if (a.place == "copy") {
+    w.copy_mode = ImageCopyMode::kCopy;
+  } else if (a.place == "symlink") {
+    w.copy_mode = ImageCopyMode::kSymlink;
+  } else if (a.place == "hardlink") {
+    w.copy_mode = ImageCopyMode::kHardlink;
+  } else {
+    throw OptionError("--place must be copy, symlink or hardlink, got '" + a.place + "'");
+  }
+  w.Check();
+  return w;
+}
+
+void CheckOutput(const ImportArgs& a) {
+  namespace fs = std::filesystem;
+  if (fs::exists(a.out) && !fs::is_empty(a.out) && !a.overwrite) {
+    throw Error("output folder is not empty: " + a.out + " (use --overwrite)");
+  }
+}
+
+void AddWriteFlags(CLI::App* sub, ImportArgs& a) {
+  sub->add_option("--out", a.out, "Output sequence folder (current VSLAM-LAB layout)")->required();
+  sub->add_flag("--overwrite", a.overwrite, "Write into a non-empty output folder");
+  sub->add_option("--place", a.place, "How images reach rgb_0/: copy, symlink or hardlink")
+      ->capture_default_str();
+  sub->add_flag("--undistort", a.undistort,
+                "Remove lens distortion with the calibration (re-encodes the images)");
+  sub->add_option("--crop", a.crop_px, "Pixels cut from every side (re-encodes the images)")
+      ->check(CLI::NonNegativeNumber);
+  sub->add_option("--max-long-side", a.max_long_side_px,
+                  "Downscale so the long side is at most this many pixels (0 = keep)")
+      ->check(CLI::NonNegativeNumber);
+}
+
+int RunSquidle(const ImportArgs& a) {
+  SquidleOptions o;
+  o.images_dir = a.images;
+  o.utm_zone = a.utm_zone;
+  o.strict = a.strict;
+  if (!a.origin.empty()) {
+    const auto f = SplitWhitespace(a.origin);
+    const auto e = f.size() == 2 ? ParseFiniteDouble(f[0]) : std::nullopt;
+    const auto n = f.size() == 2 ? ParseFiniteDouble(f[1]) : std::nullopt;
+    if (!e || !n)
+      throw OptionError("--origin must be 'EAST,NORTH' in metres, got '" + a.origin + "'");
+    o.origin_m = std::array<double, 2>{*e, *n};
+  }
+  const WriteSequenceOptions w = WriteOptions(a);
+  CheckOutput(a);
+  std::string download_failures;
+  if (a.download) {
+    if (a.images.empty()) throw OptionError("--download needs --images DIR (the destination)");
+    DownloadOptions d;
+    d.dir = a.images;
+    d.parallel = a.parallel;
+    d.retries = a.retries;
+    d.timeout_s = a.timeout_s;
+    const auto items = SquidleDownloadItems(a.input);
+    const DownloadReport r = DownloadFiles(items, d);
+    download_failures = "row,url,reason\n";
+    for (const auto& f : r.failures) {
+      spdlog::warn("{}:{}: download failed: {} ({})", a.input, f.row, f.url, f.reason);
+      download_failures +=
+          std::to_string(f.row) + "," + CsvEscape(f.url) + "," + CsvEscape(f.reason) + "\n";
+    }
+    spdlog::info("download: {} fetched ({} resumed), {} already present, {} failed", r.downloaded,
+                 r.resumed, r.already_present, r.failures.size());
+  }
+  const SquidleImport imp = ReadSquidleExport(a.input, o);
+  std::string issues = "row,reason\n";
+  for (const auto& is : imp.issues) {
+    spdlog::warn("{}:{}: {} (skipped)", a.input, is.row, is.reason);
+    issues += std::to_string(is.row) + "," + CsvEscape(is.reason) + "\n";
+  }
+  if (imp.sequence.images.empty()) throw Error(a.input + ": no valid row to import");
+  const Sequence written = WriteSequence(imp.sequence, a.out, w);
+  // Provenance: which export row (and media) every image came from.
+  std::string map = "path_rgb_0,source_row,source_path\n";
+  for (std::size_t i = 0; i < written.images.size(); ++i) {
+    map += CsvEscape(written.images[i].name) + "," +
+           std::to_string(imp.sequence.images[i].source_row) + "," +
+           CsvEscape(imp.sequence.images[i].path.string()) + "\n";
+  }
+  WriteFileAtomic(std::filesystem::path(a.out) / "import_map.csv", map);
+  if (a.download) {
+    WriteFileAtomic(std::filesystem::path(a.out) / "download_failures.csv", download_failures);
+  }
+  WriteFileAtomic(std::filesystem::path(a.out) / "import_issues.csv", issues);
+  spdlog::info(
+      "imported {} of {} rows into {} (UTM zone {}; {} rows skipped, listed in "
+      "import_issues.csv)",
+      imp.sequence.images.size(), imp.rows_read, a.out, imp.sequence.utm_zone, imp.issues.size());
+  return 0;
+}
+
+int RunDataset(const ImportArgs& a) {
+  DatasetOptions o;
+  o.format = a.format;
+  o.images_dir = a.images;
+  o.utm_zone = a.utm_zone;
+  o.include_prefix = a.include_prefix;
+  o.exclude_prefix = a.exclude_prefix;
+  const WriteSequenceOptions w = WriteOptions(a);
+  CheckOutput(a);
+  const Sequence s = OpenDataset(a.input, o);
+  for (const auto& msg : s.warnings) spdlog::warn("{}: {}", a.input, msg);
+  WriteSequence(s, a.out, w);
+  spdlog::info("wrote {} images ({} with a position) from {} ({}) into {}", s.images.size(),
+               s.NumWithPosition(), a.input, s.format, a.out);
+  return 0;
+}
+
+underloc::cli::CommandRegistrar reg(
+    "import",
+    "Convert a dataset (SQUIDLE+ export, VSLAM-LAB, COLMAP, VPR folder, CSV) to a sequence",
+    [](CLI::App& app) {
+      auto a = std::make_shared<ImportArgs>();
+      auto mode = std::make_shared<std::string>();
+      app.require_subcommand(1);
+      CLI::App* sq = app.add_subcommand("squidle", "SQUIDLE+ media export CSV → sequence");
+      sq->add_option("export", a->input, "SQUIDLE+ export CSV")
+          ->required()
+          ->check(CLI::ExistingFile);
+      sq->add_option("--images", a->images,
+                     "Folder of the downloaded images, matched by file name (default: path_best "
+                     "relative to the CSV)");
+      sq->add_option("--utm-zone", a->utm_zone,
+                     "Force one UTM zone, e.g. 52R (default: zone of the first valid row)");
+      sq->add_option("--origin", a->origin, "EAST,NORTH in metres subtracted from UTM");
+      sq->add_flag("--strict", a->strict, "Fail on the first rejected row");
+      sq->add_flag("--download", a->download,
+                   "Fetch http(s) path_best URLs into --images first (libcurl; resumable, skips "
+                   "files already there)");
+      sq->add_option("--parallel", a->parallel, "Concurrent downloads")->capture_default_str();
+      sq->add_option("--retries", a->retries, "Extra attempts per failed download")
+          ->capture_default_str();
+      sq->add_option("--timeout", a->timeout_s, "Seconds per download attempt")
+          ->capture_default_str();
+      AddWriteFlags(sq, *a);
+      sq->callback([mode] { *mode = "squidle"; });
+      CLI::App* ds = app.add_subcommand(
+          "dataset", "Any dataset OpenDataset reads (auto-detected) → current VSLAM-LAB layout");
+      ds->add_option("path", a->input, "Dataset folder or CSV")->required();
+      ds->add_option("--format", a->format,
+                     "Force: vslamlab, colmap, vpr-folder, positions-csv, squidle");
+      ds->add_option("--images", a->images, "Images folder for CSV / COLMAP sources");
+      ds->add_option("--utm-zone", a->utm_zone, "UTM zone for lat/lon sources");
+      ds->add_option("--include-prefix", a->include_prefix, "Keep images whose name starts so");
+      ds->add_option("--exclude-prefix", a->exclude_prefix, "Drop images whose name starts so");
+      AddWriteFlags(ds, *a);
+      ds->callback([mode] { *mode = "dataset"; });
+      return [a, mode]() -> int { return *mode == "squidle" ? RunSquidle(*a) : RunDataset(*a); };
+    });
+}  // namespace

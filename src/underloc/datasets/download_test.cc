@@ -1,0 +1,258 @@
+// libcurl downloads against a local HTTP/1.1 server on 127.0.0.1 started by the test: parallel
+// fetches, retries after 500s, no retry after 404, resume with a Range request, a server that
+// ignores Range, files already present; and `underloc import squidle --download` end to end.
+#include "underloc/datasets/download.h"
+
+#include <arpa/inet.h>
+#include <gtest/gtest.h>
+#include <netinet/in.h>
+#include <sys/socket.h>
+#include <unistd.h>
+
+#include <atomic>
+#include <cstdlib>
+#include <map>
+#include <mutex>
+#include <set>
+#include <thread>
+
+#include "underloc/core/error.h"
+#include "underloc/core/fs.h"
+#include "underloc/datasets/vslamlab.h"
+
+namespace underloc::datasets {
+namespace {
+namespace fs = std::filesystem;
+
+class TestServer {
+ public:
+  std::map<std::string, std::string> files;  // path → body
+  std::map<std::string, int> fail_first;     // path → 500 responses before success
+  std::set<std::string> ignore_range;        // paths that answer 200 to a Range request
+
+  void Start() {
+    fd_ = ::socket(AF_INET, SOCK_STREAM, 0);
+    ASSERT_GE(fd_, 0);
+    sockaddr_in a{};
+    a.sin_family = AF_INET;
+    a.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+    a.sin_port = 0;
+    ASSERT_EQ(::bind(fd_, reinterpret_cast<sockaddr*>(&a), sizeof a), 0);
+    ASSERT_EQ(::listen(fd_, 64), 0);
+    socklen_t len = sizeof a;
+    ::getsockname(fd_, reinterpret_cast<sockaddr*>(&a), &len);
+    port_ = ntohs(a.sin_port);
+    thread_ = std::thread([this] { Loop(); });
+  }
+  void Stop() {
+    stop_ = true;
+    ::shutdown(fd_, SHUT_RDWR);
+    ::close(fd_);
+    if (thread_.joinable()) thread_.join();
+    for (auto& t : workers_) t.join();
+  }
+  ~TestServer() {
+    if (!stop_) Stop();
+  }
+  std::string Url(const std::string& path) const {
+    return "http://127.0.0.1:" + std::to_string(port_) + path;
+  }
+  int Requests(const std::string& path) {
+    std::lock_guard<std::mutex> l(mu_);
+    return requests_[path];
+  }
+  std::string LastRange(const std::string& path) {
+    std::lock_guard<std::mutex> l(mu_);
+    return ranges_[path];
+  }
+
+ private:
+  void Loop() {
+    while (!stop_) {
+      const int c = ::accept(fd_, nullptr, nullptr);
+      if (c < 0) break;
+      std::lock_guard<std::mutex> l(mu_);
+      workers_.emplace_back([this, c] { Handle(c); });
+    }
+  }
+  void Handle(int c) {
+    std::string req;
+    char buf[4096];
+    while (req.find("\r\n\r\n") == std::string::npos) {
+      const ssize_t n = ::recv(c, buf, sizeof buf, 0);
+      if (n <= 0) break;
+      req.append(buf, n);
+    }
+    const auto sp1 = req.find(' '), sp2 = req.find(' ', sp1 + 1);
+    std::string path = req.substr(sp1 + 1, sp2 - sp1 - 1);
+    path = path.substr(0, path.find('?'));  // static files: the query string is ignored
+    std::string range;
+    std::string lower = req;
+    for (char& ch : lower) ch = static_cast<char>(std::tolower(static_cast<unsigned char>(ch)));
+    if (const auto r = lower.find("\r\nrange: bytes="); r != std::string::npos) {
+      const auto e = req.find("\r\n", r + 2);
+      range = req.substr(r + 15, e - r - 15);
+    }
+    std::string head, body;
+    {
+      std::lock_guard<std::mutex> l(mu_);
+      ++requests_[path];
+      ranges_[path] = range;
+      auto f = files.find(path);
+      if (f == files.end()) {
+        head = "HTTP/1.1 404 Not Found\r\nContent-Length: 0\r\n";
+      } else if (fail_first[path] > 0) {
+        --fail_first[path];
+        head = "HTTP/1.1 500 Internal Server Error\r\nContent-Length: 0\r\n";
+      } else if (!range.empty() && !ignore_range.count(path)) {
+        const std::size_t start = std::stoul(range);
+        if (start >= f->second.size()) {
+          head = "HTTP/1.1 416 Range Not Satisfiable\r\nContent-Length: 0\r\n";
+        } else {
+          body = f->second.substr(start);
+          head = "HTTP/1.1 206 Partial Content\r\nContent-Range: bytes " + std::to_string(start) +
+                 "-" + std::to_string(f->second.size() - 1) + "/" +
+                 std::to_string(f->second.size()) +
+                 "\r\nContent-Length: " + std::to_string(body.size()) + "\r\n";
+        }
+      } else {
+        body = f->second;
+        head = "HTTP/1.1 200 OK\r\nContent-Length: " + std::to_string(body.size()) + "\r\n";
+      }
+    }
+    const std::string resp = head + "Connection: close\r\n\r\n" + body;
+    for (std::size_t sent = 0; sent < resp.size();) {
+      const ssize_t n = ::send(c, resp.data() + sent, resp.size() - sent, MSG_NOSIGNAL);
+      if (n <= 0) break;
+      sent += n;
+    }
+    ::close(c);
+  }
+  int fd_ = -1;
+  int port_ = 0;
+  std::atomic<bool> stop_{false};
+  std::thread thread_;
+  std::vector<std::thread> workers_;
+  std::mutex mu_;
+  std::map<std::string, int> requests_;
+  std::map<std::string, std::string> ranges_;
+};
+
+fs::path Fresh(const std::string& name) {
+  const fs::path d = fs::path(UNDERLOC_TEST_TMP) / "datasets_download" / name;
+  fs::remove_all(d);
+  fs::create_directories(d);
+  return d;
+}
+
+std::string Body(int n, char seed) {
+  std::string s(n, ' ');
+  for (int i = 0; i < n; ++i) s[i] = static_cast<char>(seed + i % 23);
+  return s;
+}
+
+DownloadOptions Fast(const fs::path& dir) {
+  DownloadOptions o;
+  o.dir = dir;
+  o.parallel = 3;
+  o.retries = 3;
+  o.backoff_s = 0.01;
+  o.connect_timeout_s = 5;
+  o.timeout_s = 20;
+  o.quiet = true;
+  return o;
+}
+
+TEST(Download, ParallelRetriesNotFoundResumeAndSkip) {
+  if (!HaveDownloadSupport()) GTEST_SKIP() << "built without libcurl";
+  TestServer srv;
+  for (int i = 0; i < 6; ++i)
+    srv.files["/m/img" + std::to_string(i) + ".jpg"] = Body(3000 + i, 'a');
+  srv.fail_first["/m/img2.jpg"] = 2;  // two 500s, then OK
+  srv.files["/m/big.bin"] = Body(5000, 'A');
+  srv.files["/m/norange.bin"] = Body(4000, '0');
+  srv.ignore_range.insert("/m/norange.bin");
+  srv.Start();
+  const fs::path dir = Fresh("basic");
+  WriteFileAtomic(dir / "big.bin.part", srv.files["/m/big.bin"].substr(0, 1000));
+  WriteFileAtomic(dir / "norange.bin.part", "garbage that must be replaced");
+  WriteFileAtomic(dir / "present.jpg", "already here");
+  std::vector<DownloadItem> items;
+  for (int i = 0; i < 6; ++i) {
+    items.push_back({srv.Url("/m/img" + std::to_string(i) + ".jpg"),
+                     "img" + std::to_string(i) + ".jpg", static_cast<std::size_t>(i + 2)});
+  }
+  items.push_back({srv.Url("/m/missing.jpg"), "missing.jpg", 20});
+  items.push_back({srv.Url("/m/big.bin"), "big.bin", 21});
+  items.push_back({srv.Url("/m/norange.bin"), "norange.bin", 22});
+  items.push_back({srv.Url("/m/present.jpg"), "present.jpg", 23});
+  items.push_back({srv.Url("/m/img0.jpg"), "img0.jpg", 24});  // duplicate name: fetched once
+  const DownloadReport r = DownloadFiles(items, Fast(dir));
+  srv.Stop();
+  EXPECT_EQ(r.downloaded, 8u);
+  EXPECT_EQ(r.resumed, 1u);
+  EXPECT_EQ(r.already_present, 1u);
+  ASSERT_EQ(r.failures.size(), 1u);
+  EXPECT_EQ(r.failures[0].row, 20u);
+  EXPECT_EQ(r.failures[0].reason, "HTTP 404");
+  EXPECT_EQ(srv.Requests("/m/missing.jpg"), 1);  // a 404 is not retried
+  EXPECT_EQ(srv.Requests("/m/img2.jpg"), 3);     // 500, 500, 200
+  EXPECT_EQ(srv.Requests("/m/img0.jpg"), 1);
+  EXPECT_EQ(srv.LastRange("/m/big.bin"), "1000-");
+  for (int i = 0; i < 6; ++i) {
+    const std::string f = "img" + std::to_string(i) + ".jpg";
+    EXPECT_EQ(ReadFileToString(dir / f), srv.files["/m/" + f]) << f;
+  }
+  EXPECT_EQ(ReadFileToString(dir / "big.bin"), srv.files["/m/big.bin"]);
+  EXPECT_EQ(ReadFileToString(dir / "norange.bin"), srv.files["/m/norange.bin"]);
+  EXPECT_EQ(ReadFileToString(dir / "present.jpg"), "already here");
+  EXPECT_FALSE(fs::exists(dir / "big.bin.part"));
+  EXPECT_FALSE(fs::exists(dir / "missing.jpg"));
+  EXPECT_FALSE(fs::exists(dir / "missing.jpg.part") && fs::file_size(dir / "missing.jpg.part") > 0);
+}
+
+TEST(Download, BadOptionsAndNames) {
+  DownloadOptions o;
+  EXPECT_THROW(DownloadFiles({}, o), OptionError);  // no dir
+  o.dir = Fresh("bad");
+  o.parallel = 0;
+  EXPECT_THROW(DownloadFiles({}, o), OptionError);
+  if (!HaveDownloadSupport()) return;
+  o.parallel = 1;
+  EXPECT_THROW(DownloadFiles({{"http://127.0.0.1:1/x", "../x", 3}}, o), Error);
+}
+
+int RunCli(const std::string& cmd) {
+  const int rc = std::system((cmd + " > /dev/null 2>&1").c_str());
+  return WIFEXITED(rc) ? WEXITSTATUS(rc) : -1;
+}
+
+TEST(Download, ImportSquidleDownloadEndToEnd) {
+  if (!HaveDownloadSupport()) GTEST_SKIP() << "built without libcurl";
+  const fs::path cli = UNDERLOC_CLI_PATH;
+  if (!fs::exists(cli)) GTEST_SKIP() << "underloc binary not built: " << cli;
+  TestServer srv;
+  srv.files["/media/a.jpg"] = Body(2000, 'a');
+  srv.files["/media/b.jpg"] = Body(2100, 'b');
+  srv.Start();
+  const fs::path d = Fresh("cli");
+  WriteFileAtomic(d / "export.csv",
+                  "path_best,timestamp_start,pose.lat,pose.lon,pose.dep\n" +
+                      srv.Url("/media/a.jpg") + "?sig=1,2018-07-18 03:00:00,26.6361,127.8653,37\n" +
+                      srv.Url("/media/b.jpg") + ",2018-07-18 03:00:01,26.6362,127.8654,37\n" +
+                      srv.Url("/media/gone.jpg") + ",2018-07-18 03:00:02,26.6363,127.8655,37\n");
+  const std::string cmd = "'" + cli.string() + "' import squidle '" + (d / "export.csv").string() +
+                          "' --images '" + (d / "imgs").string() + "' --out '" +
+                          (d / "seq").string() + "' --download --retries 1 --parallel 2";
+  ASSERT_EQ(RunCli(cmd), 0);
+  srv.Stop();
+  EXPECT_EQ(ReadFileToString(d / "imgs" / "a.jpg"), srv.files["/media/a.jpg"]);
+  const Sequence s = ReadVslamLab(d / "seq");
+  EXPECT_EQ(s.images.size(), 2u);  // gone.jpg: 404, then a "missing image" row
+  const std::string issues = ReadFileToString(d / "seq" / "import_issues.csv");
+  EXPECT_NE(issues.find("4,missing image"), std::string::npos) << issues;
+  EXPECT_TRUE(fs::exists(d / "seq" / "download_failures.csv"));
+}
+
+}  // namespace
+}  // namespace underloc::datasets

@@ -1,0 +1,58 @@
+#pragma once
+// SQUIDLE+ media export CSV (pandas json_normalize, dot-flattened columns) → Sequence.
+//
+// Columns used: `path_best` (URL or path of the image; required), `pose.lat`, `pose.lon` (WGS84
+// degrees; required), `timestamp_start` (ISO-8601; else `pose.timestamp`), `pose.dep` (depth, m,
+// positive down), `pose.alt` (altitude above seabed, m). Everything else is ignored.
+// Positions: UTM east/north in ONE zone for the whole dataset (forced, or the standard zone of the
+// first valid row) minus an optional origin; z = −depth when the depth is known.
+//
+// Rows are reported with their line number (header = line 1) and skipped, or the import fails
+// under `strict`: missing/NaN/out-of-range coordinates, negative or NaN depth, an unparsable
+// timestamp, a duplicate of an earlier row's media (same path_best or same file name), a missing
+// image file. Nothing else is dropped.
+#include <array>
+#include <filesystem>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "underloc/datasets/sequence.h"
+
+namespace underloc::datasets {
+
+struct SquidleOptions {
+  // Folder holding the already-downloaded images, matched by file name (the last path component of
+  // path_best without a URL query). Empty: path_best is a local path (relative to the CSV folder).
+  std::filesystem::path images_dir;
+  std::string utm_zone;  // e.g. "52R"; empty = standard zone of the first valid row
+  std::optional<std::array<double, 2>> origin_m;  // subtracted from (east, north)
+  bool strict = false;                            // any rejected row is fatal
+  bool check_images = true;                       // reject rows whose image file does not exist
+  std::string name;                               // dataset name (default: the CSV file's stem)
+  void Check() const;
+};
+
+struct ImportIssue {
+  std::size_t row = 0;  // line number in the CSV (header = 1)
+  std::string reason;   // "missing coordinates", "negative depth -3.2", ...
+};
+
+struct SquidleImport {
+  Sequence sequence;                // accepted rows in timestamp order, positions in UTM − origin
+  std::vector<ImportIssue> issues;  // rejected rows, in file order
+  std::size_t rows_read = 0;
+};
+
+// Reads and validates an export. Throws underloc::Error naming the file (and row) on a malformed
+// file (missing required column, bad CSV quoting), and on the first issue when strict.
+SquidleImport ReadSquidleExport(const std::filesystem::path& csv, const SquidleOptions& options);
+
+// Parses ISO-8601 UTC date-times ("2016-07-18 03:12:45", "2016-07-18T03:12:45.123456Z",
+// "+09:00" offsets) into ns since the Unix epoch; nullopt when invalid.
+std::optional<std::int64_t> ParseIso8601Ns(const std::string& s);
+
+// The file-name part of a URL or path ("https://x/y/img%201.jpg?sig=…" → "img 1.jpg").
+std::string MediaFileName(const std::string& path_or_url);
+
+}  // namespace underloc::datasets

@@ -1,0 +1,176 @@
+// SQUIDLE+ export import: robust CSV, rejected rows with their numbers, strict mode, UTM, and the
+// `underloc import squidle` command end to end.
+#include "underloc/datasets/squidle.h"
+
+#include <gtest/gtest.h>
+
+#include <cstdlib>
+#include <filesystem>
+
+#include "underloc/core/error.h"
+#include "underloc/core/fs.h"
+#include "underloc/datasets/open_dataset.h"
+#include "underloc/datasets/utm.h"
+#include "underloc/datasets/vslamlab.h"
+
+namespace underloc::datasets {
+namespace {
+namespace fs = std::filesystem;
+
+fs::path Fresh(const std::string& name) {
+  const fs::path d = fs::path(UNDERLOC_TEST_TMP) / "datasets_squidle" / name;
+  fs::remove_all(d);
+  fs::create_directories(d);
+  return d;
+}
+
+// BOM, CRLF, quoted fields with commas and doubled quotes; rows 3-7 and 9 are bad.
+const char* kExport =
+    "\xEF\xBB\xBFid,path_best,timestamp_start,pose.lat,pose.lon,pose.alt,pose.dep,"
+    "deployment.key\r\n"
+    "1,imgs/img1.jpg,2018-07-18 03:12:45.5,26.6361,127.8653,2.1,37.2,\"ssk18-01, \"\"A\"\"\"\r\n"
+    "2,imgs/img3.jpg,2018-07-18 03:12:46,,127.8653,2.0,37.0,ssk18-01\r\n"
+    "3,imgs/img4.jpg,2018-07-18 03:12:47,NaN,127.8653,2.0,37.0,ssk18-01\r\n"
+    "4,imgs/img5.jpg,2018-07-18 03:12:48,26.6362,127.8654,2.0,-3.5,ssk18-01\r\n"
+    "5,imgs/img1.jpg,2018-07-18 03:12:49,26.6361,127.8653,2.1,37.2,ssk18-01\r\n"
+    "6,imgs/img9.jpg,2018-07-18 03:12:50,26.6363,127.8655,2.0,37.0,ssk18-01\r\n"
+    "7,\"https://squidle.org/api/media/img2.jpg?sig=a,b\",2018-07-18T03:12:40Z,26.6360,"
+    "127.8652,,36.9,\"x, y\"\r\n"
+    "8,imgs/img6.jpg,18/07/2018,26.6360,127.8652,2.0,36.9,ssk18-01\r\n";
+
+fs::path WriteFixture(const std::string& name) {
+  const fs::path d = Fresh(name);
+  fs::create_directories(d / "imgs");
+  for (const char* f : {"img1.jpg", "img2.jpg", "img3.jpg", "img4.jpg", "img5.jpg", "img6.jpg"}) {
+    WriteFileAtomic(d / "imgs" / f, "jpeg");
+  }
+  WriteFileAtomic(d / "export.csv", kExport);
+  return d;
+}
+
+TEST(Squidle, Iso8601AndMediaNames) {
+  EXPECT_EQ(ParseIso8601Ns("1970-01-01T00:00:00Z"), 0);
+  EXPECT_EQ(ParseIso8601Ns("2000-03-01 00:00:00"), 951868800LL * 1000000000LL);
+  EXPECT_EQ(ParseIso8601Ns("1970-01-01T09:00:00+09:00"), 0);
+  EXPECT_EQ(ParseIso8601Ns("1970-01-01 00:00:01.5"), 1500000000);
+  EXPECT_EQ(ParseIso8601Ns("1970-01-02"), 86400LL * 1000000000LL);
+  EXPECT_FALSE(ParseIso8601Ns("18/07/2018"));
+  EXPECT_FALSE(ParseIso8601Ns("2018-13-01"));
+  EXPECT_FALSE(ParseIso8601Ns("2018-07-18 03:12:45junk"));
+  EXPECT_EQ(MediaFileName("https://x.org/y/img%201.jpg?sig=a"), "img 1.jpg");
+  EXPECT_EQ(MediaFileName("imgs/a.png"), "a.png");
+}
+
+TEST(Squidle, RejectsBadRowsWithRowNumbers) {
+  const fs::path d = WriteFixture("report");
+  SquidleOptions o;
+  o.images_dir = d / "imgs";
+  const SquidleImport imp = ReadSquidleExport(d / "export.csv", o);
+  EXPECT_EQ(imp.rows_read, 8u);
+  ASSERT_EQ(imp.issues.size(), 6u);
+  const std::vector<std::size_t> rows = {3, 4, 5, 6, 7, 9};
+  const std::vector<std::string> why = {"missing or NaN coordinates",
+                                        "missing or NaN coordinates",
+                                        "negative depth -3.5",
+                                        "duplicate media of row 2",
+                                        "missing image",
+                                        "invalid timestamp '18/07/2018'"};
+  for (std::size_t i = 0; i < rows.size(); ++i) {
+    EXPECT_EQ(imp.issues[i].row, rows[i]);
+    EXPECT_NE(imp.issues[i].reason.find(why[i]), std::string::npos) << imp.issues[i].reason;
+  }
+  const Sequence& s = imp.sequence;
+  ASSERT_EQ(s.images.size(), 2u);
+  // Sorted by time: the URL row (03:12:40) comes first.
+  EXPECT_EQ(s.images[0].name, "img2.jpg");
+  EXPECT_EQ(s.images[0].source_row, 8u);
+  EXPECT_FALSE(s.images[0].altitude_m);
+  EXPECT_EQ(s.images[1].name, "img1.jpg");
+  EXPECT_EQ(*s.images[1].timestamp_ns - *s.images[0].timestamp_ns, 5500000000LL);
+  EXPECT_EQ(s.utm_zone, "52N");
+  const UtmPoint u = LatLonToUtm(26.6361, 127.8653, ParseUtmZone("52R"));
+  EXPECT_DOUBLE_EQ(s.images[1].position->x_m, u.easting_m);
+  EXPECT_DOUBLE_EQ(*s.images[1].position->z_m, -37.2);
+  EXPECT_DOUBLE_EQ(*s.images[1].depth_m, 37.2);
+  EXPECT_DOUBLE_EQ(*s.images[1].altitude_m, 2.1);
+  // Forced zone + origin.
+  o.utm_zone = "52R";
+  o.origin_m = std::array<double, 2>{u.easting_m - 10.0, u.northing_m + 5.0};
+  const SquidleImport imp2 = ReadSquidleExport(d / "export.csv", o);
+  EXPECT_NEAR(imp2.sequence.images[1].position->x_m, 10.0, 1e-9);
+  EXPECT_NEAR(imp2.sequence.images[1].position->y_m, -5.0, 1e-9);
+}
+
+TEST(Squidle, StrictAndMalformedFiles) {
+  const fs::path d = WriteFixture("strict");
+  SquidleOptions o;
+  o.images_dir = d / "imgs";
+  o.strict = true;
+  try {
+    ReadSquidleExport(d / "export.csv", o);
+    FAIL();
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("export.csv:3"), std::string::npos) << e.what();
+  }
+  WriteFileAtomic(d / "nolon.csv", "path_best,pose.lat,pose.dep\na.jpg,1,2\n");
+  try {
+    ReadSquidleExport(d / "nolon.csv", {});
+    FAIL();
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("nolon.csv:1: missing column 'pose.lon'"),
+              std::string::npos)
+        << e.what();
+  }
+  // Without --images, a URL cannot be mapped; a relative path is relative to the CSV.
+  const SquidleImport imp = ReadSquidleExport(d / "export.csv", {});
+  EXPECT_EQ(imp.sequence.images.size(), 1u);
+  EXPECT_NE(imp.issues.back().reason.find("invalid timestamp"), std::string::npos);
+  bool url_issue = false;
+  for (const auto& is : imp.issues) url_issue |= is.reason.find("is a URL") != std::string::npos;
+  EXPECT_TRUE(url_issue);
+  o.images_dir = d / "nope";
+  EXPECT_THROW(ReadSquidleExport(d / "export.csv", o), OptionError);
+  o.images_dir.clear();
+  o.utm_zone = "99Q";
+  EXPECT_THROW(ReadSquidleExport(d / "export.csv", o), OptionError);
+  // Auto-detection opens the export directly, reporting the skipped rows as warnings.
+  DatasetOptions od;
+  od.images_dir = d / "imgs";
+  const Sequence s = OpenDataset(d / "export.csv", od);
+  EXPECT_EQ(s.images.size(), 2u);
+  EXPECT_EQ(s.warnings.size(), 6u);
+}
+
+int RunCli(const std::string& cmd) {
+  const int rc = std::system((cmd + " > /dev/null 2>&1").c_str());
+  return WIFEXITED(rc) ? WEXITSTATUS(rc) : -1;
+}
+
+TEST(ImportCli, SquidleEndToEnd) {
+  const fs::path cli = UNDERLOC_CLI_PATH;
+  if (!fs::exists(cli)) GTEST_SKIP() << "underloc binary not built: " << cli;
+  const fs::path d = WriteFixture("cli");
+  const fs::path out = d / "seq";
+  const std::string base = "'" + cli.string() + "' import squidle '" + (d / "export.csv").string() +
+                           "' --images '" + (d / "imgs").string() + "' --out '" + out.string() +
+                           "' --utm-zone 52R";
+  EXPECT_EQ(RunCli(base + " --strict"), 2);  // bad rows are fatal under --strict
+  EXPECT_FALSE(fs::exists(out / "rgb.csv"));
+  ASSERT_EQ(RunCli(base), 0);
+  const Sequence s = ReadVslamLab(out);
+  ASSERT_EQ(s.images.size(), 2u);
+  EXPECT_EQ(s.utm_zone, "52N");
+  EXPECT_TRUE(fs::exists(out / "rgb_0" / "img1.jpg"));
+  EXPECT_DOUBLE_EQ(*s.images[1].depth_m, 37.2);
+  const std::string issues = ReadFileToString(out / "import_issues.csv");
+  EXPECT_NE(issues.find("5,negative depth -3.5"), std::string::npos) << issues;
+  EXPECT_NE(issues.find("9,"), std::string::npos) << issues;
+  EXPECT_EQ(RunCli(base), 2);  // refuses a non-empty output folder
+  EXPECT_EQ(RunCli(base + " --overwrite --origin 1000,2000"), 0);
+  const Sequence s2 = ReadVslamLab(out);
+  EXPECT_NEAR(s2.images[1].position->x_m, s.images[1].position->x_m - 1000.0, 1e-6);
+  EXPECT_EQ(RunCli(base + " --overwrite --origin 1000"), 2);  // malformed origin
+}
+
+}  // namespace
+}  // namespace underloc::datasets
