@@ -1,0 +1,102 @@
+// Integration test of `underloc change` (skips when the CLI binary has not been built).
+#include <gtest/gtest.h>
+
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
+
+#include "underloc/core/fs.h"
+
+namespace {
+namespace fs = std::filesystem;
+
+class CliChange : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    if (!fs::exists(UNDERLOC_CLI_PATH)) {
+      GTEST_SKIP() << "underloc CLI not built at " << UNDERLOC_CLI_PATH;
+    }
+    dir_ = fs::path(UNDERLOC_TEST_TMP) / "change_cli_test";
+    fs::remove_all(dir_);
+    fs::create_directories(dir_ / "masks");
+    cv::Mat q(60, 80, CV_8UC3);
+    cv::randu(q, 0, 255);
+    cv::GaussianBlur(q, q, {5, 5}, 1.5);
+    cv::Mat d;
+    cv::warpAffine(q, d, cv::Mat(cv::Matx23d(1, 0, 6, 0, 1, -4)), q.size(), cv::INTER_NEAREST);
+    cv::imwrite((dir_ / "q.png").string(), q);
+    cv::imwrite((dir_ / "d.png").string(), d);
+    cv::Mat mq = cv::Mat::zeros(q.size(), CV_8U), md = mq.clone();
+    mq(cv::Rect(10, 10, 20, 20)).setTo(255);
+    md(cv::Rect(16, 6, 20, 20)).setTo(255);
+    md(cv::Rect(50, 30, 10, 10)).setTo(255);
+    cv::imwrite((dir_ / "masks" / "q.png").string(), mq);
+    cv::imwrite((dir_ / "masks" / "d.png").string(), md);
+    underloc::WriteFileAtomic(dir_ / "H.json", R"({"H": [1, 0, 6, 0, 1, -4, 0, 0, 1]})");
+  }
+
+  int RunCli(const std::string& args) {
+    const std::string cmd = std::string(UNDERLOC_CLI_PATH) + " change " + args + " > " +
+                            (dir_ / "stdout.txt").string() + " 2> " +
+                            (dir_ / "stderr.txt").string();
+    const int rc = std::system(cmd.c_str());
+    return WIFEXITED(rc) ? WEXITSTATUS(rc) : -1;
+  }
+
+  std::string Base() const {
+    return "--query " + (dir_ / "q.png").string() + " --db " + (dir_ / "d.png").string() + " --H " +
+           (dir_ / "H.json").string();
+  }
+
+  fs::path dir_;
+};
+
+TEST_F(CliChange, MaskFolderByStem) {
+  const fs::path out = dir_ / "out";
+  ASSERT_EQ(RunCli(Base() + " --masks " + (dir_ / "masks").string() +
+                   " --scale-m-per-px 0.01 --out " + out.string()),
+            0)
+      << underloc::ReadFileToString(dir_ / "stderr.txt");
+  const auto j = underloc::ReadJsonFile(out / "change.json");
+  EXPECT_DOUBLE_EQ(j["iou"]["iou"].get<double>(), 0.8);
+  EXPECT_EQ(j["changed_px"], 100);
+  EXPECT_NEAR(j["changed_area_m2"].get<double>(), 0.01, 1e-12);
+  EXPECT_EQ(j["mask_source"]["query"], "files:binary");
+  for (const char* f : {"change_map.png", "warp_overlay.png", "query_mask_warped.png",
+                        "overlap.png", "ssim_map.png", "change.csv"}) {
+    EXPECT_TRUE(fs::exists(out / f)) << f;
+  }
+  const std::string csv = underloc::ReadFileToString(out / "change.csv");
+  EXPECT_NE(csv.find(",0.8,0.8,"), std::string::npos) << csv;
+}
+
+TEST_F(CliChange, ExplicitFilesAndClassicalDefault) {
+  ASSERT_EQ(
+      RunCli(Base() + " --masks-query " + (dir_ / "masks" / "q.png").string() + " --masks-db " +
+             (dir_ / "masks" / "d.png").string() + " --out " + (dir_ / "o1").string()),
+      0);
+  EXPECT_DOUBLE_EQ(underloc::ReadJsonFile(dir_ / "o1" / "change.json")["iou"]["iou"].get<double>(),
+                   0.8);
+  ASSERT_EQ(RunCli(Base() + " --out " + (dir_ / "o2").string()), 0)
+      << underloc::ReadFileToString(dir_ / "stderr.txt");
+  EXPECT_EQ(underloc::ReadJsonFile(dir_ / "o2" / "change.json")["mask_source"]["db"],
+            "classical:slic");
+}
+
+TEST_F(CliChange, ErrorsNameTheProblem) {
+  cv::imwrite((dir_ / "masks" / "bad.png").string(), cv::Mat::zeros(10, 10, CV_8U));
+  EXPECT_EQ(
+      RunCli(Base() + " --masks-query " + (dir_ / "masks" / "bad.png").string() + " --masks-db " +
+             (dir_ / "masks" / "d.png").string() + " --out " + (dir_ / "o3").string()),
+      2);
+  EXPECT_NE(underloc::ReadFileToString(dir_ / "stderr.txt").find("bad.png: mask is 10x10"),
+            std::string::npos);
+  EXPECT_EQ(RunCli(Base() + " --masks-query " + (dir_ / "masks" / "q.png").string() + " --out " +
+                   (dir_ / "o4").string()),
+            2);  // --masks-db missing
+  EXPECT_NE(RunCli(Base() + " --segmenter sam9 --out " + (dir_ / "o5").string()), 0);
+}
+
+}  // namespace

@@ -1,0 +1,148 @@
+// requires: underloc_change
+// `underloc change --query Q --db D --H FILE [--masks ...] --out DIR`: compare one registered pair
+// (the query warped into the database image with H) and write change.json, change.csv and images.
+#include <spdlog/spdlog.h>
+
+#include <filesystem>
+#include <iostream>
+#include <memory>
+#include <opencv2/imgcodecs.hpp>
+
+#include "underloc/change/change_map.h"
+#include "underloc/change/compare.h"
+#include "underloc/change/mask_source.h"
+#include "underloc/cli/command.h"
+#include "underloc/core/error.h"
+#include "underloc/core/fs.h"
+
+namespace underloc::cli {
+namespace {
+namespace fs = std::filesystem;
+using namespace underloc::change;
+
+struct ChangeArgs {
+  std::string query, db, h_file, out;
+  std::string masks_query, masks_db, masks_dir;
+  std::string segmenter;  // "" = files when any mask flag is given, else classical
+  std::string mask_kind = "binary";
+  std::string classes;
+  std::string colour_norm = "mean_std";
+  bool json = false;
+  ChangeOptions change;
+  ClassicalOptions classical;
+};
+
+cv::Mat LoadBgr(const std::string& path) {
+  cv::Mat img = cv::imread(path, cv::IMREAD_COLOR);
+  if (img.empty()) throw Error("cannot read image: " + path);
+  return img;
+}
+
+int Run(ChangeArgs a) {
+  a.change.colour_norm = ParseColourNorm(a.colour_norm);
+  a.change.Check();
+  const bool any_mask_flag = !a.masks_query.empty() || !a.masks_db.empty() || !a.masks_dir.empty();
+  std::string segmenter =
+      a.segmenter.empty() ? (any_mask_flag ? "files" : "classical") : a.segmenter;
+  if (segmenter == "classical" && any_mask_flag) {
+    throw OptionError(
+        "--segmenter classical makes its own masks; drop --masks/--masks-query/--masks-db");
+  }
+  if (segmenter == "files") {
+    if (a.masks_dir.empty() && (a.masks_query.empty() || a.masks_db.empty())) {
+      throw OptionError("--segmenter files needs --masks DIR or both --masks-query and --masks-db");
+    }
+  } else if (segmenter != "classical") {
+    throw OptionError("--segmenter '" + segmenter + "' unknown; allowed: classical, files");
+  }
+  const cv::Mat query = LoadBgr(a.query), db = LoadBgr(a.db);
+  const cv::Matx33d H = ReadHomographyFile(a.h_file);
+
+  MaskSourceOptions so;
+  so.name = segmenter;
+  so.mask_dir = a.masks_dir;
+  so.kind = ParseMaskKind(a.mask_kind);
+  so.class_table = a.classes;
+  so.classical = a.classical;
+  std::unique_ptr<MaskSource> source = MaskSource::Create(so);
+  if (auto* files = dynamic_cast<FilesMaskSource*>(source.get())) {
+    if (!a.masks_query.empty()) files->SetExplicit(a.query, a.masks_query);
+    if (!a.masks_db.empty()) files->SetExplicit(a.db, a.masks_db);
+  }
+  MaskPair masks{source->Masks(query, a.query), source->Masks(db, a.db)};
+  masks.query.source = source->Name();
+  masks.db.source = source->Name();
+
+  const ChangeResult r = CompareRegisteredPair(query, db, H, masks, a.change);
+  nlohmann::json j = WriteChangeArtefacts(a.out, db, r, a.change);
+  j["query"] = a.query;
+  j["db"] = a.db;
+  j["H_file"] = a.h_file;
+  j["convention"] =
+      "H maps a query pixel (x, y, 1) to the database image; pixel centres at integer coordinates; "
+      "all maps are in database-image pixels";
+  WriteJsonAtomic(fs::path(a.out) / "change.json", j);
+  WriteFileAtomic(fs::path(a.out) / "change.csv",
+                  ChangeCsvHeader() + ChangeCsvRow(a.query, a.db, r));
+  if (a.json) {
+    std::cout << j.dump(2) << "\n";
+  } else {
+    std::cout << "IoU " << r.iou.iou << (r.iou.both_empty ? " (both masks empty)" : "")
+              << ", overlap IoU " << r.overlap_iou.iou << ", SSIM " << r.ssim.mean << ", changed "
+              << r.changed_px << " px";
+    if (r.changed_area_m2) std::cout << " (" << *r.changed_area_m2 << " m2)";
+    std::cout << ", overlap " << 100.0 * r.overlap_fraction << "% of the database image\n";
+  }
+  spdlog::debug("change: wrote {}", a.out);
+  return 0;
+}
+
+CommandRegistrar reg(
+    "change", "Compare a registered pair: warp the query's masks into the database image with H",
+    [](CLI::App& app) {
+      auto a = std::make_shared<ChangeArgs>();
+      app.add_option("--query", a->query, "Query image")->required()->check(CLI::ExistingFile);
+      app.add_option("--db", a->db, "Database image")->required()->check(CLI::ExistingFile);
+      app.add_option("--H", a->h_file,
+                     "Homography file mapping query pixels to the database image: JSON "
+                     "{\"H\": [9 numbers row-major]} or plain text 3x3")
+          ->required()
+          ->check(CLI::ExistingFile);
+      app.add_option("--out", a->out, "Output folder")->required();
+      app.add_option("--masks-query", a->masks_query, "Mask file of the query image")
+          ->check(CLI::ExistingFile);
+      app.add_option("--masks-db", a->masks_db, "Mask file of the database image")
+          ->check(CLI::ExistingFile);
+      app.add_option("--masks", a->masks_dir, "Folder of masks named by image file stem")
+          ->check(CLI::ExistingDirectory);
+      app.add_option("--segmenter", a->segmenter,
+                     "Mask source: classical (SLIC, no model) or files (default: files when mask "
+                     "flags are given, else classical)");
+      app.add_option("--mask-kind", a->mask_kind, "What mask files hold: binary|instance|labels")
+          ->capture_default_str();
+      app.add_option("--classes", a->classes, "Class table (CSV id,name,r,g,b or YAML) for labels")
+          ->check(CLI::ExistingFile);
+      app.add_option("--scale-m-per-px", a->change.scale_m_per_px,
+                     "Database-image ground sampling in m/px (areas in m2); 0 = unknown")
+          ->capture_default_str();
+      app.add_option("--colour-norm", a->colour_norm, "Colour normalisation: mean_std|none")
+          ->capture_default_str();
+      app.add_option("--ssim-change-thresh", a->change.ssim_change_thresh,
+                     "Local SSIM below this marks a pixel changed")
+          ->capture_default_str();
+      app.add_option("--classical-region-px", a->classical.region_size_px,
+                     "Classical segmenter: SLIC superpixel size")
+          ->capture_default_str();
+      app.add_option("--classical-thresh", a->classical.distance_thresh,
+                     "Classical segmenter: robust distance to the background for structure")
+          ->capture_default_str();
+      app.add_option("--classical-flatten", a->classical.flatten_sigma_frac,
+                     "Classical segmenter: illumination flattening sigma as a fraction of the long "
+                     "image side (0 = off)")
+          ->capture_default_str();
+      app.add_flag("--json", a->json, "Print change.json to stdout");
+      return [a]() { return Run(*a); };
+    });
+
+}  // namespace
+}  // namespace underloc::cli
