@@ -17,6 +17,8 @@ PACKAGES=(
   libbenchmark-dev         # micro-benchmarks
   libcairo2-dev            # plots (PNG and SVG)
   libgeographiclib-dev     # WGS84 -> UTM for SQUIDLE+ imports
+  libcurl4-openssl-dev     # `underloc import squidle --download`
+  python3-onnx             # writes the small ONNX models the onnx tests use (no weights)
   python3-opencv python3-numpy # only for the side-by-side Python baseline in bench/
 )
 
@@ -38,3 +40,7 @@ if [ ${#missing[@]} -gt 0 ]; then
   fi
   rm -f "$log"
 fi
+
+# ONNX Runtime (not a Debian package): pinned tarballs from the npm registry, sha256-checked,
+# unpacked into third_party/onnxruntime/ (see the script). Needed for the learned models only.
+"$(dirname "$0")/setup-onnxruntime.sh"

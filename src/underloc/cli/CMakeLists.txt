@@ -28,6 +28,10 @@ set_target_properties(underloc_cli PROPERTIES OUTPUT_NAME underloc)
 target_include_directories(underloc_cli PRIVATE ${PROJECT_SOURCE_DIR}/src)
 target_link_libraries(underloc_cli PRIVATE CLI11::CLI11 spdlog::spdlog yaml-cpp underloc_pipeline
                       underloc_core ${UNDERLOC_CLI_LIBS})
+if(TARGET underloc_onnx)
+  target_link_libraries(underloc_cli PRIVATE underloc_onnx)
+  target_compile_definitions(underloc_cli PRIVATE UNDERLOC_HAVE_ONNX=1)
+endif()
 install(TARGETS underloc_cli RUNTIME DESTINATION bin)
 
 underloc_add_test(cli/cli_test SOURCES cli_test.cc

@@ -17,6 +17,8 @@ struct IndexArgs {
 };
 
 int Run(IndexArgs& a) {
+  if (!a.options.features.model_dir.empty())
+    a.options.features.model_dir = std::filesystem::absolute(a.options.features.model_dir).string();
   std::vector<std::filesystem::path> skipped;
   const auto items = CollectImages(a.images, a.dataset, &skipped, &a.options.preprocess);
   for (const auto& s : skipped) spdlog::warn("not an image, skipped: {}", s.string());

@@ -23,6 +23,8 @@ int Run(QueryArgs& a) {
     throw Error("index " + a.index + " was built with features '" + have +
                 "', this query asks for '" + a.features + "': rebuild the index with --features " +
                 a.features + " or drop --features");
+  if (a.options.matcher.model_dir.empty())
+    a.options.matcher.model_dir = index.options().features.model_dir;
   std::vector<std::filesystem::path> skipped;
   PreprocessOptions pre;
   const auto items = CollectImages(a.images, a.dataset, &skipped, &pre);

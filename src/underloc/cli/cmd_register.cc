@@ -20,11 +20,13 @@ struct RegisterArgs {
   RegistrationOptions registration;
 };
 
-int Run(const RegisterArgs& a) {
+int Run(RegisterArgs& a) {
   a.preprocess.Check();
   a.registration.Check();
   auto extractor = CreateFeatureExtractor(a.features);
-  auto matcher = CreateMatcher(a.matcher);
+  MatcherOptions mo = a.matcher;
+  if (mo.model_dir.empty()) mo.model_dir = a.features.model_dir;
+  auto matcher = CreateMatcher(mo);
   Stopwatch sw;
   const auto f1 = extractor->Extract(Preprocess(LoadImageBgr(a.first), a.preprocess));
   const auto f2 = extractor->Extract(Preprocess(LoadImageBgr(a.second), a.preprocess));

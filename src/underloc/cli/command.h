@@ -12,11 +12,10 @@
 //
 // The setup function adds flags to the subcommand's CLI::App and returns the function run when the
 // subcommand is chosen. Errors thrown as underloc::Error are printed as "error: <message>", exit 2.
+#include <CLI/CLI.hpp>
 #include <functional>
 #include <string>
 #include <vector>
-
-#include <CLI/CLI.hpp>
 
 namespace underloc::cli {
 

@@ -24,6 +24,8 @@ void AddFeatureFlags(CLI::App& app, FeatureOptions& o) {
       ->default_val(o.type);
   app.add_option("--max-keypoints", o.max_keypoints, "Strongest keypoints kept per image")
       ->default_val(o.max_keypoints);
+  app.add_option("--models", o.model_dir,
+                 "Folder with ONNX model files for learned features (see `underloc models`)");
 }
 
 void AddMatcherFlags(CLI::App& app, MatcherOptions& o) {
@@ -32,6 +34,8 @@ void AddMatcherFlags(CLI::App& app, MatcherOptions& o) {
   app.add_option("--ratio", o.ratio, "Lowe ratio threshold (1 disables)")->default_val(o.ratio);
   app.add_option("--match-backend", o.backend, "Float descriptors: gemm (exact) | flann")
       ->default_val(o.backend);
+  app.add_option("--matcher-models", o.model_dir,
+                 "Folder with ONNX model files for learned matchers (default: --models)");
 }
 
 void AddRegistrationFlags(CLI::App& app, RegistrationOptions& o) {

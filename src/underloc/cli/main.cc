@@ -1,12 +1,15 @@
 // The `underloc` command line: a thin layer over the stage libraries. See cli/command.h.
+#include <spdlog/spdlog.h>
+
 #include <algorithm>
 #include <iostream>
-
-#include <spdlog/spdlog.h>
 
 #include "underloc/cli/command.h"
 #include "underloc/core/error.h"
 #include "underloc/core/version.h"
+#ifdef UNDERLOC_HAVE_ONNX
+#include "underloc/onnx/register.h"
+#endif
 
 namespace underloc::cli {
 std::vector<CommandSpec>& CommandRegistry() {
@@ -17,6 +20,9 @@ std::vector<CommandSpec>& CommandRegistry() {
 
 int main(int argc, char** argv) {
   using namespace underloc;
+#ifdef UNDERLOC_HAVE_ONNX
+  RegisterOnnxModels();  // learned extractors/matchers join the registries (--features xfeat ...)
+#endif
   CLI::App app{
       "UnderLoc: find the same patch of seafloor again across image surveys, register the two "
       "images and measure what changed."};

@@ -41,6 +41,7 @@ nlohmann::json FeatureOptions::ToJson() const {
           {"sift_contrast_threshold", sift_contrast_threshold},
           {"orb_fast_threshold", orb_fast_threshold},
           {"akaze_threshold", akaze_threshold},
+          {"model_dir", model_dir},
           {"tag", Tag()}};
 }
 

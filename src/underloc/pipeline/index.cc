@@ -97,6 +97,7 @@ IndexOptions OptionsFromManifest(const nlohmann::json& m) {
   o.features.sift_contrast_threshold = f.at("sift_contrast_threshold");
   o.features.orb_fast_threshold = f.at("orb_fast_threshold");
   o.features.akaze_threshold = f.at("akaze_threshold");
+  o.features.model_dir = f.value("model_dir", "");
   const auto& p = m.at("producer").at("preprocess");
   o.preprocess.max_long_side = p.at("max_long_side");
   o.preprocess.max_short_side = p.at("max_short_side");

@@ -1,0 +1,143 @@
+#include "underloc/onnx/global_model.h"
+
+#include <cmath>
+#include <opencv2/imgproc.hpp>
+
+#include "underloc/core/error.h"
+#include "underloc/onnx/xfeat.h"
+
+namespace underloc::onnx {
+
+std::vector<std::string> GlobalPresetNames() {
+  return {"megaloc",  "megaloc-native", "megaloc-colmap", "mixvpr",
+          "cosplace", "netvlad",        "cricavpr",       "custom"};
+}
+
+GlobalModelOptions GlobalPreset(const std::string& preset) {
+  GlobalModelOptions o;
+  o.preset = preset;
+  auto fixed = [&](int w, int h, int dim) {
+    o.size_policy = "fixed";
+    o.width = w;
+    o.height = h;
+    o.dim = dim;
+  };
+  if (preset == "megaloc") {
+    fixed(322, 322, 8448);
+  } else if (preset == "megaloc-native") {
+    o.size_policy = "multiple";
+    o.multiple = 14;
+    o.dim = 8448;
+  } else if (preset == "megaloc-colmap") {
+    fixed(518, 518, 8448);
+    o.normalize = false;
+  } else if (preset == "mixvpr") {
+    fixed(320, 320, 4096);
+  } else if (preset == "cosplace") {
+    fixed(512, 512, 0);
+  } else if (preset == "netvlad") {
+    fixed(640, 480, 4096);
+  } else if (preset == "cricavpr") {
+    fixed(224, 224, 10752);
+  } else if (preset != "custom") {
+    std::string known;
+    for (const auto& n : GlobalPresetNames()) known += (known.empty() ? "" : ", ") + n;
+    throw OptionError("global model preset '" + preset + "' is unknown; known: " + known);
+  }
+  return o;
+}
+
+void GlobalModelOptions::Check() const {
+  if (model_path.empty()) throw OptionError("global model: model_path must be given");
+  if (size_policy != "fixed" && size_policy != "multiple")
+    throw OptionError("global model: size_policy must be fixed or multiple, got '" + size_policy +
+                      "'");
+  if (size_policy == "fixed" && (width < 1 || height < 1 || width > 8192 || height > 8192))
+    throw OptionError(
+        "global model: width and height must be in [1, 8192] for size_policy fixed, got " +
+        std::to_string(width) + "x" + std::to_string(height));
+  if (size_policy == "multiple" && (multiple < 1 || multiple > 1024))
+    throw OptionError("global model: multiple must be in [1, 1024]");
+  for (float s : std)
+    if (!(s > 0)) throw OptionError("global model: std entries must be > 0");
+  if (channel_order != "rgb" && channel_order != "bgr")
+    throw OptionError("global model: channel_order must be rgb or bgr, got '" + channel_order +
+                      "'");
+  if (dim < 0) throw OptionError("global model: dim must be >= 0");
+  session.Check();
+}
+
+GlobalDescriptorModel::GlobalDescriptorModel(const GlobalModelOptions& options)
+    : options_(options) {
+  options_.Check();
+  std::vector<TensorSpec> gin, gout;
+  OnnxModel::Describe(options_.model_path, &gin, &gout);
+  ModelContract c;
+  c.model = "global descriptor (" + options_.preset + ")";
+  std::string in_name = options_.input_name, out_name = options_.output_name;
+  if (in_name.empty()) {
+    if (gin.size() != 1)
+      throw Error("ONNX model " + options_.model_path + " has " + std::to_string(gin.size()) +
+                  " inputs (" + SpecsText(gin) + "); a global model has one (or set input_name)");
+    in_name = gin[0].name;
+  }
+  if (out_name.empty()) {
+    if (gout.empty()) throw Error("ONNX model " + options_.model_path + " has no output");
+    out_name = gout[0].name;
+  }
+  std::vector<int64_t> in_dims = {-1, 3, -1, -1};
+  if (options_.size_policy == "fixed") {
+    in_dims[2] = options_.height;
+    in_dims[3] = options_.width;
+  }
+  c.inputs = {{in_name, ElementType::kFloat32, in_dims}};
+  int out_rank = 2;
+  for (const auto& s : gout)
+    if (s.name == out_name) out_rank = static_cast<int>(s.dims.size());
+  const int64_t d = options_.dim > 0 ? options_.dim : -1;
+  c.outputs = {{out_name, ElementType::kFloat32,
+                out_rank == 1 ? std::vector<int64_t>{d} : std::vector<int64_t>{-1, d}}};
+  model_ = std::make_unique<OnnxModel>(options_.model_path, c, options_.session);
+  dim_ = options_.dim;
+}
+
+GlobalDescriptorModel::~GlobalDescriptorModel() = default;
+
+Tensor GlobalDescriptorModel::Preprocess(const cv::Mat& bgr) const {
+  if (bgr.empty() || bgr.type() != CV_8UC3)
+    throw Error("global model: expected an 8-bit BGR image");
+  int w = options_.width, h = options_.height;
+  if (options_.size_policy == "multiple") {
+    const int m = options_.multiple;
+    w = std::max(m, static_cast<int>(std::lround(static_cast<double>(bgr.cols) / m)) * m);
+    h = std::max(m, static_cast<int>(std::lround(static_cast<double>(bgr.rows) / m)) * m);
+  }
+  const InputMapping map = InputMapping::Make(bgr.cols, bgr.rows, w, h, "stretch");
+  const cv::Mat in = map.ToInput(bgr);
+  const float* mean = options_.normalize ? options_.mean.data() : nullptr;
+  const float* sd = options_.normalize ? options_.std.data() : nullptr;
+  return Tensor::Float({1, 3, h, w}, BgrToNchw(in, options_.channel_order == "rgb", mean, sd));
+}
+
+Eigen::VectorXf GlobalDescriptorModel::Describe(const cv::Mat& bgr) const {
+  const auto out = model_->Run({Preprocess(bgr)});
+  const Tensor& t = out[0];
+  if (t.shape.size() == 2 && t.shape[0] != 1)
+    throw Error("ONNX model " + options_.model_path + ": output batch is " +
+                std::to_string(t.shape[0]) + ", expected 1");
+  Eigen::VectorXf v =
+      Eigen::Map<const Eigen::VectorXf>(t.f.data(), static_cast<Eigen::Index>(t.f.size()));
+  if (options_.dim > 0 && v.size() != options_.dim)
+    throw Error("ONNX model " + options_.model_path + ": descriptor has " +
+                std::to_string(v.size()) + " values, preset " + options_.preset + " expects " +
+                std::to_string(options_.dim));
+  if (!v.allFinite())
+    throw Error("ONNX model " + options_.model_path + ": descriptor is not finite");
+  if (options_.l2_normalize) {
+    const float n = v.norm();
+    if (n > 0) v /= n;
+  }
+  return v;
+}
+
+}  // namespace underloc::onnx

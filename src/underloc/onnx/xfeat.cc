@@ -1,0 +1,299 @@
+#include "underloc/onnx/xfeat.h"
+
+#include <algorithm>
+#include <numeric>
+#include <opencv2/imgproc.hpp>
+#include <regex>
+
+#include "underloc/core/error.h"
+
+namespace underloc::onnx {
+
+namespace fs = std::filesystem;
+
+InputMapping InputMapping::Make(int work_width, int work_height, int input_width, int input_height,
+                                const std::string& orientation) {
+  if (work_width <= 0 || work_height <= 0 || input_width <= 0 || input_height <= 0)
+    throw Error("InputMapping: sizes must be positive");
+  if (orientation != "auto" && orientation != "stretch")
+    throw OptionError("orientation must be auto or stretch, got '" + orientation + "'");
+  InputMapping m;
+  m.work_width = work_width;
+  m.work_height = work_height;
+  m.input_width = input_width;
+  m.input_height = input_height;
+  const bool work_landscape = work_width > work_height;
+  const bool work_portrait = work_width < work_height;
+  const bool in_landscape = input_width > input_height;
+  const bool in_portrait = input_width < input_height;
+  m.transposed =
+      orientation == "auto" && ((work_landscape && in_portrait) || (work_portrait && in_landscape));
+  const int tw = m.transposed ? work_height : work_width;
+  const int th = m.transposed ? work_width : work_height;
+  m.sx = static_cast<double>(input_width) / tw;
+  m.sy = static_cast<double>(input_height) / th;
+  return m;
+}
+
+cv::Point2d InputMapping::InputToWorking(cv::Point2d p) const {
+  const cv::Point2d t((p.x + 0.5) / sx - 0.5, (p.y + 0.5) / sy - 0.5);
+  return transposed ? cv::Point2d(t.y, t.x) : t;
+}
+
+cv::Point2d InputMapping::WorkingToInput(cv::Point2d p) const {
+  const cv::Point2d t = transposed ? cv::Point2d(p.y, p.x) : p;
+  return {(t.x + 0.5) * sx - 0.5, (t.y + 0.5) * sy - 0.5};
+}
+
+cv::Mat InputMapping::ToInput(const cv::Mat& working) const {
+  if (working.cols != work_width || working.rows != work_height)
+    throw Error("InputMapping: image is " + std::to_string(working.cols) + "x" +
+                std::to_string(working.rows) + ", mapping made for " + std::to_string(work_width) +
+                "x" + std::to_string(work_height));
+  cv::Mat t = transposed ? working.t() : working;
+  if (t.cols == input_width && t.rows == input_height) return t.clone();
+  const bool shrink = input_width < t.cols && input_height < t.rows;
+  cv::Mat out;
+  cv::resize(t, out, cv::Size(input_width, input_height), 0, 0,
+             shrink ? cv::INTER_AREA : cv::INTER_LINEAR);
+  return out;
+}
+
+std::vector<float> BgrToNchw(const cv::Mat& bgr, bool rgb, const float mean[3],
+                             const float std[3]) {
+  if (bgr.type() != CV_8UC3) throw Error("BgrToNchw: expected an 8-bit 3-channel image");
+  const int h = bgr.rows, w = bgr.cols;
+  std::vector<float> out(static_cast<size_t>(3) * h * w);
+  for (int y = 0; y < h; ++y) {
+    const cv::Vec3b* row = bgr.ptr<cv::Vec3b>(y);
+    for (int x = 0; x < w; ++x) {
+      for (int c = 0; c < 3; ++c) {
+        const int src = rgb ? 2 - c : c;
+        float v = row[x][src] / 255.f;
+        if (mean) v -= mean[c];
+        if (std) v /= std[c];
+        out[(static_cast<size_t>(c) * h + y) * w + x] = v;
+      }
+    }
+  }
+  return out;
+}
+
+void XFeatOptions::Check() const {
+  if (model_path.empty() && model_dir.empty())
+    throw OptionError("xfeat: model_path or model_dir (--models DIR) must be given");
+  if (max_keypoints < 16 || max_keypoints > 100000)
+    throw OptionError("xfeat.max_keypoints must be in [16, 100000], got " +
+                      std::to_string(max_keypoints));
+  if (orientation != "auto" && orientation != "stretch")
+    throw OptionError("xfeat.orientation must be auto or stretch, got '" + orientation + "'");
+  session.Check();
+}
+
+fs::path FindModelFile(const fs::path& dir, const std::string& prefix, const std::string& what) {
+  if (!fs::is_directory(dir)) throw Error(what + ": model folder not found: " + dir.string());
+  std::vector<fs::path> hits;
+  for (const auto& e : fs::directory_iterator(dir)) {
+    const std::string name = e.path().filename().string();
+    if (e.is_regular_file() && name.rfind(prefix, 0) == 0 && e.path().extension() == ".onnx")
+      hits.push_back(e.path());
+  }
+  if (hits.empty())
+    throw Error(what + ": no " + prefix + "*.onnx in " + dir.string() +
+                " (see `underloc models` for where to get it)");
+  std::sort(hits.begin(), hits.end());
+  return hits.front();
+}
+
+fs::path FindXFeatModel(const fs::path& dir, int max_keypoints) {
+  if (!fs::is_directory(dir)) throw Error("xfeat: model folder not found: " + dir.string());
+  static const std::regex re("xfeat_([0-9]+)_.*\\.onnx");
+  std::vector<std::pair<int, fs::path>> found;
+  for (const auto& e : fs::directory_iterator(dir)) {
+    std::smatch m;
+    const std::string name = e.path().filename().string();
+    if (e.is_regular_file() && std::regex_match(name, m, re))
+      found.emplace_back(std::stoi(m[1].str()), e.path());
+  }
+  if (found.empty())
+    throw Error("xfeat: no xfeat_<K>_<W>x<H>.onnx in " + dir.string() +
+                " (see `underloc models` for where to get it)");
+  std::sort(found.begin(), found.end());
+  const std::pair<int, fs::path>* best = nullptr;
+  for (const auto& f : found)
+    if (f.first <= max_keypoints) best = &f;  // largest K <= max (exact match included)
+  return best ? best->second : found.front().second;
+}
+
+XFeatExtractor::XFeatExtractor(const XFeatOptions& options) : options_(options) {
+  options_.Check();
+  const fs::path path = !options_.model_path.empty()
+                            ? fs::path(options_.model_path)
+                            : FindXFeatModel(options_.model_dir, options_.max_keypoints);
+  ModelContract c;
+  c.model = "XFeat extractor";
+  c.inputs = {{"images", ElementType::kFloat32, {1, 3, -1, -1}}};
+  c.outputs = {{"keypoints", ElementType::kFloat32, {-1, 2}},
+               {"descriptors", ElementType::kFloat32, {-1, -1}},
+               {"scores", ElementType::kFloat32, {-1}}};
+  model_ = std::make_unique<OnnxModel>(path, c, options_.session);
+  const auto dims = model_->InputDims("images");
+  if (dims[2] <= 0 || dims[3] <= 0)
+    throw Error("ONNX model " + path.string() +
+                ": XFeat input 'images' must have a fixed size [1, 3, H, W], has " +
+                ShapeText(dims));
+  in_h_ = static_cast<int>(dims[2]);
+  in_w_ = static_cast<int>(dims[3]);
+}
+
+LocalFeatures XFeatExtractor::Extract(const PreparedImage& image) {
+  if (image.bgr.empty() || image.bgr.type() != CV_8UC3)
+    throw Error("xfeat: PreparedImage.bgr must be an 8-bit BGR image");
+  const InputMapping map =
+      InputMapping::Make(image.bgr.cols, image.bgr.rows, in_w_, in_h_, options_.orientation);
+  const cv::Mat input = map.ToInput(image.bgr);
+  std::vector<Tensor> in;
+  in.push_back(Tensor::Float({1, 3, in_h_, in_w_}, BgrToNchw(input, true, nullptr, nullptr)));
+  const std::vector<Tensor> out = model_->Run(in);
+  const Tensor& kp = out[0];
+  const Tensor& desc = out[1];
+  const Tensor& sc = out[2];
+  const int64_t n = kp.shape[0];
+  if (desc.shape[0] != n || sc.shape[0] != n)
+    throw Error("ONNX model " + model_->path().string() +
+                ": keypoints, descriptors and scores differ in length (" + std::to_string(n) +
+                ", " + std::to_string(desc.shape[0]) + ", " + std::to_string(sc.shape[0]) + ")");
+  const int d = static_cast<int>(desc.shape[1]);
+  // The graph resizes to multiples of 32 and multiplies by W/W32 (no half-pixel term).
+  double cx = 0, cy = 0;
+  if (options_.resize_correction) {
+    const int w32 = in_w_ / 32 * 32, h32 = in_h_ / 32 * 32;
+    if (w32 > 0) cx = 0.5 * (static_cast<double>(in_w_) / w32 - 1.0);
+    if (h32 > 0) cy = 0.5 * (static_cast<double>(in_h_) / h32 - 1.0);
+  }
+  std::vector<int> order(static_cast<size_t>(n));
+  std::iota(order.begin(), order.end(), 0);
+  std::stable_sort(order.begin(), order.end(), [&](int a, int b) { return sc.f[a] > sc.f[b]; });
+  if (static_cast<int>(order.size()) > options_.max_keypoints) order.resize(options_.max_keypoints);
+
+  LocalFeatures f;
+  f.type = "xfeat";
+  f.frame = image.frame;
+  f.descriptors.create(static_cast<int>(order.size()), d, CV_32F);
+  for (size_t k = 0; k < order.size(); ++k) {
+    const int i = order[k];
+    const cv::Point2d p = map.InputToWorking({kp.f[2 * i] + cx, kp.f[2 * i + 1] + cy});
+    f.keypoints.emplace_back(static_cast<float>(p.x), static_cast<float>(p.y));
+    f.scores.push_back(sc.f[i]);
+    std::copy(desc.f.begin() + static_cast<size_t>(i) * d,
+              desc.f.begin() + static_cast<size_t>(i + 1) * d,
+              f.descriptors.ptr<float>(static_cast<int>(k)));
+  }
+  return f;
+}
+
+std::vector<float> NormalizeKeypoints(const std::vector<cv::Point2f>& kpts, int width, int height,
+                                      const std::string& mode) {
+  if (width <= 0 || height <= 0)
+    throw Error("NormalizeKeypoints: image size must be positive (is the feature frame set?)");
+  std::vector<float> out(kpts.size() * 2);
+  const double w = width, h = height;
+  const double scale = std::max(w, h) / 2.0;
+  for (size_t k = 0; k < kpts.size(); ++k) {
+    double x = kpts[k].x, y = kpts[k].y;
+    if (mode == "lightglue") {
+      x = (x - w / 2) / scale;
+      y = (y - h / 2) / scale;
+    } else if (mode == "corners") {
+      x = 2 * x / w - 1;
+      y = 2 * y / h - 1;
+    } else if (mode != "none") {
+      throw OptionError("keypoint_norm must be lightglue, corners or none, got '" + mode + "'");
+    }
+    out[2 * k] = static_cast<float>(x);
+    out[2 * k + 1] = static_cast<float>(y);
+  }
+  return out;
+}
+
+void LighterGlueOptions::Check() const {
+  if (model_path.empty() && model_dir.empty())
+    throw OptionError("lighterglue: model_path or model_dir (--models DIR) must be given");
+  if (keypoint_norm != "lightglue" && keypoint_norm != "corners" && keypoint_norm != "none")
+    throw OptionError("lighterglue.keypoint_norm must be lightglue, corners or none, got '" +
+                      keypoint_norm + "'");
+  if (!(min_score >= 0 && min_score <= 1))
+    throw OptionError("lighterglue.min_score must be in [0, 1]");
+  session.Check();
+}
+
+LighterGlueMatcher::LighterGlueMatcher(const LighterGlueOptions& options) : options_(options) {
+  options_.Check();
+  const fs::path path = !options_.model_path.empty()
+                            ? fs::path(options_.model_path)
+                            : FindModelFile(options_.model_dir, "lighterglue", "lighterglue");
+  ModelContract c;
+  c.model = "LighterGlue matcher";
+  c.inputs = {{"kpts0", ElementType::kFloat32, {1, -1, 2}},
+              {"kpts1", ElementType::kFloat32, {1, -1, 2}},
+              {"desc0", ElementType::kFloat32, {1, -1, -1}},
+              {"desc1", ElementType::kFloat32, {1, -1, -1}}};
+  c.outputs = {{"matches", ElementType::kInt64, {-1, 2}}, {"scores", ElementType::kFloat32, {-1}}};
+  model_ = std::make_unique<OnnxModel>(path, c, options_.session);
+  const auto dd = model_->InputDims("desc0");
+  dim_ = dd[2] > 0 ? static_cast<int>(dd[2]) : -1;
+}
+
+namespace {
+std::vector<float> DescriptorBuffer(const LocalFeatures& f) {
+  cv::Mat d = f.descriptors.isContinuous() ? f.descriptors : f.descriptors.clone();
+  return std::vector<float>(d.ptr<float>(), d.ptr<float>() + d.total());
+}
+
+void CheckFeaturesFor(const LocalFeatures& f, int dim, const std::string& who, const char* side) {
+  if (f.size() == 0) return;
+  if (f.descriptors.type() != CV_32F || f.descriptors.rows != f.size())
+    throw Error(who + ": " + side + " features (" + f.type +
+                ") need one float descriptor row per keypoint");
+  if (dim > 0 && f.descriptors.cols != dim)
+    throw Error(who + ": " + side + " descriptors are " + std::to_string(f.descriptors.cols) +
+                "-d (" + f.type + "), the model takes " + std::to_string(dim) + "-d");
+}
+}  // namespace
+
+std::vector<FeatureMatch> LighterGlueMatcher::Match(const LocalFeatures& a,
+                                                    const LocalFeatures& b) const {
+  CheckFeaturesFor(a, dim_, "lighterglue", "first");
+  CheckFeaturesFor(b, dim_, "lighterglue", "second");
+  if (a.size() == 0 || b.size() == 0) return {};
+  const int d = a.descriptors.cols;
+  std::vector<Tensor> in;
+  in.push_back(Tensor::Float(
+      {1, a.size(), 2}, NormalizeKeypoints(a.keypoints, a.frame.work_width, a.frame.work_height,
+                                           options_.keypoint_norm)));
+  in.push_back(Tensor::Float(
+      {1, b.size(), 2}, NormalizeKeypoints(b.keypoints, b.frame.work_width, b.frame.work_height,
+                                           options_.keypoint_norm)));
+  in.push_back(Tensor::Float({1, a.size(), d}, DescriptorBuffer(a)));
+  in.push_back(Tensor::Float({1, b.size(), d}, DescriptorBuffer(b)));
+  const auto out = model_->Run(in);
+  const Tensor& m = out[0];
+  const Tensor& s = out[1];
+  if (s.shape[0] != m.shape[0])
+    throw Error("ONNX model " + model_->path().string() + ": " + std::to_string(m.shape[0]) +
+                " matches but " + std::to_string(s.shape[0]) + " scores");
+  std::vector<FeatureMatch> result;
+  for (int64_t k = 0; k < m.shape[0]; ++k) {
+    const int64_t i0 = m.i[2 * k], i1 = m.i[2 * k + 1];
+    if (i0 < 0 || i0 >= a.size() || i1 < 0 || i1 >= b.size())
+      throw Error("ONNX model " + model_->path().string() + ": match (" + std::to_string(i0) +
+                  ", " + std::to_string(i1) + ") out of range");
+    if (s.f[k] < options_.min_score) continue;
+    result.push_back({static_cast<int>(i0), static_cast<int>(i1), s.f[k]});
+  }
+  std::sort(result.begin(), result.end(),
+            [](const FeatureMatch& x, const FeatureMatch& y) { return x.i0 < y.i0; });
+  return result;
+}
+
+}  // namespace underloc::onnx
