@@ -13,10 +13,11 @@
 #   eval       benchmark metrics (Recall@K, PR/AP, random guesser)
 #   report     plots and Markdown reports
 #   pipeline   index / query / register orchestration, the index store
+#   workflows  the benchmark protocol and the demo, end to end
 #   cli        the `underloc` binary, a thin layer over the libraries
 # UNDERLOC_SKIP_STAGES (a CMake list) leaves optional stages out of a build.
 foreach(stage core io features matching geometry retrieval datasets onnx simulate change eval report
-              pipeline cli)
+              pipeline workflows cli)
   if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/${stage}/CMakeLists.txt AND NOT stage IN_LIST UNDERLOC_SKIP_STAGES)
     add_subdirectory(${stage})
   endif()

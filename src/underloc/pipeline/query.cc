@@ -21,6 +21,8 @@ namespace fs = std::filesystem;
 void QueryOptions::Check() const {
   if (top_k < 1) throw OptionError("top_k must be >= 1, got " + std::to_string(top_k));
   if (rerank_keypoints < 0) throw OptionError("rerank_keypoints must be >= 0");
+  if (retrieve_k != 0 && retrieve_k < top_k)
+    throw OptionError("retrieve_k must be 0 or >= top_k (" + std::to_string(top_k) + ")");
   if (threads < 1 || threads > 1024) throw OptionError("threads must be in [1, 1024]");
   matcher.Check();
   registration.Check();
@@ -89,7 +91,7 @@ QueryRun RunQueries(const Index& index, const std::vector<ImageItem>& queries,
         r.times.global_ms = sw.ElapsedMs();
         sw.Reset();
         const RowMatrixXf gq = g.transpose();
-        const auto nn = ExactTopK(index.global(), gq, k)[0];
+        const auto nn = ExactTopK(index.global(), gq, std::max(k, opt.retrieve_k))[0];
         r.times.retrieve_ms = sw.ElapsedMs();
         auto range = by_hash.equal_range(hash);
         for (auto it = range.first; it != range.second; ++it)
@@ -100,6 +102,12 @@ QueryRun RunQueries(const Index& index, const std::vector<ImageItem>& queries,
           cr.db = nn[c].index;
           cr.rank = static_cast<int>(c) + 1;
           cr.global_score = nn[c].similarity;
+          if (static_cast<int>(c) >= k) {
+            cr.verified = false;
+            cr.registration.reason = "not matched (rank > top_k)";
+            r.candidates.push_back(std::move(cr));
+            continue;
+          }
           sw.Reset();
           const auto dbf = index.Features(cr.db);  // cached DB features, never recomputed
           cr.registration = RegisterFeatures(q_coarse, Strongest(*dbf, opt.rerank_keypoints),
@@ -110,6 +118,7 @@ QueryRun RunQueries(const Index& index, const std::vector<ImageItem>& queries,
         sw.Reset();
         // Rerank: most inliers wins; ties keep the better global rank.
         for (std::size_t c = 0; c < r.candidates.size(); ++c) {
+          if (!r.candidates[c].verified) continue;
           if (r.best < 0 || (opt.rerank && r.candidates[c].registration.num_inliers >
                                                r.candidates[r.best].registration.num_inliers))
             r.best = static_cast<int>(c);
@@ -182,6 +191,7 @@ void WriteQueryOutputs(const Index& index, const QueryRun& run, const QueryOptio
     sum.verify_ms += r.times.verify_ms;
     for (std::size_t c = 0; c < r.candidates.size(); ++c) {
       const auto& cr = r.candidates[c];
+      if (!cr.verified) continue;
       const auto& reg = cr.registration;
       csv << CsvEscape(r.query.key) << ',' << cr.rank << ',' << CsvEscape(index.key(cr.db)) << ','
           << Fmt(cr.global_score) << ',' << reg.num_inliers << ','

@@ -12,7 +12,10 @@
 namespace underloc {
 
 struct QueryOptions {
-  int top_k = 10;      // candidates from global retrieval (>= 1; clamped to |DB|)
+  int top_k = 10;  // candidates from global retrieval that are matched (>= 1; clamped to |DB|)
+  // Global neighbours listed per query (>= top_k; 0 = top_k). Those beyond top_k are not matched
+  // (CandidateResult::verified = false); benchmarks use them for Recall@K with K > top_k.
+  int retrieve_k = 0;
   bool rerank = true;  // false: global ranking only (best = rank 1, still verified)
   // Coarse-to-fine: candidates are reranked by matching only the strongest `rerank_keypoints` of
   // each image (fast), then the winner is registered again with all keypoints for the final H and
@@ -35,6 +38,7 @@ struct CandidateResult {
   // full-keypoint registration, so its num_inliers / H / error are the final ones.
   RegistrationResult registration;
   bool final_pass = false;  // registration comes from the full-keypoint pass
+  bool verified = true;     // false: listed by retrieval only (rank > top_k), not matched
 };
 
 struct StageTimes {

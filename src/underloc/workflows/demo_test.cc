@@ -1,0 +1,39 @@
+// The demo end to end on a tiny configuration, through the CLI and checked against the truth.
+#include <gtest/gtest.h>
+
+#include <cstdio>
+
+#include "underloc/core/fs.h"
+
+namespace underloc {
+namespace {
+namespace fs = std::filesystem;
+
+TEST(Demo, TinyEndToEndThroughTheCli) {
+  const fs::path out = fs::path(UNDERLOC_TEST_TMP) / "workflows" / "demo";
+  fs::remove_all(out);
+  const std::string cmd = std::string(UNDERLOC_CLI_PATH) +
+                          " demo --quiet --size-m 4 --images-per-visit 12 --change-pairs 3 --out " +
+                          out.string() + " 2>&1";
+  FILE* p = popen(cmd.c_str(), "r");
+  std::string log;
+  char buf[4096];
+  while (std::fgets(buf, sizeof buf, p)) log += buf;
+  ASSERT_EQ(pclose(p), 0) << log;
+  const auto s = ReadJsonFile(out / "summary.json");
+  EXPECT_EQ(s["queries"], 12);
+  // Every number is a measurement of this run; the checks are structural and against truth.
+  EXPECT_GE(s["recall_rerank"]["R@1"].get<double>(),
+            s["recall_global"]["R@1"].get<double>() - 1e-9);
+  EXPECT_GT(s["accepted"].get<int>(), 0);
+  EXPECT_LE(s["accepted_true"].get<int>(), s["accepted"].get<int>());
+  EXPECT_LT(s["corner_error_px"]["median"].get<double>(), 10.0);
+  for (const char* f :
+       {"report/report.md", "report/trajectory_map.png", "report/recall_at_k.svg",
+        "report/query/matches.csv", "change.csv", "summary.md", "survey/truth/manifest.json"})
+    EXPECT_TRUE(fs::exists(out / f)) << f;
+  EXPECT_TRUE(fs::exists(out / "pairs" / "pair_0"));
+}
+
+}  // namespace
+}  // namespace underloc
