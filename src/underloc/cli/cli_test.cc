@@ -167,6 +167,33 @@ TEST(Cli, IndexQueryAndResumeAfterKill) {
   EXPECT_EQ(hj["pairs"][1]["db"], "db_07.jpg");
 }
 
+TEST(Cli, IndexAndQueryAVslamLabSequence) {
+  const auto s = testing::WriteSyntheticSurvey(Tmp("survey_seq"), 6, {3});
+  const fs::path seq = Tmp("seq");
+  fs::create_directories(seq / "rgb_0");
+  std::ofstream csv(seq / "rgb.csv");
+  csv << "ts_rgb_0 (ns),path_rgb_0\r\n";  // CRLF, as some exporters write
+  int i = 0;
+  for (const auto& e : fs::directory_iterator(s.db)) {
+    const std::string name = "rgb_0/" + e.path().filename().string();
+    fs::copy_file(e.path(), seq / name);
+    csv << 1000000000LL * ++i << "," << name << "\r\n";
+  }
+  csv.close();
+  const fs::path idx = Tmp("seq_idx");
+  auto r =
+      Cli("index --quiet --vlad-clusters 16 --dataset " + seq.string() + " --out " + idx.string());
+  ASSERT_EQ(r.code, 0) << r.out;
+  const auto m = ReadJsonFile(idx / "index.json");
+  ASSERT_EQ(m["images"].size(), 6u);
+  EXPECT_EQ(m["images"][0]["key"].get<std::string>().rfind("rgb_0/", 0), 0u);
+  const fs::path qout = Tmp("seq_out");
+  r = Cli("query --quiet --top-k 3 --index " + idx.string() + " --images " + s.queries.string() +
+          " --out " + qout.string());
+  ASSERT_EQ(r.code, 0) << r.out;
+  EXPECT_NE(ReadFileToString(qout / "matches.csv").find("rgb_0/db_03.jpg,"), std::string::npos);
+}
+
 TEST(Cli, BadInputsGiveClearErrors) {
   const auto s = testing::WriteSyntheticSurvey(Tmp("survey_bad"), 6, {1});
   const fs::path empty = Tmp("empty_dir");

@@ -1,13 +1,5 @@
 #include "underloc/cli/flags.h"
 
-#include <yaml-cpp/yaml.h>
-
-#include <fstream>
-#include <regex>
-#include <sstream>
-
-#include "underloc/core/error.h"
-
 namespace underloc::cli {
 
 void AddPreprocessFlags(CLI::App& app, PreprocessOptions& o) {
@@ -63,55 +55,6 @@ void AddVladFlags(CLI::App& app, VladOptions& o) {
                  "VLAD vocabulary size (k-means on the database)")
       ->default_val(o.num_clusters);
   app.add_option("--seed", o.seed, "Seed of the vocabulary's k-means")->default_val(o.seed);
-}
-
-PinholeCalibration ReadCalibrationYaml(const std::string& path) {
-  std::ifstream in(path);
-  if (!in) throw Error("cannot read calibration file: " + path);
-  std::stringstream ss;
-  ss << in.rdbuf();
-  // OpenCV-style files start with "%YAML:1.0", which YAML 1.2 parsers reject; drop that line.
-  std::string text = std::regex_replace(ss.str(), std::regex("^%YAML:1\\.0[^\n]*\n"), "");
-  text = std::regex_replace(text, std::regex("!!opencv-matrix"), "");
-  PinholeCalibration c;
-  try {
-    const YAML::Node y = YAML::Load(text);
-    if (y["cameras"]) {
-      const YAML::Node cam = y["cameras"][0];
-      c.fx = cam["focal_length"][0].as<double>();
-      c.fy = cam["focal_length"][1].as<double>();
-      c.cx = cam["principal_point"][0].as<double>();
-      c.cy = cam["principal_point"][1].as<double>();
-      if (cam["distortion_coefficients"]) {
-        const auto d = cam["distortion_coefficients"];
-        double* k[5] = {&c.k1, &c.k2, &c.p1, &c.p2, &c.k3};
-        for (std::size_t i = 0; i < d.size() && i < 5; ++i) *k[i] = d[i].as<double>();
-      }
-      if (cam["image_dimension"]) {
-        c.width = cam["image_dimension"][0].as<int>();
-        c.height = cam["image_dimension"][1].as<int>();
-      }
-    } else if (y["Camera.fx"]) {
-      c.fx = y["Camera.fx"].as<double>();
-      c.fy = y["Camera.fy"].as<double>();
-      c.cx = y["Camera.cx"].as<double>();
-      c.cy = y["Camera.cy"].as<double>();
-      for (auto [key, dst] : {std::pair{"Camera.k1", &c.k1},
-                              {"Camera.k2", &c.k2},
-                              {"Camera.p1", &c.p1},
-                              {"Camera.p2", &c.p2},
-                              {"Camera.k3", &c.k3}})
-        if (y[key]) *dst = y[key].as<double>();
-      if (y["Camera.w"]) c.width = y["Camera.w"].as<int>();
-      if (y["Camera.h"]) c.height = y["Camera.h"].as<int>();
-    } else {
-      throw Error("calibration " + path + " has neither a `cameras:` list nor Camera.fx keys");
-    }
-  } catch (const YAML::Exception& e) {
-    throw Error("invalid calibration YAML " + path + ": " + e.what());
-  }
-  if (!(c.fx > 0 && c.fy > 0)) throw Error("calibration " + path + ": focal length must be > 0");
-  return c;
 }
 
 }  // namespace underloc::cli

@@ -13,8 +13,4 @@ void AddMatcherFlags(CLI::App& app, MatcherOptions& o);
 void AddRegistrationFlags(CLI::App& app, RegistrationOptions& o);
 void AddVladFlags(CLI::App& app, VladOptions& o);
 
-// Reads a calibration for undistortion: an OpenCV/VSLAM-LAB calibration.yaml (legacy Camera.* keys
-// or the current `cameras:` list). Throws Error naming the file.
-PinholeCalibration ReadCalibrationYaml(const std::string& path);
-
 }  // namespace underloc::cli
