@@ -4,6 +4,7 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <chrono>
 #include <cstdio>
 #include <fstream>
@@ -163,6 +164,14 @@ TEST(Cli, IndexQueryAndResumeAfterKill) {
   EXPECT_EQ(sum["accepted"], 2);
   const auto hj = ReadJsonFile(out / "homographies.json");
   ASSERT_EQ(hj["pairs"].size(), 2u);
+  // --change compares every accepted best match.
+  const fs::path cout_dir = Tmp("query_change");
+  r = Cli("query --quiet --change --top-k 3 --index " + clean.string() + " --images " +
+          s.queries.string() + " --out " + cout_dir.string());
+  ASSERT_EQ(r.code, 0) << r.out;
+  const std::string ccsv = ReadFileToString(cout_dir / "change.csv");
+  EXPECT_EQ(std::count(ccsv.begin(), ccsv.end(), '\n'), 3) << ccsv;  // header + 2 pairs
+  EXPECT_TRUE(fs::exists(cout_dir / "change" / "0"));
   EXPECT_EQ(hj["pairs"][0]["db"], "db_02.jpg");
   EXPECT_EQ(hj["pairs"][1]["db"], "db_07.jpg");
 }

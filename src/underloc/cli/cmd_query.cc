@@ -1,3 +1,4 @@
+// requires: underloc_workflows
 // `underloc query`: relocalise query images against an index.
 #include <spdlog/spdlog.h>
 
@@ -7,6 +8,7 @@
 #include "underloc/cli/flags.h"
 #include "underloc/cli/inputs.h"
 #include "underloc/core/error.h"
+#include "underloc/workflows/query_change.h"
 
 namespace underloc::cli {
 namespace {
@@ -14,6 +16,8 @@ namespace {
 struct QueryArgs {
   std::string index, images, dataset, out, features;
   QueryOptions options;
+  bool change = false;
+  std::string masks_dir;
 };
 
 int Run(QueryArgs& a) {
@@ -31,6 +35,19 @@ int Run(QueryArgs& a) {
   for (const auto& s : skipped) spdlog::warn("not an image, skipped: {}", s.string());
   const auto run = RunQueries(index, items, a.options);
   WriteQueryOutputs(index, run, a.options, a.out);
+  if (a.change) {
+    workflows::QueryChangeOptions co;
+    co.quiet = a.options.quiet;
+    if (!a.masks_dir.empty()) {
+      co.masks.name = "files";
+      co.masks.mask_dir = a.masks_dir;
+    }
+    std::vector<std::string> errors;
+    const int n = workflows::WriteChangeForQueryRun(index, run, a.out, co, &errors);
+    for (const auto& e : errors) std::cout << "  change failed: " << e << "\n";
+    std::cout << "change: " << n << " registered pairs compared, wrote " << a.out
+              << "/change.csv\n";
+  }
   int ok = 0, acc = 0;
   for (const auto& r : run.results) {
     ok += r.ok;
@@ -72,6 +89,11 @@ CommandRegistrar reg(
       app.add_option("--threads", a->options.threads, "Queries processed in parallel")
           ->default_val(2);
       app.add_flag("--strict", a->options.strict, "Abort on the first bad query image");
+      app.add_flag("--change", a->change,
+                   "Compare every accepted best match for change (OUT/change.csv, OUT/change/)");
+      app.add_option("--masks", a->masks_dir,
+                     "With --change: folder of binary masks <image stem>.png for both sides "
+                     "(default: the classical segmenter)");
       app.add_flag("--quiet", a->options.quiet, "No progress output");
       AddMatcherFlags(app, a->options.matcher);
       AddRegistrationFlags(app, a->options.registration);

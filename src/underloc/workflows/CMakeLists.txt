@@ -1,18 +1,19 @@
 # End-to-end workflows built from the stages: the benchmark protocol (bench) and the demo.
-if(NOT TARGET underloc_eval OR NOT TARGET underloc_report OR NOT TARGET underloc_datasets)
+if(NOT TARGET underloc_eval OR NOT TARGET underloc_report OR NOT TARGET underloc_datasets OR
+   NOT TARGET underloc_change)
   return()
 endif()
-set(_sources bench.cc)
-set(_deps underloc_pipeline underloc_eval underloc_report underloc_datasets)
-if(TARGET underloc_simulate AND TARGET underloc_change)
+set(_sources bench.cc query_change.cc)
+set(_deps underloc_pipeline underloc_eval underloc_report underloc_datasets underloc_change)
+if(TARGET underloc_simulate)
   list(APPEND _sources demo.cc)
-  list(APPEND _deps underloc_simulate underloc_change)
+  list(APPEND _deps underloc_simulate)
 endif()
 underloc_add_library(workflows
   SOURCES ${_sources}
   PUBLIC_DEPS ${_deps}
   PRIVATE_DEPS OpenMP::OpenMP_CXX)
-if(TARGET underloc_simulate AND TARGET underloc_change)
+if(TARGET underloc_simulate)
   underloc_add_test(workflows/demo_test SOURCES demo_test.cc DEPS underloc_workflows)
   if(UNDERLOC_BUILD_TESTS)
     add_dependencies(workflows_demo_test underloc_cli)

@@ -111,7 +111,7 @@ nlohmann::json RunDemo(const DemoOptions& opt) {
   change::ChangeOptions co;
   co.scale_m_per_px = 0;  // image GSD varies with altitude; areas in pixels only
   std::ostringstream csv;
-  csv << change::ChangeCsvHeader() << "\n";
+  csv << change::ChangeCsvHeader();
   std::vector<double> ious;
   std::map<std::string, change::DetectionScores> pooled;
   const int n_change = std::min<int>(opt.change_pairs, static_cast<int>(accepted_pairs.size()));
@@ -125,7 +125,7 @@ nlohmann::json RunDemo(const DemoOptions& opt) {
     change::MaskPair mp{masks->Masks(qb, qim.path), masks->Masks(dbb, dim.path)};
     const auto cr = change::CompareRegisteredPair(qb, dbb, b.registration.H, mp, co);
     ious.push_back(cr.iou.iou);
-    csv << change::ChangeCsvRow(qim.name, dim.name, cr) << "\n";
+    csv << change::ChangeCsvRow(qim.name, dim.name, cr);
     const cv::Mat true_change = simulate::TrueChangeMaskInImage(truth, dim.path.string(), 2);
     for (const auto& ms : change::ScoreChangeMethods(cr, true_change))
       pooled[ms.method].Add(ms.scores);
