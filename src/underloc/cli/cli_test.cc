@@ -172,6 +172,15 @@ TEST(Cli, IndexQueryAndResumeAfterKill) {
   const std::string ccsv = ReadFileToString(cout_dir / "change.csv");
   EXPECT_EQ(std::count(ccsv.begin(), ccsv.end(), '\n'), 3) << ccsv;  // header + 2 pairs
   EXPECT_TRUE(fs::exists(cout_dir / "change" / "0"));
+  // `change --register` estimates H itself; an unrelated pair is refused with the reason.
+  r = Cli("change --register --query " + (s.queries / "q_02.jpg").string() + " --db " +
+          (s.db / "db_02.jpg").string() + " --out " + Tmp("change_reg").string());
+  EXPECT_EQ(r.code, 0) << r.out;
+  EXPECT_TRUE(fs::exists(fs::path(UNDERLOC_TEST_TMP) / "cli" / "change_reg" / "change.json"));
+  r = Cli("change --register --query " + (s.queries / "q_02.jpg").string() + " --db " +
+          (s.db / "db_09.jpg").string() + " --out " + Tmp("change_reg2").string());
+  EXPECT_EQ(r.code, 2) << r.out;
+  EXPECT_NE(r.out.find("not registered"), std::string::npos) << r.out;
   EXPECT_EQ(hj["pairs"][0]["db"], "db_02.jpg");
   EXPECT_EQ(hj["pairs"][1]["db"], "db_07.jpg");
 }

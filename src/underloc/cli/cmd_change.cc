@@ -1,4 +1,4 @@
-// requires: underloc_change
+// requires: underloc_change underloc_pipeline
 // `underloc change --query Q --db D --H FILE [--masks ...] --out DIR`: compare one registered pair
 // (the query warped into the database image with H) and write change.json, change.csv and images.
 #include <spdlog/spdlog.h>
@@ -14,6 +14,7 @@
 #include "underloc/cli/command.h"
 #include "underloc/core/error.h"
 #include "underloc/core/fs.h"
+#include "underloc/pipeline/registration.h"
 
 namespace underloc::cli {
 namespace {
@@ -22,6 +23,7 @@ using namespace underloc::change;
 
 struct ChangeArgs {
   std::string query, db, h_file, out;
+  bool register_pair = false;  // estimate H with the classical default instead of --H
   std::string masks_query, masks_db, masks_dir;
   std::string segmenter;  // "" = files when any mask flag is given, else classical
   std::string mask_kind = "binary";
@@ -56,7 +58,24 @@ int Run(ChangeArgs a) {
     throw OptionError("--segmenter '" + segmenter + "' unknown; allowed: classical, files");
   }
   const cv::Mat query = LoadBgr(a.query), db = LoadBgr(a.db);
-  const cv::Matx33d H = ReadHomographyFile(a.h_file);
+  cv::Matx33d H;
+  if (a.register_pair) {
+    // The pipeline's classical default (RootSIFT, mutual NN + ratio, MAGSAC++, chi gate).
+    const PreprocessOptions pre;
+    auto ex = CreateFeatureExtractor(FeatureOptions{});
+    const MatcherOptions mo;
+    const RegistrationOptions ro;
+    const auto reg =
+        RegisterFeatures(ex->Extract(Preprocess(LoadImageBgr(a.query), pre)),
+                         ex->Extract(Preprocess(LoadImageBgr(a.db), pre)), *CreateMatcher(mo), ro);
+    if (!reg.accepted)
+      throw Error("--register: the pair " + a.query + " -> " + a.db + " was not registered (" +
+                  reg.reason + ")");
+    H = reg.H;
+  } else {
+    if (a.h_file.empty()) throw Error("give --H FILE or --register");
+    H = ReadHomographyFile(a.h_file);
+  }
 
   MaskSourceOptions so;
   so.name = segmenter;
@@ -77,7 +96,7 @@ int Run(ChangeArgs a) {
   nlohmann::json j = WriteChangeArtefacts(a.out, db, r, a.change);
   j["query"] = a.query;
   j["db"] = a.db;
-  j["H_file"] = a.h_file;
+  j["H_file"] = a.register_pair ? "(estimated: --register)" : a.h_file;
   j["convention"] =
       "H maps a query pixel (x, y, 1) to the database image; pixel centres at integer coordinates; "
       "all maps are in database-image pixels";
@@ -106,8 +125,9 @@ CommandRegistrar reg(
       app.add_option("--H", a->h_file,
                      "Homography file mapping query pixels to the database image: JSON "
                      "{\"H\": [9 numbers row-major]} or plain text 3x3")
-          ->required()
           ->check(CLI::ExistingFile);
+      app.add_flag("--register", a->register_pair,
+                   "Estimate H with the classical default (RootSIFT + MAGSAC++) instead of --H");
       app.add_option("--out", a->out, "Output folder")->required();
       app.add_option("--masks-query", a->masks_query, "Mask file of the query image")
           ->check(CLI::ExistingFile);
