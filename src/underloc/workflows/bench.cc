@@ -4,6 +4,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdio>
 #include <limits>
 #include <map>
 #include <opencv2/core/utility.hpp>
@@ -230,6 +231,21 @@ BenchOutcome RunBench(const datasets::Sequence& db, const datasets::Sequence& qu
     o.results.push_back(eval::EvaluateRandomGuesser(o.ground_truth, eo, ro));
   }
 
+  // Speed-up of the hierarchical method over brute force, measured in this run.
+  const eval::MethodResult *hier = nullptr, *brute = nullptr;
+  for (const auto& r : o.results) {
+    if (r.name == "rerank") hier = &r;
+    if (r.name == "bruteforce") brute = &r;
+  }
+  nlohmann::json speedup = nullptr;
+  if (hier && brute && hier->total_ms_per_query > 0) {
+    speedup = brute->total_ms_per_query / hier->total_ms_per_query;
+    char buf[160];
+    std::snprintf(buf, sizeof buf,
+                  "hierarchical (rerank) %.1f ms/query vs brute force %.1f ms/query: %.1fx faster",
+                  hier->total_ms_per_query, brute->total_ms_per_query, speedup.get<double>());
+    o.notes.push_back(buf);
+  }
   int failed_queries = 0;
   for (const auto& r : o.query_run.results) failed_queries += !r.ok;
   nlohmann::json extra = {{"underloc_version", Version()},
@@ -258,6 +274,7 @@ BenchOutcome RunBench(const datasets::Sequence& db, const datasets::Sequence& qu
                             {"max_pairs", opt.max_pairs},
                             {"trials", opt.trials}}},
                           {"index_summary", isum.ToJson()},
+                          {"speedup_rerank_over_bruteforce", speedup},
                           {"notes", o.notes}};
   report::BenchReportInput in;
   in.title = title.empty() ? db.name + " (DB) vs " + queries.name + " (queries), radius " +
