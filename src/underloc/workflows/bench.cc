@@ -277,9 +277,10 @@ BenchOutcome RunBench(const datasets::Sequence& db, const datasets::Sequence& qu
                           {"speedup_rerank_over_bruteforce", speedup},
                           {"notes", o.notes}};
   report::BenchReportInput in;
-  in.title = title.empty() ? db.name + " (DB) vs " + queries.name + " (queries), radius " +
-                                 std::to_string(opt.radius_m) + " m"
-                           : title;
+  char radius[32];
+  std::snprintf(radius, sizeof radius, "%g", opt.radius_m);
+  in.title =
+      title.empty() ? db.name + " (DB) vs " + queries.name + ", radius " + radius + " m" : title;
   in.ground_truth = &o.ground_truth;
   in.results = o.results;
   in.db_positions = db_xy;

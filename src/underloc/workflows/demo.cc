@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdio>
 #include <opencv2/imgcodecs.hpp>
 #include <sstream>
 
@@ -70,11 +71,10 @@ nlohmann::json RunDemo(const DemoOptions& opt) {
   bo.query.threads = opt.threads;
   bo.quiet = opt.quiet;
   sw.Reset();
-  const auto bench = RunBench(db, q, opt.out / "report", bo,
-                              "UnderLoc demo: simulated site (" + opt.preset +
-                                  "), visit 1 (DB) vs "
-                                  "visit 2 (queries), radius " +
-                                  std::to_string(opt.radius_m) + " m");
+  char title[160];
+  std::snprintf(title, sizeof title, "Demo (%s preset): visit 1 DB vs visit 2, radius %g m",
+                opt.preset.c_str(), opt.radius_m);
+  const auto bench = RunBench(db, q, opt.out / "report", bo, title);
   const double bench_ms = sw.ElapsedMs();
 
   // 3. Registration accuracy of accepted best matches against the exact homographies.
