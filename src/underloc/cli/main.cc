@@ -30,6 +30,16 @@ int main(int argc, char** argv) {
   app.require_subcommand(1);
   bool verbose = false;
   app.add_flag("-v,--verbose", verbose, "Verbose logging");
+#ifdef UNDERLOC_HAVE_ONNX
+  onnx::SessionOptions onnx_session;
+  app.add_option(
+         "--onnx-threads", onnx_session.threads,
+         "Intra-op threads per ONNX Runtime session (lower it when queries run in parallel)")
+      ->default_val(onnx_session.threads);
+  app.add_option("--onnx-provider", onnx_session.provider,
+                 "ONNX Runtime execution provider: cpu | cuda (when built with CUDA)")
+      ->default_val(onnx_session.provider);
+#endif
 
   auto& registry = cli::CommandRegistry();
   std::sort(registry.begin(), registry.end(),
@@ -45,6 +55,15 @@ int main(int argc, char** argv) {
     return app.exit(e);
   }
   spdlog::set_level(verbose ? spdlog::level::debug : spdlog::level::info);
+#ifdef UNDERLOC_HAVE_ONNX
+  try {
+    onnx_session.Check();
+  } catch (const Error& e) {
+    std::cerr << "error: " << e.what() << "\n";
+    return 2;
+  }
+  onnx::SetDefaultSessionOptions(onnx_session);
+#endif
   spdlog::set_pattern("[%l] %v");
   try {
     for (auto& [sub, run] : runs) {
