@@ -8,7 +8,9 @@ matching (cv2.BFMatcher), cv2.findHomography(USAC_MAGSAC, 3 px), bidirectional r
 over inliers, chi = 10 px. Database features are computed once and kept in memory (like the index
 cache). Prints one JSON object with per-query timings and the best match per query.
 
-Usage: bench/python_baseline.py DB_DIR QUERY_DIR [--top-k 10]
+Usage: bench/python_baseline.py DB_DIR QUERY_DIR [--top-k 10] [--threads 1]
+--threads sets cv2.setNumThreads (OpenCV's internal parallelism; the loop itself is serial, the
+way a user would write it).
 Run with Debian's /usr/bin/python3 (python3-opencv, python3-numpy).
 """
 import argparse
@@ -106,8 +108,9 @@ def main():
     ap.add_argument("db")
     ap.add_argument("queries")
     ap.add_argument("--top-k", type=int, default=10)
+    ap.add_argument("--threads", type=int, default=1)
     a = ap.parse_args()
-    cv2.setNumThreads(1)
+    cv2.setNumThreads(a.threads)
     t0 = time.perf_counter()
     db = [rootsift(load(p)) for p in images(a.db)]
     index_s = time.perf_counter() - t0
@@ -118,6 +121,7 @@ def main():
     G = np.stack([vlad(d, centers) for _, d in db])
     names = [os.path.basename(p) for p in images(a.db)]
     rows, times = [], []
+    tq = time.perf_counter()
     for q in images(a.queries):
         t = time.perf_counter()
         kq, dq = rootsift(load(q))
@@ -132,7 +136,9 @@ def main():
         rows.append({"query": os.path.basename(q), "best": names[best[2]], "inliers": inl,
                      "reprojection_error_px": err,
                      "accepted": err is not None and err <= 10})
+    query_wall_s = time.perf_counter() - tq
     print(json.dumps({"db_images": len(db), "queries": len(rows), "index_s": index_s,
+                      "threads": a.threads, "query_wall_s": query_wall_s,
                       "ms_per_query_mean": float(np.mean(times)) if times else None,
                       "ms_per_query": times, "results": rows}, indent=1))
 

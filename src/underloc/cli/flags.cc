@@ -45,6 +45,9 @@ void AddRegistrationFlags(CLI::App& app, RegistrationOptions& o) {
   app.add_option("--chi", o.max_reprojection_error_px,
                  "Reject pairs whose bidirectional reprojection error exceeds this (working px)")
       ->default_val(o.max_reprojection_error_px);
+  app.add_option("--min-inlier-ratio", o.min_inlier_ratio,
+                 "Reject pairs whose inliers are a smaller share of the matches")
+      ->default_val(o.min_inlier_ratio);
   app.add_option("--reprojection-over", o.reprojection_over,
                  "Reprojection error over: inliers | matches")
       ->default_val(o.reprojection_over);

@@ -49,6 +49,38 @@ TEST(Registration, RecoversKnownHomographyInOriginalPixels) {
   EXPECT_GE(r.error_all_matches_px, r.error.bidirectional_px);
 }
 
+TEST(Registration, InlierRatioGateRejectsASmallConsistentSubset) {
+  // 30 correspondences consistent with a homography among 600 random ones: MAGSAC++ finds the 30,
+  // their reprojection error is tiny, only the inlier-ratio gate (0.05 < 0.1) rejects the pair.
+  LocalFeatures a, b;
+  a.type = b.type = "test";
+  a.frame = b.frame = ImageFrame{640, 480, 640, 480, 1.0, 1.0};
+  cv::RNG rng(5);
+  const cv::Matx33d H(1, 0.1, 20, -0.05, 1, 10, 0, 0, 1);
+  for (int i = 0; i < 600; ++i) {
+    const cv::Point2f p(rng.uniform(0.f, 640.f), rng.uniform(0.f, 480.f));
+    a.keypoints.push_back(p);
+    const cv::Point2d q =
+        i < 30 ? ApplyHomography(H, p) : cv::Point2d(rng.uniform(0., 640.), rng.uniform(0., 480.));
+    b.keypoints.emplace_back(q);
+  }
+  a.scores.assign(600, 1.f);
+  b.scores.assign(600, 1.f);
+  a.descriptors = cv::Mat::eye(600, 600, CV_32F);  // descriptor i matches descriptor i only
+  b.descriptors = a.descriptors.clone();
+  const MatcherOptions mo;
+  auto m = CreateMatcher(mo);
+  RegistrationOptions ro;
+  auto r = RegisterFeatures(a, b, *m, ro);
+  EXPECT_EQ(r.num_matches, 600);
+  EXPECT_FALSE(r.accepted);
+  EXPECT_NE(r.reason.find("inlier ratio"), std::string::npos) << r.reason;
+  ro.min_inlier_ratio = 0.0;
+  r = RegisterFeatures(a, b, *m, ro);
+  EXPECT_TRUE(r.accepted) << r.reason;
+  EXPECT_GE(r.num_inliers, 30);
+}
+
 TEST(Registration, TexturelessAndUnrelatedPairsAreRejectedNotCrashes) {
   const cv::Mat flat(480, 640, CV_8UC3, cv::Scalar(90, 120, 100));
   auto ex = CreateFeatureExtractor(FeatureOptions{});

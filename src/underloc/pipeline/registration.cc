@@ -10,6 +10,8 @@ void RegistrationOptions::Check() const {
   homography.Check();
   if (!(max_reprojection_error_px > 0))
     throw OptionError("registration.max_reprojection_error_px must be > 0");
+  if (!(min_inlier_ratio >= 0 && min_inlier_ratio < 1))
+    throw OptionError("registration.min_inlier_ratio must be in [0, 1)");
   if (reprojection_over != "inliers" && reprojection_over != "matches")
     throw OptionError("registration.reprojection_over must be inliers or matches, got '" +
                       reprojection_over + "'");
@@ -18,7 +20,8 @@ void RegistrationOptions::Check() const {
 nlohmann::json RegistrationOptions::ToJson() const {
   return {{"homography", homography.ToJson()},
           {"max_reprojection_error_px", max_reprojection_error_px},
-          {"reprojection_over", reprojection_over}};
+          {"reprojection_over", reprojection_over},
+          {"min_inlier_ratio", min_inlier_ratio}};
 }
 
 namespace {
@@ -78,12 +81,19 @@ RegistrationResult RegisterFeatures(const LocalFeatures& a, const LocalFeatures&
   if (std::abs(r.H(2, 2)) > 1e-12) r.H *= 1.0 / r.H(2, 2);
   const auto all = BidirectionalReprojectionError(h.H, p1, p2);
   r.error_all_matches_px = all.bidirectional_px;
-  r.error = opt.reprojection_over == "matches"
-                ? all
-                : BidirectionalReprojectionError(h.H, p1, p2, h.inlier_mask);
+  r.error_over = opt.reprojection_over;
+  r.error =
+      r.error_over == "matches" ? all : BidirectionalReprojectionError(h.H, p1, p2, h.inlier_mask);
   if (!(r.error.bidirectional_px <= opt.max_reprojection_error_px)) {
     r.reason = "reprojection error " + std::to_string(r.error.bidirectional_px) + " px > chi " +
                std::to_string(opt.max_reprojection_error_px) + " px";
+    return r;
+  }
+  const double ratio = static_cast<double>(r.num_inliers) / std::max(1, r.num_matches);
+  if (ratio < opt.min_inlier_ratio) {
+    r.reason = "inlier ratio " + std::to_string(ratio) + " < " +
+               std::to_string(opt.min_inlier_ratio) + " (" + std::to_string(r.num_inliers) +
+               " of " + std::to_string(r.num_matches) + " matches: likely a wrong pair)";
     return r;
   }
   r.accepted = true;

@@ -15,10 +15,15 @@ struct RegistrationOptions {
   HomographyOptions homography;
   double max_reprojection_error_px = 10.0;  // the paper's chi, in working-image pixels (> 0)
   // Which correspondences the reprojection error averages over: "inliers" (the robust estimator's
-  // inliers; the default for the classical matcher, whose ratio-test matches keep outliers that a
-  // learned matcher would drop) or "matches" (every match the matcher kept, the paper's literal
-  // reading, the natural choice for LightGlue-like matchers).
+  // inliers; default) or "matches" (every match the matcher kept, the paper's literal reading).
+  // Over all matches, correct pairs fail chi whenever the matcher keeps outliers: graf1->graf3
+  // gives 42.9 px with the classical matcher and 12.4 px with XFeat + LighterGlue.
   std::string reprojection_over = "inliers";
+  // Reject pairs whose inliers are fewer than this share of the matches, in [0, 1). Measured:
+  // correct pairs 0.49-0.90 (graf2-4, SIFT and XFeat+LighterGlue), wrong pairs that XFeat +
+  // LighterGlue returns on the simulator ~0.03 (20-30 MAGSAC++ inliers among 700-1000 matches,
+  // which pass chi at ~2 px over inliers).
+  double min_inlier_ratio = 0.1;
   void Check() const;
   nlohmann::json ToJson() const;
 };
@@ -30,6 +35,7 @@ struct RegistrationResult {
   cv::Matx33d H_working = cv::Matx33d::eye();  // working-image pixels, first -> second
   cv::Matx33d H = cv::Matx33d::eye();          // ORIGINAL-image pixels, first -> second
   ReprojectionError error;                     // over `reprojection_over`, working pixels
+  std::string error_over;                      // "inliers" or "matches"
   double error_all_matches_px = 0;             // over every match, working pixels
   bool accepted = false;
   std::string reason;  // why not accepted
