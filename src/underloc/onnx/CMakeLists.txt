@@ -52,10 +52,10 @@ else()
   add_custom_target(underloc_onnx_testdata)
 endif()
 
-foreach(t onnx_model xfeat superpoint global_model model_registry)
+foreach(t onnx_model xfeatlg superpoint global_model model_registry)
   underloc_add_test(onnx/${t}_test SOURCES ${t}_test.cc DEPS underloc_onnx)
   target_compile_definitions(onnx_${t}_test PRIVATE
     UNDERLOC_ONNX_TESTDATA="${UNDERLOC_ONNX_TESTDATA}")
   add_dependencies(onnx_${t}_test underloc_onnx_testdata)
 endforeach()
-target_link_libraries(onnx_xfeat_test PRIVATE underloc_pipeline underloc_geometry)
+target_link_libraries(onnx_xfeatlg_test PRIVATE underloc_pipeline underloc_geometry)

@@ -355,7 +355,7 @@ TEST(XFeatReal, DeterministicAcrossRuns) {
   }
 }
 
-// Timing, printed only (no assertion): UNDERLOC_ONNX_BENCH=1 onnx_xfeat_test --gtest_filter=*Speed*
+// Timing, printed only (no assertion): UNDERLOC_ONNX_BENCH=1 onnx_xfeatlg_test --gtest_filter=*Speed*
 TEST(XFeatReal, Speed) {
   if (!HaveRealXFeat()) GTEST_SKIP() << "needs the real XFeat files";
   if (!std::getenv("UNDERLOC_ONNX_BENCH")) GTEST_SKIP() << "set UNDERLOC_ONNX_BENCH=1";
