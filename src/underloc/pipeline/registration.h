@@ -17,7 +17,7 @@ struct RegistrationOptions {
   // Which correspondences the reprojection error averages over: "inliers" (the robust estimator's
   // inliers; default) or "matches" (every match the matcher kept, the paper's literal reading).
   // Over all matches, correct pairs fail chi whenever the matcher keeps outliers: graf1->graf3
-  // gives 42.9 px with the classical matcher and 12.4 px with XFeat + LighterGlue.
+  // gives 60.1 px with the classical matcher and 12.4 px with XFeat + LighterGlue.
   std::string reprojection_over = "inliers";
   // Reject pairs whose inliers are fewer than this share of the matches, in [0, 1). Measured:
   // correct pairs 0.49-0.90 (graf2-4, SIFT and XFeat+LighterGlue), wrong pairs that XFeat +
