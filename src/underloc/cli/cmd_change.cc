@@ -15,6 +15,9 @@
 #include "underloc/core/error.h"
 #include "underloc/core/fs.h"
 #include "underloc/pipeline/registration.h"
+#ifdef UNDERLOC_HAVE_ONNX
+#include "underloc/onnx/sam2.h"
+#endif
 
 namespace underloc::cli {
 namespace {
@@ -25,7 +28,8 @@ struct ChangeArgs {
   std::string query, db, h_file, out;
   bool register_pair = false;  // estimate H with the classical default instead of --H
   std::string masks_query, masks_db, masks_dir;
-  std::string segmenter;  // "" = files when any mask flag is given, else classical
+  std::string segmenter;                   // "" = files when any mask flag is given, else classical
+  std::string sam2_encoder, sam2_decoder;  // ONNX files for --segmenter sam2
   std::string mask_kind = "binary";
   std::string classes;
   std::string colour_norm = "mean_std";
@@ -54,8 +58,15 @@ int Run(ChangeArgs a) {
     if (a.masks_dir.empty() && (a.masks_query.empty() || a.masks_db.empty())) {
       throw OptionError("--segmenter files needs --masks DIR or both --masks-query and --masks-db");
     }
+  } else if (segmenter == "sam2") {
+#ifndef UNDERLOC_HAVE_ONNX
+    throw OptionError(
+        "--segmenter sam2 needs a build with ONNX Runtime (scripts/setup-onnxruntime.sh)");
+#endif
+    if (a.sam2_encoder.empty() || a.sam2_decoder.empty())
+      throw OptionError("--segmenter sam2 needs --sam2-encoder FILE and --sam2-decoder FILE");
   } else if (segmenter != "classical") {
-    throw OptionError("--segmenter '" + segmenter + "' unknown; allowed: classical, files");
+    throw OptionError("--segmenter '" + segmenter + "' unknown; allowed: classical, files, sam2");
   }
   const cv::Mat query = LoadBgr(a.query), db = LoadBgr(a.db);
   cv::Matx33d H;
@@ -83,6 +94,13 @@ int Run(ChangeArgs a) {
   so.kind = ParseMaskKind(a.mask_kind);
   so.class_table = a.classes;
   so.classical = a.classical;
+#ifdef UNDERLOC_HAVE_ONNX
+  if (segmenter == "sam2") {
+    const auto sam = onnx::LoadSam2(a.sam2_encoder, a.sam2_decoder);
+    so.sam2_encoder = sam.encoder;
+    so.sam2_decoder = sam.decoder;
+  }
+#endif
   std::unique_ptr<MaskSource> source = MaskSource::Create(so);
   if (auto* files = dynamic_cast<FilesMaskSource*>(source.get())) {
     if (!a.masks_query.empty()) files->SetExplicit(a.query, a.masks_query);
@@ -136,8 +154,12 @@ CommandRegistrar reg(
       app.add_option("--masks", a->masks_dir, "Folder of masks named by image file stem")
           ->check(CLI::ExistingDirectory);
       app.add_option("--segmenter", a->segmenter,
-                     "Mask source: classical (SLIC, no model) or files (default: files when mask "
+                     "Mask source: classical (SLIC, no model), files or sam2 (default: files when mask "
                      "flags are given, else classical)");
+      app.add_option("--sam2-encoder", a->sam2_encoder,
+                     "SAM2 image encoder ONNX (samexporter split) for --segmenter sam2");
+      app.add_option("--sam2-decoder", a->sam2_decoder,
+                     "SAM2 prompt decoder ONNX for --segmenter sam2 (automatic mask generator)");
       app.add_option("--mask-kind", a->mask_kind, "What mask files hold: binary|instance|labels")
           ->capture_default_str();
       app.add_option("--classes", a->classes, "Class table (CSV id,name,r,g,b or YAML) for labels")

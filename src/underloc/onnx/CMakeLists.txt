@@ -15,8 +15,9 @@ option(UNDERLOC_ONNX_CUDA "Offer ONNX Runtime's CUDA execution provider (needs a
 
 underloc_add_library(onnx
   SOURCES onnx_model.cc xfeat.cc superpoint.cc global_model.cc model_registry.cc register.cc
+          sam2.cc
   PUBLIC_DEPS underloc_features underloc_matching underloc_io underloc_core ${OpenCV_LIBS}
-              Eigen3::Eigen nlohmann_json::nlohmann_json
+              Eigen3::Eigen nlohmann_json::nlohmann_json underloc_change
   PRIVATE_DEPS ONNXRuntime::ONNXRuntime)
 if(UNDERLOC_ONNX_CUDA)
   target_compile_definitions(underloc_onnx PRIVATE UNDERLOC_ONNX_WITH_CUDA=1)
@@ -59,3 +60,21 @@ foreach(t onnx_model xfeatlg superpoint global_model model_registry)
   add_dependencies(onnx_${t}_test underloc_onnx_testdata)
 endforeach()
 target_link_libraries(onnx_xfeatlg_test PRIVATE underloc_pipeline underloc_geometry)
+
+# SAM2 encoder/decoder (issue 6): small models of the samexporter contract, own generator script.
+set(_sam2_gen ${CMAKE_CURRENT_SOURCE_DIR}/testdata_gen/make_sam2_models.py)
+set(_sam2_stamp ${UNDERLOC_ONNX_TESTDATA}/.stamp_sam2)
+if(UNDERLOC_DEBIAN_PYTHON AND _onnx_py_rc EQUAL 0)
+  add_custom_command(OUTPUT ${_sam2_stamp}
+    COMMAND ${UNDERLOC_DEBIAN_PYTHON} ${_sam2_gen} ${UNDERLOC_ONNX_TESTDATA}
+    COMMAND ${CMAKE_COMMAND} -E touch ${_sam2_stamp}
+    DEPENDS ${_sam2_gen}
+    COMMENT "Writing small SAM2 ONNX test models (python3-onnx)")
+  add_custom_target(underloc_onnx_sam2_testdata DEPENDS ${_sam2_stamp})
+else()
+  add_custom_target(underloc_onnx_sam2_testdata)
+endif()
+underloc_add_test(onnx/sam2_test SOURCES sam2_test.cc DEPS underloc_onnx underloc_change)
+target_compile_definitions(onnx_sam2_test PRIVATE
+  UNDERLOC_ONNX_TESTDATA="${UNDERLOC_ONNX_TESTDATA}")
+add_dependencies(onnx_sam2_test underloc_onnx_sam2_testdata)
