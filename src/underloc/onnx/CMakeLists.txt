@@ -43,9 +43,9 @@ if(UNDERLOC_DEBIAN_PYTHON)
 endif()
 if(UNDERLOC_DEBIAN_PYTHON AND _onnx_py_rc EQUAL 0)
   add_custom_command(OUTPUT ${_stamp}
-    COMMAND ${UNDERLOC_DEBIAN_PYTHON} ${_gen} ${UNDERLOC_ONNX_TESTDATA}
+    COMMAND ${UNDERLOC_DEBIAN_PYTHON} -B ${_gen} ${UNDERLOC_ONNX_TESTDATA}
     COMMAND ${CMAKE_COMMAND} -E touch ${_stamp}
-    DEPENDS ${_gen}
+    DEPENDS ${_gen} ${CMAKE_CURRENT_SOURCE_DIR}/testdata_gen/onnx_gen_common.py
     COMMENT "Writing small ONNX test models (python3-onnx)")
   add_custom_target(underloc_onnx_testdata DEPENDS ${_stamp})
 else()
@@ -66,9 +66,9 @@ set(_sam2_gen ${CMAKE_CURRENT_SOURCE_DIR}/testdata_gen/make_sam2_models.py)
 set(_sam2_stamp ${UNDERLOC_ONNX_TESTDATA}/.stamp_sam2)
 if(UNDERLOC_DEBIAN_PYTHON AND _onnx_py_rc EQUAL 0)
   add_custom_command(OUTPUT ${_sam2_stamp}
-    COMMAND ${UNDERLOC_DEBIAN_PYTHON} ${_sam2_gen} ${UNDERLOC_ONNX_TESTDATA}
+    COMMAND ${UNDERLOC_DEBIAN_PYTHON} -B ${_sam2_gen} ${UNDERLOC_ONNX_TESTDATA}
     COMMAND ${CMAKE_COMMAND} -E touch ${_sam2_stamp}
-    DEPENDS ${_sam2_gen}
+    DEPENDS ${_sam2_gen} ${CMAKE_CURRENT_SOURCE_DIR}/testdata_gen/onnx_gen_common.py
     COMMENT "Writing small SAM2 ONNX test models (python3-onnx)")
   add_custom_target(underloc_onnx_sam2_testdata DEPENDS ${_sam2_stamp})
 else()

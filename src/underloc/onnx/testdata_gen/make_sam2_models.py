@@ -21,27 +21,12 @@ import onnx
 from onnx import TensorProto, helper, numpy_helper
 
 F = TensorProto.FLOAT
-OUT = sys.argv[1]
+from onnx_gen_common import OUT, const, save  # noqa: E402  (shared helpers)
 SLOPE = 4.0
 RADII = [64.0, 32.0, -1000.0]
 IOUS = [0.95, 0.9, 0.5]
 vi = helper.make_tensor_value_info
 
-
-def const(name, array):
-    return helper.make_node("Constant", [], [name], value=numpy_helper.from_array(np.asarray(array), name + "_v"))
-
-
-def save(rel, nodes, inputs, outputs):
-    graph = helper.make_graph(nodes, os.path.basename(rel), inputs, outputs)
-    model = helper.make_model(graph, opset_imports=[helper.make_opsetid("", 17)], producer_name="underloc-tests")
-    model.ir_version = 8
-    onnx.checker.check_model(model)
-    path = os.path.join(OUT, rel)
-    os.makedirs(os.path.dirname(path), exist_ok=True)
-    tmp = path + ".tmp"
-    onnx.save(model, tmp)
-    os.replace(tmp, path)
 
 
 def encoder(rel, side=1024):

@@ -13,23 +13,8 @@ import onnx
 from onnx import TensorProto, helper, numpy_helper
 
 F, I64 = TensorProto.FLOAT, TensorProto.INT64
-OUT = sys.argv[1]
+from onnx_gen_common import OUT, const, save  # noqa: E402  (shared helpers)
 
-
-def const(name, array):
-    return helper.make_node("Constant", [], [name], value=numpy_helper.from_array(np.asarray(array), name + "_v"))
-
-
-def save(rel, nodes, inputs, outputs):
-    graph = helper.make_graph(nodes, os.path.basename(rel), inputs, outputs)
-    model = helper.make_model(graph, opset_imports=[helper.make_opsetid("", 17)], producer_name="underloc-tests")
-    model.ir_version = 8
-    onnx.checker.check_model(model)
-    path = os.path.join(OUT, rel)
-    os.makedirs(os.path.dirname(path), exist_ok=True)
-    tmp = path + ".tmp"
-    onnx.save(model, tmp)
-    os.replace(tmp, path)
 
 
 vi = helper.make_tensor_value_info
