@@ -55,7 +55,20 @@ void CheckNotTruncated(const fs::path& path, const std::string& bytes) {
 }
 }  // namespace
 
-cv::Mat LoadImageBgr(const fs::path& path) {
+uint64_t Fnv1a64(std::string_view bytes) {
+  uint64_t h = 1469598103934665603ULL;
+  for (unsigned char c : bytes) h = (h ^ c) * 1099511628211ULL;
+  return h;
+}
+
+uint64_t FileContentHash(const fs::path& path) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) throw Error("cannot read file: " + path.string());
+  const std::string bytes((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  return Fnv1a64(bytes);
+}
+
+cv::Mat LoadImageBgr(const fs::path& path, uint64_t* content_hash) {
   std::error_code ec;
   if (!fs::is_regular_file(path, ec)) throw Error("image not found: " + path.string());
   const auto size = fs::file_size(path, ec);
@@ -63,6 +76,7 @@ cv::Mat LoadImageBgr(const fs::path& path) {
   std::ifstream in(path, std::ios::binary);
   std::string bytes((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
   if (bytes.size() != size) throw Error("cannot read image: " + path.string());
+  if (content_hash) *content_hash = Fnv1a64(bytes);
   CheckNotTruncated(path, bytes);
   cv::Mat buf(1, static_cast<int>(bytes.size()), CV_8U, bytes.data());
   cv::Mat img = cv::imdecode(buf, cv::IMREAD_COLOR);

@@ -5,11 +5,13 @@
 // top-left pixel is (0, 0). Resizing by per-axis factors (sx, sy) maps an original coordinate u to
 // the working image as u_w = (u + 0.5) * s - 0.5 (the convention cv::resize uses), see
 // ImageFrame::ToOriginal / ToWorking.
+#include <cstdint>
 #include <filesystem>
 #include <nlohmann/json.hpp>
 #include <opencv2/core.hpp>
 #include <optional>
 #include <string>
+#include <string_view>
 #include <vector>
 
 namespace underloc {
@@ -26,15 +28,22 @@ struct ImageListing {
 // holds no image at all.
 ImageListing ListImages(const std::filesystem::path& dir);
 
+// 64-bit FNV-1a of bytes: content hashes (identical-image detection) and stable file names.
+uint64_t Fnv1a64(std::string_view bytes);
+// FNV-1a of a file's bytes; throws Error naming the file when it cannot be read.
+uint64_t FileContentHash(const std::filesystem::path& path);
+
 // Loads an image as 8-bit BGR. Throws Error naming the file when it is missing, empty (zero bytes),
-// truncated (JPEG without end marker, PNG without IEND) or cannot be decoded.
-cv::Mat LoadImageBgr(const std::filesystem::path& path);
+// truncated (JPEG without end marker, PNG without IEND) or cannot be decoded. When `content_hash`
+// is given it receives Fnv1a64 of the file's bytes (read once for both).
+cv::Mat LoadImageBgr(const std::filesystem::path& path, uint64_t* content_hash = nullptr);
 
 // Pinhole calibration with OpenCV's distortion model (k1, k2, p1, p2, k3), in original pixels.
 struct PinholeCalibration {
   double fx = 0, fy = 0, cx = 0, cy = 0;
   double k1 = 0, k2 = 0, p1 = 0, p2 = 0, k3 = 0;
-  int width = 0, height = 0;
+  int width = 0, height = 0;  // image size, px (0 = unknown)
+  double fps = 0.0;           // frame rate (0 = unknown)
   bool HasDistortion() const { return k1 != 0 || k2 != 0 || p1 != 0 || p2 != 0 || k3 != 0; }
 };
 

@@ -53,20 +53,6 @@ nlohmann::json IndexSummary::ToJson() const {
             {"total", total_ms}}}};
 }
 
-uint64_t FileContentHash(const fs::path& path) {
-  std::ifstream in(path, std::ios::binary);
-  uint64_t h = 1469598103934665603ULL;
-  char buf[65536];
-  while (in) {
-    in.read(buf, sizeof(buf));
-    for (std::streamsize i = 0; i < in.gcount(); ++i) {
-      h ^= static_cast<unsigned char>(buf[i]);
-      h *= 1099511628211ULL;
-    }
-  }
-  return h;
-}
-
 namespace {
 
 // Deterministic from the key alone (sanitised key + hash of the key), so a killed first run that
@@ -75,8 +61,7 @@ std::string FeatureFileName(const std::string& key) {
   std::string s;
   for (char c : key)
     s += (std::isalnum(static_cast<unsigned char>(c)) || c == '.' || c == '-') ? c : '_';
-  uint64_t h = 1469598103934665603ULL;
-  for (unsigned char c : key) h = (h ^ c) * 1099511628211ULL;
+  const uint64_t h = Fnv1a64(key);
   char hex[17];
   std::snprintf(hex, sizeof(hex), "%016llx", static_cast<unsigned long long>(h));
   return s + "-" + std::string(hex, 8) + ".ulf";
@@ -194,8 +179,8 @@ IndexSummary BuildIndex(const std::vector<ImageItem>& images, const fs::path& di
         if (abort) continue;
         const fs::path fpath = dir / "features" / files[i];
         try {
-          hashes[i] = FileContentHash(images[i].path);
           if (fs::exists(fpath)) {
+            hashes[i] = FileContentHash(images[i].path);
             nlohmann::json prov;
             ReadFeatureFile(fpath, &prov);  // validates the file completely
             if (prov.value("producer_tag", "") != tag)
@@ -203,7 +188,7 @@ IndexSummary BuildIndex(const std::vector<ImageItem>& images, const fs::path& di
                           prov.value("producer_tag", "") + "], expected [" + tag + "]");
             reused[i] = 1;
           } else {
-            const cv::Mat bgr = LoadImageBgr(images[i].path);
+            const cv::Mat bgr = LoadImageBgr(images[i].path, &hashes[i]);
             const auto prepared = Preprocess(bgr, opt.preprocess);
             auto feats = extractor->Extract(prepared);
             SortByScore(&feats);

@@ -69,9 +69,6 @@ struct IndexSummary {
 IndexSummary BuildIndex(const std::vector<ImageItem>& images, const std::filesystem::path& dir,
                         const IndexOptions& options);
 
-// Content hash (64-bit FNV-1a of the bytes) used to flag queries identical to database images.
-uint64_t FileContentHash(const std::filesystem::path& path);
-
 // A built index opened for querying.
 class Index {
  public:

@@ -75,8 +75,8 @@ QueryRun RunQueries(const Index& index, const std::vector<ImageItem>& queries,
       r.query = queries[qi];
       try {
         Stopwatch sw;
-        const auto hash = FileContentHash(queries[qi].path);
-        const cv::Mat bgr = LoadImageBgr(queries[qi].path);
+        uint64_t hash = 0;  // flags queries byte-identical to a database image
+        const cv::Mat bgr = LoadImageBgr(queries[qi].path, &hash);
         const auto prepared = Preprocess(bgr, iopt.preprocess);
         r.times.load_ms = sw.ElapsedMs();
         sw.Reset();
