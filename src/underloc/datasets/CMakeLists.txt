@@ -2,7 +2,7 @@ find_library(GeographicLib_LIB NAMES GeographicLib Geographic REQUIRED)
 underloc_add_library(datasets
   SOURCES csv.cc sequence.cc utm.cc vslamlab.cc squidle.cc folders.cc colmap.cc open_dataset.cc
           download.cc
-  PUBLIC_DEPS underloc_core underloc_eval
+  PUBLIC_DEPS underloc_core underloc_eval underloc_io
   PRIVATE_DEPS ${GeographicLib_LIB} yaml-cpp opencv_core opencv_imgproc opencv_imgcodecs opencv_calib3d)
 # Optional: `import squidle --download` needs libcurl (Debian libcurl4-openssl-dev).
 find_package(CURL QUIET)

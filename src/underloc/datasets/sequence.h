@@ -13,17 +13,13 @@
 #include <vector>
 
 #include "underloc/eval/ground_truth.h"
+#include "underloc/io/image.h"
 
 namespace underloc::datasets {
 
-// Pinhole camera with OpenCV's radial-tangential distortion (k1 k2 p1 p2 k3), pixels.
-struct PinholeCalibration {
-  double fx = 0.0, fy = 0.0, cx = 0.0, cy = 0.0;            // focal lengths and principal point, px
-  double k1 = 0.0, k2 = 0.0, p1 = 0.0, p2 = 0.0, k3 = 0.0;  // distortion coefficients
-  int width = 0, height = 0;                                // image size, px (0 = unknown)
-  double fps = 0.0;                                         // frame rate (0 = unknown)
-  bool HasDistortion() const { return k1 != 0 || k2 != 0 || p1 != 0 || p2 != 0 || k3 != 0; }
-};
+// Pinhole camera with OpenCV's radial-tangential distortion: the one type of io/image.h, which
+// preprocessing uses to undistort.
+using PinholeCalibration = ::underloc::PinholeCalibration;
 
 struct Position {
   double x_m = 0.0;           // east (or model x)

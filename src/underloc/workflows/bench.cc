@@ -51,16 +51,6 @@ std::vector<ImageItem> Items(const datasets::Sequence& seq, std::vector<std::siz
   return items;
 }
 
-std::optional<PinholeCalibration> Calibration(const datasets::Sequence& seq) {
-  if (!seq.calibration || !seq.calibration->HasDistortion()) return std::nullopt;
-  const auto& c = *seq.calibration;
-  PinholeCalibration p;
-  p.fx = c.fx, p.fy = c.fy, p.cx = c.cx, p.cy = c.cy;
-  p.k1 = c.k1, p.k2 = c.k2, p.p1 = c.p1, p.p2 = c.p2, p.k3 = c.k3;
-  p.width = c.width, p.height = c.height;
-  return p;
-}
-
 eval::Point2 Xy(const datasets::SequenceImage& im) { return {im.position->x_m, im.position->y_m}; }
 
 // The ranked lists of the hierarchical method: the winner first, then the other matched
@@ -181,7 +171,7 @@ BenchOutcome RunBench(const datasets::Sequence& db, const datasets::Sequence& qu
 
   IndexOptions io = opt.index;
   io.quiet = opt.quiet;
-  if (auto c = Calibration(db)) io.preprocess.calibration = c;
+  if (db.calibration && db.calibration->HasDistortion()) io.preprocess.calibration = db.calibration;
   const auto isum = BuildIndex(db_items, out / "index", io);
   const Index index = Index::Open(out / "index");
   std::map<std::string, std::size_t> by_key;
