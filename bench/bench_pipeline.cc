@@ -123,13 +123,15 @@ void BM_QueryEndToEnd(benchmark::State& st) {
     t.global_ms += r.global_ms;
     t.retrieve_ms += r.retrieve_ms;
     t.match_ms += r.match_ms;
+    t.verify_ms += r.verify_ms;
     ++runs;
   }
   st.counters["load_ms"] = t.load_ms / runs;
   st.counters["extract_ms"] = t.extract_ms / runs;
   st.counters["vlad_ms"] = t.global_ms / runs;
   st.counters["retrieve_ms"] = t.retrieve_ms / runs;
-  st.counters["match_H_ms"] = t.match_ms / runs;
+  st.counters["rerank_ms"] = t.match_ms / runs;
+  st.counters["final_registration_ms"] = t.verify_ms / runs;
 }
 BENCHMARK(BM_QueryEndToEnd)->Unit(benchmark::kMillisecond)->Iterations(12);
 
