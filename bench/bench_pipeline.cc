@@ -4,6 +4,7 @@
 #include <opencv2/core/utility.hpp>
 #include <random>
 
+#include "underloc/core/allocator.h"
 #include "underloc/pipeline/index.h"
 #include "underloc/pipeline/query.h"
 #include "underloc/pipeline/synthetic_views.h"
@@ -154,4 +155,11 @@ BENCHMARK(BM_Index)->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond)->Iterations(2
 }  // namespace
 }  // namespace underloc
 
-BENCHMARK_MAIN();
+int main(int argc, char** argv) {
+  underloc::KeepLargeAllocationsInHeap();  // as the CLI does
+  benchmark::Initialize(&argc, argv);
+  if (benchmark::ReportUnrecognizedArguments(argc, argv)) return 1;
+  benchmark::RunSpecifiedBenchmarks();
+  benchmark::Shutdown();
+  return 0;
+}

@@ -86,8 +86,12 @@ CommandRegistrar reg(
           ->default_val(a->options.rerank_keypoints);
       app.add_option("--features", a->features,
                      "Expected local features (must match the index; default: the index's)");
-      app.add_option("--threads", a->options.threads, "Queries processed in parallel")
-          ->default_val(2);
+      app.add_option("--threads", a->options.threads, "Worker threads")->default_val(2);
+      app.add_option("--parallel", a->options.parallel,
+                     "queries: one query per thread (throughput) | within: all threads on one "
+                     "query at a time (latency) | auto: within when fewer queries than threads")
+          ->default_val(a->options.parallel)
+          ->check(CLI::IsMember({"auto", "queries", "within"}));
       app.add_flag("--strict", a->options.strict, "Abort on the first bad query image");
       app.add_flag("--change", a->change,
                    "Compare every accepted best match for change (OUT/change.csv, OUT/change/)");

@@ -5,6 +5,7 @@
 #include <iostream>
 
 #include "underloc/cli/command.h"
+#include "underloc/core/allocator.h"
 #include "underloc/core/error.h"
 #include "underloc/core/version.h"
 #ifdef UNDERLOC_HAVE_ONNX
@@ -20,6 +21,7 @@ std::vector<CommandSpec>& CommandRegistry() {
 
 int main(int argc, char** argv) {
   using namespace underloc;
+  KeepLargeAllocationsInHeap();
 #ifdef UNDERLOC_HAVE_ONNX
   RegisterOnnxModels();  // learned extractors/matchers join the registries (--features xfeat ...)
 #endif

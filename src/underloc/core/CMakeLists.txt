@@ -4,7 +4,7 @@ if(NOT UNDERLOC_GIT_REV)
   set(UNDERLOC_GIT_REV unknown)
 endif()
 underloc_add_library(core
-  SOURCES fs.cc progress.cc version.cc
+  SOURCES allocator.cc fs.cc progress.cc version.cc
   PUBLIC_DEPS nlohmann_json::nlohmann_json BLAS::BLAS)
 target_compile_definitions(underloc_core PRIVATE
   UNDERLOC_VERSION="${PROJECT_VERSION}" UNDERLOC_GIT_REVISION="${UNDERLOC_GIT_REV}")

@@ -1,4 +1,5 @@
 underloc_add_library(geometry
   SOURCES homography.cc
-  PUBLIC_DEPS underloc_core ${OpenCV_LIBS})
+  PUBLIC_DEPS underloc_core ${OpenCV_LIBS}
+  PRIVATE_DEPS OpenMP::OpenMP_CXX)
 underloc_add_test(geometry/homography_test SOURCES homography_test.cc DEPS underloc_geometry)

@@ -19,6 +19,7 @@ void HomographyOptions::Check() const {
   if (max_iterations < 10) throw OptionError("homography.max_iterations must be >= 10");
   if (min_inliers < 4) throw OptionError("homography.min_inliers must be >= 4");
   if (restarts < 1 || restarts > 64) throw OptionError("homography.restarts must be in [1, 64]");
+  if (threads < 1 || threads > 1024) throw OptionError("homography.threads must be in [1, 1024]");
 }
 
 nlohmann::json HomographyOptions::ToJson() const {
@@ -52,33 +53,51 @@ HomographyReport EstimateHomography(const std::vector<cv::Point2d>& p1,
                              opt.confidence);
     } else {
       const double t2 = (opt.threshold_px / 3) * (opt.threshold_px / 3);
-      double best_score = std::numeric_limits<double>::infinity();
+      std::vector<cv::Mat> models(opt.restarts), masks(opt.restarts);
+      std::vector<double> scores(opt.restarts, std::numeric_limits<double>::infinity());
+      std::vector<std::string> errors(opt.restarts);
+      const int nt = std::min(opt.threads, opt.restarts);
+#pragma omp parallel for num_threads(nt) schedule(static, 1) if (nt > 1)
       for (int seed = 0; seed < opt.restarts; ++seed) {
-        cv::UsacParams prm;  // what cv::USAC_MAGSAC selects, with an explicit seed
-        prm.confidence = opt.confidence;
-        prm.maxIterations = opt.max_iterations;
-        prm.threshold = opt.threshold_px;
-        prm.sampler = cv::SAMPLING_UNIFORM;
-        prm.score = cv::SCORE_METHOD_MAGSAC;
-        prm.loMethod = cv::LOCAL_OPTIM_SIGMA;
-        prm.loIterations = 10;
-        prm.loSampleSize = 60;
-        prm.randomGeneratorState = seed;
-        cv::Mat m;
-        cv::Mat h = cv::findHomography(p1, p2, m, prm);
-        if (h.empty()) continue;
-        double score = 0;
-        const cv::Matx33d hx(h.ptr<double>());
-        for (std::size_t i = 0; i < p1.size(); ++i) {
-          const cv::Point2d d = ApplyHomography(hx, p1[i]) - p2[i];
-          const double e2 = d.dot(d);
-          score += std::isfinite(e2) ? std::min(e2, t2) : t2;
+        try {
+          cv::UsacParams prm;  // what cv::USAC_MAGSAC selects, with an explicit seed
+          prm.confidence = opt.confidence;
+          prm.maxIterations = opt.max_iterations;
+          prm.threshold = opt.threshold_px;
+          prm.sampler = cv::SAMPLING_UNIFORM;
+          prm.score = cv::SCORE_METHOD_MAGSAC;
+          prm.loMethod = cv::LOCAL_OPTIM_SIGMA;
+          prm.loIterations = 10;
+          prm.loSampleSize = 60;
+          prm.randomGeneratorState = seed;
+          cv::Mat h = cv::findHomography(p1, p2, masks[seed], prm);
+          if (h.empty()) continue;
+          double score = 0;
+          const cv::Matx33d hx(h.ptr<double>());
+          for (std::size_t i = 0; i < p1.size(); ++i) {
+            const cv::Point2d d = ApplyHomography(hx, p1[i]) - p2[i];
+            const double e2 = d.dot(d);
+            score += std::isfinite(e2) ? std::min(e2, t2) : t2;
+          }
+          models[seed] = h;
+          scores[seed] = score;
+        } catch (const cv::Exception& e) {
+          errors[seed] = e.what();
         }
-        if (score < best_score) {
-          best_score = score;
-          H = h;
-          mask = m;
+      }
+      // Lowest score wins, ties to the lower seed: the same model for any number of threads.
+      int best = -1;
+      for (int seed = 0; seed < opt.restarts; ++seed) {
+        if (!errors[seed].empty()) {
+          r.failure = "homography estimation failed: " + errors[seed];
+          r.inlier_mask.assign(p1.size(), 0);
+          return r;
         }
+        if (!models[seed].empty() && (best < 0 || scores[seed] < scores[best])) best = seed;
+      }
+      if (best >= 0) {
+        H = models[best];
+        mask = masks[best];
       }
     }
   } catch (const cv::Exception& e) {

@@ -26,6 +26,9 @@ struct HomographyOptions {
   // single run lands in a loose mode about half the time (graf1->graf3: 1-3.5 px corner error);
   // the tight score prefers the precise one. 1 = a single run (fastest). In [1, 64].
   int restarts = 4;
+  // magsac: the restarts run on up to this many threads (OpenMP; none when called from inside a
+  // parallel region). Any value gives the same result. In [1, 1024].
+  int threads = 1;
 
   void Check() const;
   nlohmann::json ToJson() const;

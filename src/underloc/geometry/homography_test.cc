@@ -83,6 +83,29 @@ TEST(Homography, ExactNoiseAndOutliers) {
   }
 }
 
+TEST(Homography, RestartsGiveTheSameModelOnAnyNumberOfThreads) {
+  std::vector<cv::Point2d> p1 = Grid(300), p2;
+  std::mt19937_64 rng(5);
+  std::normal_distribution<double> noise(0, 1.0);
+  std::uniform_real_distribution<double> u(0, 600);
+  for (std::size_t i = 0; i < p1.size(); ++i)
+    p2.push_back(i % 2 ? cv::Point2d(u(rng), u(rng))
+                       : ApplyHomography(kH, p1[i]) + cv::Point2d(noise(rng), noise(rng)));
+  HomographyOptions o;
+  o.restarts = 6;
+  const auto one = EstimateHomography(p1, p2, o);
+  ASSERT_TRUE(one.success) << one.failure;
+  for (int threads : {2, 3, 8}) {
+    o.threads = threads;
+    const auto r = EstimateHomography(p1, p2, o);
+    ASSERT_TRUE(r.success) << r.failure;
+    for (int e = 0; e < 9; ++e) EXPECT_EQ(r.H.val[e], one.H.val[e]) << threads;
+    EXPECT_EQ(r.inlier_mask, one.inlier_mask) << threads;
+  }
+  o.threads = 0;
+  EXPECT_THROW(o.Check(), OptionError);
+}
+
 TEST(Homography, FailuresAreReportsNotThrows) {
   HomographyOptions o;
   auto r = EstimateHomography({{0, 0}, {1, 0}, {0, 1}}, {{0, 0}, {1, 0}, {0, 1}}, o);

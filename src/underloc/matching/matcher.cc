@@ -33,41 +33,92 @@ namespace {
 
 using RowMat = Eigen::Matrix<float, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
 
-// For every row i of `a`: nearest and second nearest rows of `b` (squared L2), exact.
+// The scans below run once per entry of the N0 x N1 distance matrix, as often as the GEMM's
+// multiply-adds divided by the descriptor length: they are written for the vectoriser
+// (`omp simd`, branch-free selects) and compiled for AVX-512, AVX2 and baseline SSE2, picked at
+// run time. A select `v < m ? v : m` ignores NaN in v, like the comparisons it replaces.
+#define UNDERLOC_SIMD_CLONES __attribute__((target_clones("avx512f", "avx2", "default")))
+
+// In place: e[j] = |a_i|^2 + |b_j|^2 - 2 a_i.b_j (squared distance, from the dot product e[j]);
+// column minima (bd) and their first row (back) updated with row i. Returns the row's minimum
+// (`init` when every distance is NaN).
+UNDERLOC_SIMD_CLONES
+float DistanceRow(float* __restrict e, const float* __restrict nb, float nai, int i, int n,
+                  float* __restrict bd, int* __restrict back, float init) {
+  float m = init;
+#pragma omp simd reduction(min : m)
+  for (int j = 0; j < n; ++j) {
+    const float d = nai + nb[j] - 2.f * e[j];
+    e[j] = d;
+    const bool closer = d < bd[j];
+    bd[j] = closer ? d : bd[j];
+    back[j] = closer ? i : back[j];
+    m = d < m ? d : m;
+  }
+  return m;
+}
+
+// First j with v[j] == x, or -1: blocks of 64 tested with a vectorised any-equal first.
+UNDERLOC_SIMD_CLONES
+int FirstIndexOf(const float* __restrict v, int n, float x) {
+  constexpr int kBlock = 64;
+  for (int j0 = 0; j0 < n; j0 += kBlock) {
+    const int j1 = std::min(n, j0 + kBlock);
+    int found = 0;
+#pragma omp simd reduction(| : found)
+    for (int j = j0; j < j1; ++j) found |= v[j] == x;
+    if (found)
+      for (int j = j0; j < j1; ++j)
+        if (v[j] == x) return j;
+  }
+  return -1;
+}
+
+// Smallest value of v[0..n) (NaN never wins; `init` when there is none).
+UNDERLOC_SIMD_CLONES
+float MinOf(const float* __restrict v, int n, float init) {
+  float m = init;
+#pragma omp simd reduction(min : m)
+  for (int j = 0; j < n; ++j) m = v[j] < m ? v[j] : m;
+  return m;
+}
+
+// For every row i of `a`: nearest and second nearest rows of `b` (squared L2), exact; for every
+// row j of `b`: its nearest row of `a`. Ties go to the lower index. The dot products are computed
+// in blocks of rows (one GEMM each) so the working buffer stays in cache and no N0 x N1 matrix is
+// allocated; every scan over a block row is vectorisable.
 void NearestTwoGemm(const cv::Mat& a, const cv::Mat& b, std::vector<int>* nn,
                     std::vector<float>* d1, std::vector<float>* d2, std::vector<int>* back_nn) {
+  constexpr float kMax = std::numeric_limits<float>::max();
+  constexpr int kBlockRows = 256;  // 256 x 2048 floats: 2 MB, one core's L2
   Eigen::Map<const RowMat> A(a.ptr<float>(), a.rows, a.cols);
   Eigen::Map<const RowMat> B(b.ptr<float>(), b.rows, b.cols);
   const Eigen::VectorXf na = A.rowwise().squaredNorm();
   const Eigen::VectorXf nb = B.rowwise().squaredNorm();
-  RowMat S = A * B.transpose();  // N0 x N1 dot products
   const int n0 = a.rows, n1 = b.rows;
   nn->assign(n0, -1);
-  d1->assign(n0, std::numeric_limits<float>::max());
-  d2->assign(n0, std::numeric_limits<float>::max());
+  d1->assign(n0, kMax);
+  d2->assign(n0, kMax);
   back_nn->assign(n1, -1);
-  std::vector<float> back_d(n1, std::numeric_limits<float>::max());
-  for (int i = 0; i < n0; ++i) {
-    const float* s = S.row(i).data();
-    float b1 = std::numeric_limits<float>::max(), b2 = b1;
-    int j1 = -1;
-    for (int j = 0; j < n1; ++j) {
-      const float d = na[i] + nb[j] - 2.f * s[j];
-      if (d < b1) {
-        b2 = b1;
-        b1 = d;
-        j1 = j;
-      } else if (d < b2) {
-        b2 = d;
-      }
-      if (d < back_d[j]) {
-        back_d[j] = d;
-        (*back_nn)[j] = i;
-      }
+  std::vector<float> back_d(n1, kMax);
+  int* back = back_nn->data();
+  float* bd = back_d.data();
+  RowMat S(std::min(kBlockRows, n0), n1);
+  for (int r0 = 0; r0 < n0; r0 += kBlockRows) {
+    const int rows = std::min(kBlockRows, n0 - r0);
+    S.topRows(rows).noalias() = A.middleRows(r0, rows) * B.transpose();
+    for (int r = 0; r < rows; ++r) {
+      const int i = r0 + r;
+      float* e = S.row(r).data();
+      const float b1 = DistanceRow(e, nb.data(), na[i], i, n1, bd, back, kMax);
+      const int j1 = FirstIndexOf(e, n1, b1);
+      if (j1 < 0) continue;  // every distance NaN
+      e[j1] = kMax;          // the second nearest: the minimum of the others
+      const float b2 = MinOf(e, n1, kMax);
+      (*nn)[i] = j1;
+      (*d1)[i] = std::max(b1, 0.f);
+      (*d2)[i] = std::max(b2, 0.f);
     }
-    (*nn)[i] = j1;
-    (*d1)[i] = std::max(b1, 0.f);
-    (*d2)[i] = std::max(b2, 0.f);
   }
 }
 

@@ -2,6 +2,9 @@
 
 #include <gtest/gtest.h>
 
+#include <limits>
+#include <random>
+
 #include "underloc/core/error.h"
 
 namespace underloc {
@@ -58,6 +61,63 @@ TEST(Matcher, EmptyAndNaNAndMismatch) {
   bin.descriptors.create(2, 32, CV_8U);
   bin.keypoints.resize(2);
   EXPECT_THROW(MatchMutualNearestNeighbour(a, bin, {}), Error);
+}
+
+// The blocked, vectorised GEMM path against a plain double loop over every pair, on sizes that
+// cross the 256-row block and the vector widths, with duplicated descriptors (exact ties: the
+// lower index must win, as in the scan it replaces).
+TEST(Matcher, GemmAgreesWithBruteForceAcrossBlocksAndTies) {
+  std::mt19937 rng(3);
+  std::uniform_int_distribution<int> q(0, 7);  // coarse values: many exact distance ties
+  for (const auto& [n0, n1] : {std::pair{600, 530}, std::pair{257, 17}, std::pair{5, 300}}) {
+    LocalFeatures a, b;
+    a.type = b.type = "test";
+    a.descriptors.create(n0, 8, CV_32F);
+    b.descriptors.create(n1, 8, CV_32F);
+    for (auto* f : {&a, &b}) {
+      for (int i = 0; i < f->descriptors.rows; ++i) {
+        for (int j = 0; j < 8; ++j) f->descriptors.at<float>(i, j) = static_cast<float>(q(rng));
+        f->keypoints.emplace_back(float(i), 0.f);
+        f->scores.push_back(1.f);
+      }
+    }
+    b.descriptors.row(3).copyTo(b.descriptors.row(n1 - 1));  // a duplicated database row
+    MatcherOptions o;  // ratio 0.8; distances are small integers, exact in float and double
+    const auto got = MatchMutualNearestNeighbour(a, b, o);
+    // Reference: squared distances, first minimum wins, second nearest among the others.
+    auto d = [&](int i, int j) {
+      double s = 0;
+      for (int k = 0; k < 8; ++k) {
+        const double x = a.descriptors.at<float>(i, k) - b.descriptors.at<float>(j, k);
+        s += x * x;
+      }
+      return s;
+    };
+    std::vector<int> back(n1);
+    for (int j = 0; j < n1; ++j) {
+      int best = 0;
+      for (int i = 1; i < n0; ++i)
+        if (d(i, j) < d(best, j)) best = i;
+      back[j] = best;
+    }
+    std::vector<std::pair<int, int>> want;
+    for (int i = 0; i < n0; ++i) {
+      int j1 = 0;
+      for (int j = 1; j < n1; ++j)
+        if (d(i, j) < d(i, j1)) j1 = j;
+      double second = std::numeric_limits<double>::infinity();
+      for (int j = 0; j < n1; ++j)
+        if (j != j1) second = std::min(second, d(i, j));
+      const float r2 = static_cast<float>(o.ratio * o.ratio);  // rounded as the matcher does
+      if (n1 > 1 && !(static_cast<float>(d(i, j1)) < r2 * static_cast<float>(second))) continue;
+      if (back[j1] != i) continue;
+      want.emplace_back(i, j1);
+    }
+    std::vector<std::pair<int, int>> have;
+    for (const auto& m : got) have.emplace_back(m.i0, m.i1);
+    EXPECT_EQ(have, want) << n0 << "x" << n1;
+    EXPECT_FALSE(want.empty()) << n0 << "x" << n1;
+  }
 }
 
 TEST(Matcher, FactoryRejectsUnknown) {

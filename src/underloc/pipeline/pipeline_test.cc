@@ -143,6 +143,33 @@ TEST(Pipeline, IndexQueryFindsTheRightPlace) {
     EXPECT_TRUE(run.results[i].candidates[run.results[i].best].final_pass);
     EXPECT_FALSE(full.results[i].candidates[full.results[i].best].final_pass);
   }
+  // Every way of using the threads gives the same answer (within: candidates and MAGSAC++
+  // restarts concurrently, SIFT on OpenCV's threads; queries: one query per thread).
+  q.rerank_keypoints = 300;
+  q.threads = 2;
+  for (const char* mode : {"queries", "within"}) {
+    q.parallel = mode;
+    const auto other = RunQueries(index, ImageItemsFromFolder(s.queries), q);
+    EXPECT_EQ(other.parallel, mode);
+    for (int i = 0; i < 3; ++i) {
+      const auto& a = run.results[i];
+      const auto& b = other.results[i];
+      ASSERT_EQ(a.candidates.size(), b.candidates.size()) << mode;
+      EXPECT_EQ(a.best, b.best) << mode;
+      for (std::size_t c = 0; c < a.candidates.size(); ++c) {
+        EXPECT_EQ(a.candidates[c].db, b.candidates[c].db) << mode;
+        EXPECT_EQ(a.candidates[c].registration.num_inliers,
+                  b.candidates[c].registration.num_inliers)
+            << mode;
+        for (int e = 0; e < 9; ++e)
+          EXPECT_EQ(a.candidates[c].registration.H.val[e], b.candidates[c].registration.H.val[e])
+              << mode;
+      }
+    }
+  }
+  q.parallel = "sideways";
+  EXPECT_THROW(RunQueries(index, ImageItemsFromFolder(s.queries), q), OptionError);
+  q.parallel = "auto";
   const fs::path out = Tmp("e2e_out");
   WriteQueryOutputs(index, run, q, out);
   const std::string csv = ReadFileToString(out / "matches.csv");

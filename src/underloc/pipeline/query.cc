@@ -24,6 +24,8 @@ void QueryOptions::Check() const {
   if (retrieve_k != 0 && retrieve_k < top_k)
     throw OptionError("retrieve_k must be 0 or >= top_k (" + std::to_string(top_k) + ")");
   if (threads < 1 || threads > 1024) throw OptionError("threads must be in [1, 1024]");
+  if (parallel != "auto" && parallel != "queries" && parallel != "within")
+    throw OptionError("parallel must be auto, queries or within, got '" + parallel + "'");
   matcher.Check();
   registration.Check();
 }
@@ -35,8 +37,104 @@ nlohmann::json QueryOptions::ToJson() const {
           {"matcher", matcher.ToJson()},
           {"registration", registration.ToJson()},
           {"threads", threads},
+          {"parallel", parallel},
           {"strict", strict}};
 }
+
+namespace {
+
+// Everything one query needs that does not change between queries.
+struct QueryContext {
+  const Index& index;
+  const QueryOptions& opt;
+  const Matcher& matcher;
+  RegistrationOptions coarse;  // rerank pass: inlier counts only, one robust run per candidate
+  const std::unordered_multimap<uint64_t, int>& by_hash;
+  int k = 0;
+};
+
+// One query end to end. `inner_threads` > 1 matches the candidates concurrently and runs the
+// final registration's MAGSAC++ restarts concurrently (the caller sets OpenCV's threads for SIFT).
+// Throws for a bad query image.
+void ProcessQuery(const QueryContext& ctx, const ImageItem& item, FeatureExtractor& extractor,
+                  int inner_threads, QueryResult& r) {
+  const Index& index = ctx.index;
+  const QueryOptions& opt = ctx.opt;
+  const IndexOptions& iopt = index.options();
+  r.query = item;
+  Stopwatch sw;
+  uint64_t hash = 0;  // flags queries byte-identical to a database image
+  const cv::Mat bgr = LoadImageBgr(item.path, &hash);
+  const auto prepared = Preprocess(bgr, iopt.preprocess);
+  r.times.load_ms = sw.ElapsedMs();
+  sw.Reset();
+  LocalFeatures qf = extractor.Extract(prepared);
+  SortByScore(&qf);
+  const LocalFeatures q_coarse = Strongest(qf, opt.rerank_keypoints);
+  r.times.extract_ms = sw.ElapsedMs();
+  sw.Reset();
+  const Eigen::VectorXf g = GlobalDescriptor(index.vocabulary(), qf);
+  if (!g.allFinite()) throw Error("non-finite global descriptor for " + item.path.string());
+  r.times.global_ms = sw.ElapsedMs();
+  sw.Reset();
+  const RowMatrixXf gq = g.transpose();
+  const auto nn = ExactTopK(index.global(), gq, std::max(ctx.k, opt.retrieve_k))[0];
+  r.times.retrieve_ms = sw.ElapsedMs();
+  auto range = ctx.by_hash.equal_range(hash);
+  for (auto it = range.first; it != range.second; ++it)
+    r.warnings.push_back("query is byte-identical to database image " + index.key(it->second));
+  sw.Reset();
+  r.candidates.resize(nn.size());
+  for (std::size_t c = 0; c < nn.size(); ++c) {
+    CandidateResult& cr = r.candidates[c];
+    cr.db = nn[c].index;
+    cr.rank = static_cast<int>(c) + 1;
+    cr.global_score = nn[c].similarity;
+    if (static_cast<int>(c) >= ctx.k) {
+      cr.verified = false;
+      cr.registration.reason = "not matched (rank > top_k)";
+    }
+  }
+  const int n_match = std::min<int>(ctx.k, static_cast<int>(nn.size()));
+  std::exception_ptr failure;
+#pragma omp parallel for num_threads(inner_threads) schedule(dynamic, 1) if (inner_threads > 1)
+  for (int c = 0; c < n_match; ++c) {
+    try {
+      CandidateResult& cr = r.candidates[c];
+      const auto dbf = index.Features(cr.db);  // cached DB features, never recomputed
+      cr.registration = RegisterFeatures(q_coarse, Strongest(*dbf, opt.rerank_keypoints),
+                                         ctx.matcher, ctx.coarse);
+    } catch (...) {
+#pragma omp critical(query_candidate_failure)
+      if (!failure) failure = std::current_exception();
+    }
+  }
+  if (failure) std::rethrow_exception(failure);
+  r.times.match_ms = sw.ElapsedMs();
+  sw.Reset();
+  // Rerank: most inliers wins; ties keep the better global rank.
+  for (std::size_t c = 0; c < r.candidates.size(); ++c) {
+    if (!r.candidates[c].verified) continue;
+    if (r.best < 0 || (opt.rerank && r.candidates[c].registration.num_inliers >
+                                         r.candidates[r.best].registration.num_inliers))
+      r.best = static_cast<int>(c);
+  }
+  if (r.best >= 0) {
+    auto& b = r.candidates[r.best];
+    const auto dbf = index.Features(b.db);
+    const int rk = opt.rerank_keypoints;
+    if (rk > 0 && (qf.size() > rk || dbf->size() > rk)) {
+      RegistrationOptions final_opt = opt.registration;
+      final_opt.homography.threads = inner_threads;
+      b.registration = RegisterFeatures(qf, *dbf, ctx.matcher, final_opt);
+      b.final_pass = true;
+    }
+  }
+  r.times.verify_ms = sw.ElapsedMs();
+  r.ok = true;
+}
+
+}  // namespace
 
 QueryRun RunQueries(const Index& index, const std::vector<ImageItem>& queries,
                     const QueryOptions& opt) {
@@ -53,10 +151,15 @@ QueryRun RunQueries(const Index& index, const std::vector<ImageItem>& queries,
   std::unordered_multimap<uint64_t, int> by_hash;
   for (int i = 0; i < index.size(); ++i) by_hash.emplace(index.content_hash(i), i);
   const auto matcher = CreateMatcher(opt.matcher);
-  // The rerank pass only needs inlier counts: one robust run per candidate.
   RegistrationOptions coarse_registration = opt.registration;
   coarse_registration.homography.restarts = 1;
-  const IndexOptions& iopt = index.options();
+  const QueryContext ctx{index, opt, *matcher, coarse_registration, by_hash, k};
+  const bool within =
+      opt.parallel == "within" ||
+      (opt.parallel == "auto" && queries.size() < static_cast<std::size_t>(opt.threads));
+  const int outer = within ? 1 : opt.threads;
+  const int inner = within ? opt.threads : 1;
+  run.parallel = within ? "within" : "queries";
 
   Stopwatch wall;
   Progress progress("query", queries.size(), opt.quiet);
@@ -64,77 +167,24 @@ QueryRun RunQueries(const Index& index, const std::vector<ImageItem>& queries,
   std::mutex mu;
   std::string abort_msg;
   const int saved_cv_threads = cv::getNumThreads();
-  cv::setNumThreads(1);
-#pragma omp parallel num_threads(opt.threads)
+  cv::setNumThreads(inner);  // SIFT's own parallel loops: all threads in "within", none else
+  // OpenBLAS (behind Eigen's products) sizes its thread team from this thread's OpenMP setting
+  // when called outside an active parallel region. The products here are small (one query's
+  // descriptors); its thread team only adds wake-up and spinning, measured 2-7x slower on a busy
+  // machine, so it runs single-threaded: the threads go to the loops above.
+  const int saved_omp_threads = omp_get_max_threads();
+  omp_set_num_threads(1);
+#pragma omp parallel num_threads(outer) if (outer > 1)
   {
-    auto extractor = CreateFeatureExtractor(iopt.features);
+    auto extractor = CreateFeatureExtractor(index.options().features);
 #pragma omp for schedule(dynamic, 1)
     for (std::size_t qi = 0; qi < queries.size(); ++qi) {
       if (abort) continue;
       QueryResult& r = run.results[qi];
-      r.query = queries[qi];
       try {
-        Stopwatch sw;
-        uint64_t hash = 0;  // flags queries byte-identical to a database image
-        const cv::Mat bgr = LoadImageBgr(queries[qi].path, &hash);
-        const auto prepared = Preprocess(bgr, iopt.preprocess);
-        r.times.load_ms = sw.ElapsedMs();
-        sw.Reset();
-        LocalFeatures qf = extractor->Extract(prepared);
-        SortByScore(&qf);
-        const LocalFeatures q_coarse = Strongest(qf, opt.rerank_keypoints);
-        r.times.extract_ms = sw.ElapsedMs();
-        sw.Reset();
-        const Eigen::VectorXf g = GlobalDescriptor(index.vocabulary(), qf);
-        if (!g.allFinite())
-          throw Error("non-finite global descriptor for " + queries[qi].path.string());
-        r.times.global_ms = sw.ElapsedMs();
-        sw.Reset();
-        const RowMatrixXf gq = g.transpose();
-        const auto nn = ExactTopK(index.global(), gq, std::max(k, opt.retrieve_k))[0];
-        r.times.retrieve_ms = sw.ElapsedMs();
-        auto range = by_hash.equal_range(hash);
-        for (auto it = range.first; it != range.second; ++it)
-          r.warnings.push_back("query is byte-identical to database image " +
-                               index.key(it->second));
-        for (std::size_t c = 0; c < nn.size(); ++c) {
-          CandidateResult cr;
-          cr.db = nn[c].index;
-          cr.rank = static_cast<int>(c) + 1;
-          cr.global_score = nn[c].similarity;
-          if (static_cast<int>(c) >= k) {
-            cr.verified = false;
-            cr.registration.reason = "not matched (rank > top_k)";
-            r.candidates.push_back(std::move(cr));
-            continue;
-          }
-          sw.Reset();
-          const auto dbf = index.Features(cr.db);  // cached DB features, never recomputed
-          cr.registration = RegisterFeatures(q_coarse, Strongest(*dbf, opt.rerank_keypoints),
-                                             *matcher, coarse_registration);
-          r.times.match_ms += sw.ElapsedMs();
-          r.candidates.push_back(std::move(cr));
-        }
-        sw.Reset();
-        // Rerank: most inliers wins; ties keep the better global rank.
-        for (std::size_t c = 0; c < r.candidates.size(); ++c) {
-          if (!r.candidates[c].verified) continue;
-          if (r.best < 0 || (opt.rerank && r.candidates[c].registration.num_inliers >
-                                               r.candidates[r.best].registration.num_inliers))
-            r.best = static_cast<int>(c);
-        }
-        if (r.best >= 0) {
-          auto& b = r.candidates[r.best];
-          const auto dbf = index.Features(b.db);
-          const int rk = opt.rerank_keypoints;
-          if (rk > 0 && (qf.size() > rk || dbf->size() > rk)) {
-            b.registration = RegisterFeatures(qf, *dbf, *matcher, opt.registration);
-            b.final_pass = true;
-          }
-        }
-        r.times.verify_ms = sw.ElapsedMs();
-        r.ok = true;
+        ProcessQuery(ctx, queries[qi], *extractor, inner, r);
       } catch (const std::exception& e) {
+        r.query = queries[qi];
         r.ok = false;
         r.error = e.what();
         if (opt.strict) {
@@ -148,6 +198,7 @@ QueryRun RunQueries(const Index& index, const std::vector<ImageItem>& queries,
     }
   }
   cv::setNumThreads(saved_cv_threads);
+  omp_set_num_threads(saved_omp_threads);
   progress.Finish();
   if (abort) throw Error("strict mode: " + abort_msg);
   run.wall_ms = wall.ElapsedMs();
@@ -231,6 +282,7 @@ void WriteQueryOutputs(const Index& index, const QueryRun& run, const QueryOptio
       {"queries_failed", run.results.size() - ok},
       {"accepted", accepted},
       {"top_k_used", run.top_k_used},
+      {"parallel", run.parallel},
       {"timing_ms",
        {{"wall_total", run.wall_ms},
         {"wall_per_query", run.wall_ms / std::max<std::size_t>(run.results.size(), 1)},

@@ -23,7 +23,12 @@ struct QueryOptions {
   int rerank_keypoints = 1024;
   MatcherOptions matcher;
   RegistrationOptions registration;
-  int threads = 2;      // queries processed in parallel (>= 1)
+  int threads = 2;  // worker threads (>= 1), used as `parallel` says
+  // How the threads are used: "queries" = one query per thread (throughput: many queries);
+  // "within" = all threads on one query at a time (latency: SIFT's parallel detection and
+  // description, the top-K candidates matched concurrently, MAGSAC++ restarts concurrently);
+  // "auto" = within when there are fewer queries than threads. Results are identical in every mode.
+  std::string parallel = "auto";
   bool strict = false;  // a bad query image aborts the run
   bool quiet = false;
   void Check() const;
@@ -64,6 +69,7 @@ struct QueryRun {
   std::vector<QueryResult> results;
   double wall_ms = 0;
   int top_k_used = 0;
+  std::string parallel;  // the mode used: queries | within
   std::vector<std::string> warnings;
 };
 
