@@ -70,6 +70,7 @@ CommandRegistrar reg(
       AddFeatureFlags(app, o.index.features);
       app.add_option("--vlad-clusters", o.index.vlad.num_clusters, "VLAD vocabulary size")
           ->default_val(o.index.vlad.num_clusters);
+      AddPcaFlags(app, o.index.pca);
       AddMatcherFlags(app, o.query.matcher);
       AddRegistrationFlags(app, o.query.registration);
       app.callback([a]() {

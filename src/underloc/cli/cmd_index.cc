@@ -51,6 +51,7 @@ CommandRegistrar reg(
       AddPreprocessFlags(app, a->options.preprocess);
       AddFeatureFlags(app, a->options.features);
       AddVladFlags(app, a->options.vlad);
+      AddPcaFlags(app, a->options.pca);
       return [a]() { return Run(*a); };
     });
 

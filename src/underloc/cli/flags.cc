@@ -60,4 +60,14 @@ void AddVladFlags(CLI::App& app, VladOptions& o) {
   app.add_option("--seed", o.seed, "Seed of the vocabulary's k-means")->default_val(o.seed);
 }
 
+void AddPcaFlags(CLI::App& app, PcaWhiteningOptions& o) {
+  app.add_option("--pca-dim", o.dim,
+                 "PCA-whitening of the global descriptors to this many dimensions, learned on "
+                 "the database (0: off; must be below the number of database images)")
+      ->default_val(o.dim);
+  app.add_option("--pca-eps", o.eps,
+                 "PCA-whitening regulariser, relative to the mean kept eigenvalue (0: exact)")
+      ->default_val(o.eps);
+}
+
 }  // namespace underloc::cli

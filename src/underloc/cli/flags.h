@@ -12,5 +12,6 @@ void AddFeatureFlags(CLI::App& app, FeatureOptions& o);
 void AddMatcherFlags(CLI::App& app, MatcherOptions& o);
 void AddRegistrationFlags(CLI::App& app, RegistrationOptions& o);
 void AddVladFlags(CLI::App& app, VladOptions& o);
+void AddPcaFlags(CLI::App& app, PcaWhiteningOptions& o);
 
 }  // namespace underloc::cli

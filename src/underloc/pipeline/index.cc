@@ -31,11 +31,13 @@ void IndexOptions::Check() const {
   preprocess.Check();
   features.Check();
   vlad.Check();
+  pca.Check();
   if (threads < 1 || threads > 1024) throw OptionError("threads must be in [1, 1024]");
 }
 
 std::string IndexOptions::ProducerTag() const {
-  return "features=" + features.Tag() + ";preprocess=" + preprocess.Tag() + ";global=" + vlad.Tag();
+  return "features=" + features.Tag() + ";preprocess=" + preprocess.Tag() +
+         ";global=" + vlad.Tag() + (pca.dim > 0 ? ";pca=" + pca.Tag() : "");
 }
 
 nlohmann::json IndexSummary::ToJson() const {
@@ -70,7 +72,7 @@ std::string FeatureFileName(const std::string& key) {
 nlohmann::json ProducerJson(const IndexOptions& o) {
   return {{"features", o.features.ToJson()},
           {"preprocess", o.preprocess.ToJson()},
-          {"global", {{"type", "vlad"}, {"options", o.vlad.ToJson()}}},
+          {"global", {{"type", "vlad"}, {"options", o.vlad.ToJson()}, {"pca", o.pca.ToJson()}}},
           {"producer_tag", o.ProducerTag()}};
 }
 
@@ -97,6 +99,13 @@ IndexOptions OptionsFromManifest(const nlohmann::json& m) {
   o.vlad.max_training_descriptors = v.at("max_training_descriptors");
   o.vlad.kmeans_iterations = v.at("kmeans_iterations");
   o.vlad.seed = v.at("seed");
+  if (m.at("producer").at("global").contains("pca")) {
+    const auto& w = m.at("producer").at("global").at("pca");
+    o.pca.dim = w.at("dim");
+    o.pca.eps = w.at("eps");
+    o.pca.whiten = w.at("whiten");
+    o.pca.max_training_rows = w.at("max_training_rows");
+  }
   return o;
 }
 
@@ -283,8 +292,17 @@ IndexSummary BuildIndex(const std::vector<ImageItem>& images, const fs::path& di
     global.row(g) = GlobalDescriptor(vocab, feats[g]).transpose();
     names[g] = images[good[g]].key;
   }
-  s.encode_ms = sw.ElapsedMs();
   const nlohmann::json prov = {{"producer_tag", tag}, {"underloc_version", Version()}};
+  if (opt.pca.dim > 0) {
+    if (opt.pca.dim >= static_cast<int>(good.size()))
+      throw Error("--pca-dim " + std::to_string(opt.pca.dim) + " needs more than " +
+                  std::to_string(opt.pca.dim) + " database images, the index has " +
+                  std::to_string(good.size()) + ": lower --pca-dim or leave it at 0");
+    const auto pca = PcaWhitening::Train(global, opt.pca);
+    global = pca.ApplyRows(global);
+    pca.Write(dir / "pca.bin", prov);
+  }
+  s.encode_ms = sw.ElapsedMs();
   WriteMatrixFile(dir / "vocabulary.bin", vocab.centers(), {}, prov);
   WriteMatrixFile(dir / "global.bin", global, names, prov);
 
@@ -328,7 +346,21 @@ Index Index::Open(const fs::path& dir) {
     throw Error("index " + dir.string() +
                 ": vocabulary.bin does not belong to index.json (rebuild)");
   idx.vocabulary_ = VladVocabulary(std::move(centers), idx.options_.vlad);
+  if (idx.options_.pca.dim > 0) {
+    const fs::path pp = dir / "pca.bin";
+    if (!fs::exists(pp))
+      throw Error("index " + dir.string() + " was built with PCA-whitening but pca.bin is missing");
+    idx.pca_ = PcaWhitening::Read(pp);
+    if (idx.pca_.dim() != idx.options_.pca.dim || idx.pca_.input_dim() != idx.vocabulary_.dim() ||
+        idx.pca_.dim() != idx.global_.cols())
+      throw Error("index " + dir.string() + ": pca.bin does not belong to index.json (rebuild)");
+  }
   return idx;
+}
+
+Eigen::VectorXf Index::Describe(const LocalFeatures& features) const {
+  const Eigen::VectorXf v = GlobalDescriptor(vocabulary_, features);
+  return pca_.dim() > 0 ? pca_.Apply(v) : v;
 }
 
 std::shared_ptr<const LocalFeatures> Index::Features(int i) const {

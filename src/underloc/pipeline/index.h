@@ -7,7 +7,10 @@
 //   features/*.ulf    one feature file per image (features/features.h); written atomically, so a
 //                     file that exists is complete: a killed run resumes where it stopped
 //   vocabulary.bin    VLAD centres (retrieval/vlad.h matrix file)
-//   global.bin        one global descriptor per indexed image, rows named by image key
+//   global.bin        one global descriptor per indexed image, rows named by image key (after
+//                     PCA-whitening when the index has it)
+//   pca.bin           only with PCA-whitening (--pca-dim): mean and projection learned on the
+//                     database's VLAD vectors (retrieval/pca.h)
 // Every artefact records the producer tags; opening or extending an index with other features or
 // preprocessing is refused with an error that says what the index holds and what was asked.
 #include <filesystem>
@@ -21,6 +24,7 @@
 
 #include "underloc/features/features.h"
 #include "underloc/io/image.h"
+#include "underloc/retrieval/pca.h"
 #include "underloc/retrieval/vlad.h"
 
 namespace underloc {
@@ -40,9 +44,10 @@ struct IndexOptions {
   PreprocessOptions preprocess;
   FeatureOptions features;
   VladOptions vlad;
-  int threads = 2;      // worker threads for extraction/encoding (>= 1)
-  bool strict = false;  // a bad image aborts the run instead of being skipped and reported
-  bool quiet = false;   // no progress output
+  PcaWhiteningOptions pca;  // dim 0 (default): global descriptors are the VLAD vectors
+  int threads = 2;          // worker threads for extraction/encoding (>= 1)
+  bool strict = false;      // a bad image aborts the run instead of being skipped and reported
+  bool quiet = false;       // no progress output
   void Check() const;
   // Tag of everything that must match between an index and what is added to / queried against it.
   std::string ProducerTag() const;
@@ -82,6 +87,9 @@ class Index {
   uint64_t content_hash(int i) const { return hashes_[i]; }
   const RowMatrixXf& global() const { return global_; }
   const VladVocabulary& vocabulary() const { return vocabulary_; }
+  // The global descriptor of an image's local features made exactly as the database's were:
+  // VLAD with the index's vocabulary, then the index's PCA-whitening when it has one.
+  Eigen::VectorXf Describe(const LocalFeatures& features) const;
   const IndexOptions& options() const { return options_; }  // as stored (threads/strict default)
   const nlohmann::json& manifest() const { return manifest_; }
   // Cached local features of database image i (read from disk, small LRU cache; thread-safe).
@@ -95,6 +103,7 @@ class Index {
   std::vector<uint64_t> hashes_;
   RowMatrixXf global_;
   VladVocabulary vocabulary_;
+  PcaWhitening pca_;  // dim() == 0: none
   struct Cache {
     std::mutex mu;
     std::list<int> order;

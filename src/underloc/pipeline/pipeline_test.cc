@@ -182,6 +182,50 @@ TEST(Pipeline, IndexQueryFindsTheRightPlace) {
   EXPECT_EQ(sj["accepted"], 3);
 }
 
+TEST(Pipeline, PcaWhitenedIndexStoresTheModelAndQueriesThroughIt) {
+  const auto s = MakeSurvey("pca");
+  const fs::path idx = Tmp("pca_idx");
+  auto o = SmallIndex();
+  o.pca.dim = s.n - 1;  // the most the database allows
+  BuildIndex(ImageItemsFromFolder(s.db), idx, o);
+  ASSERT_TRUE(fs::exists(idx / "pca.bin"));
+  const Index index = Index::Open(idx);
+  EXPECT_EQ(index.global().cols(), s.n - 1);
+  EXPECT_NE(index.manifest()["producer"]["producer_tag"].get<std::string>().find(";pca=pcaw"),
+            std::string::npos);
+  // The stored rows are the whitened VLAD vectors: describing a database image's own features
+  // reproduces its row.
+  const Eigen::VectorXf d0 = index.Describe(*index.Features(0));
+  EXPECT_LT((d0.transpose() - index.global().row(0)).norm(), 1e-4);
+  EXPECT_NEAR(d0.norm(), 1.f, 1e-5);
+  QueryOptions q;
+  q.top_k = 5;
+  q.quiet = true;
+  const auto run = RunQueries(index, ImageItemsFromFolder(s.queries), q);
+  const char* expect[] = {"db_01.jpg", "db_04.jpg", "db_06.jpg"};
+  for (int i = 0; i < 3; ++i) {
+    ASSERT_TRUE(run.results[i].ok) << run.results[i].error;
+    EXPECT_EQ(index.key(run.results[i].candidates[run.results[i].best].db), expect[i]);
+  }
+  // Extending it without PCA (another producer) is refused; too many dimensions is an error
+  // that says what to do; a lost pca.bin is named.
+  EXPECT_THROW(BuildIndex(ImageItemsFromFolder(s.db), idx, SmallIndex()), Error);
+  o.pca.dim = s.n;
+  try {
+    BuildIndex(ImageItemsFromFolder(s.db), Tmp("pca_idx_big"), o);
+    FAIL();
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("--pca-dim"), std::string::npos) << e.what();
+  }
+  fs::remove(idx / "pca.bin");
+  try {
+    Index::Open(idx);
+    FAIL();
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("pca.bin"), std::string::npos) << e.what();
+  }
+}
+
 TEST(Pipeline, ResumeAfterInterruptionGivesTheSameIndex) {
   const auto s = MakeSurvey("resume");
   const fs::path a = Tmp("resume_a"), b = Tmp("resume_b");

@@ -73,7 +73,7 @@ void ProcessQuery(const QueryContext& ctx, const ImageItem& item, FeatureExtract
   const LocalFeatures q_coarse = Strongest(qf, opt.rerank_keypoints);
   r.times.extract_ms = sw.ElapsedMs();
   sw.Reset();
-  const Eigen::VectorXf g = GlobalDescriptor(index.vocabulary(), qf);
+  const Eigen::VectorXf g = index.Describe(qf);
   if (!g.allFinite()) throw Error("non-finite global descriptor for " + item.path.string());
   r.times.global_ms = sw.ElapsedMs();
   sw.Reset();
