@@ -100,7 +100,10 @@ BENCHMARK(BM_ExactTopK)->Arg(1000)->Arg(10000)->Unit(benchmark::kMillisecond);
 // of 40 synthetic 640x480 views with cached features; one thread.
 void BM_QueryEndToEnd(benchmark::State& st) {
   static const fs::path root = fs::temp_directory_path() / "underloc_bench_e2e";
-  static const auto survey = testing::WriteSyntheticSurvey(root / "survey", 40, {3, 17, 30});
+  static const auto survey = [] {
+    fs::remove_all(root);  // a previous run's index may hold other default options
+    return testing::WriteSyntheticSurvey(root / "survey", 40, {3, 17, 30});
+  }();
   static const bool built = [] {
     IndexOptions io;
     io.quiet = true;

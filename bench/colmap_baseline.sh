@@ -4,19 +4,20 @@
 # `colmap matches_importer --match_type pairs` (SIFT matching + two-view geometric verification)
 # on exactly those pairs. Both steps are timed with /usr/bin/time (wall, user, sys).
 #
-# Usage: bench/colmap_baseline.sh DB_SEQ QUERY_SEQ OUT/matches.csv WORKDIR [THREADS]
+# Usage: bench/colmap_baseline.sh DB_SEQ QUERY_SEQ OUT/matches.csv WORKDIR [THREADS] [MAX_FEATURES]
 #   DB_SEQ, QUERY_SEQ: VSLAM-LAB sequence folders (e.g. SIM/visit_1, SIM/visit_2); the `db` and
 #   `query` columns of matches.csv are image keys relative to them (e.g. rgb_0/000010.jpg).
 #   WORKDIR is created (an existing one is emptied only if it holds a previous colmap run).
-#   THREADS (default 1) goes to SiftExtraction.num_threads and SiftMatching.num_threads.
+#   THREADS (default 1) goes to SiftExtraction.num_threads and SiftMatching.num_threads;
+#   MAX_FEATURES (default 2048, UnderLoc's --max-keypoints default) to max_num_features.
 # Prints one JSON object: images, pairs, the times in seconds, and ms per image / per pair.
 #
 # Settings: SiftExtraction.use_gpu 0, max_image_size 640 (the images are 640x480 already),
-# max_num_features 4096 (UnderLoc keeps the 4096 strongest too); SiftMatching.use_gpu 0, COLMAP's
+# max_num_features MAX_FEATURES (UnderLoc keeps as many strongest); SiftMatching.use_gpu 0, COLMAP's
 # defaults otherwise (ratio 0.8, cross-check, max_error 4 px, 10000 trials).
 set -euo pipefail
 if [ $# -lt 4 ]; then
-  sed -n 2,16p "$0" >&2
+  sed -n 2,18p "$0" >&2
   exit 2
 fi
 DB_SEQ=$(realpath "$1")
@@ -24,6 +25,7 @@ Q_SEQ=$(realpath "$2")
 MATCHES=$3
 WORK=$4
 THREADS=${5:-1}
+MAX_FEATURES=${6:-2048}
 export QT_QPA_PLATFORM=offscreen
 
 if [ -e "$WORK" ]; then
@@ -64,7 +66,7 @@ NPAIR=$(wc -l < "$WORK/pairs.txt")
   colmap feature_extractor --database_path "$WORK/db.db" --image_path "$WORK/images" \
     --image_list_path "$WORK/image_list.txt" --ImageReader.single_camera_per_folder 1 \
     --SiftExtraction.use_gpu 0 --SiftExtraction.max_image_size 640 \
-    --SiftExtraction.max_num_features 4096 --SiftExtraction.num_threads "$THREADS" \
+    --SiftExtraction.max_num_features "$MAX_FEATURES" --SiftExtraction.num_threads "$THREADS" \
     > "$WORK/extract.log" 2>&1
 
 /usr/bin/time -f "%e %U %S" -o "$WORK/match.time" \

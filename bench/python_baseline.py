@@ -2,13 +2,13 @@
 """The UnderLoc classical pipeline written the way a user would write it with python3-opencv.
 
 Same steps and parameters as `underloc index` + `underloc query` (defaults): resize to fit 640x480,
-RootSIFT (4096 strongest, contrast threshold 0.02), VLAD-64 with signed-sqrt + intra + L2 norm over
+RootSIFT (2048 strongest by default, --max-keypoints; contrast threshold 0.02), VLAD-64 with signed-sqrt + intra + L2 norm over
 a k-means vocabulary trained on the database, exact top-K by a dot product, mutual-NN + ratio 0.8
 matching (cv2.BFMatcher), cv2.findHomography(USAC_MAGSAC, 3 px), bidirectional reprojection error
 over inliers, chi = 10 px. Database features are computed once and kept in memory (like the index
 cache). Prints one JSON object with per-query timings and the best match per query.
 
-Usage: bench/python_baseline.py DB_DIR QUERY_DIR [--top-k 10] [--threads 1]
+Usage: bench/python_baseline.py DB_DIR QUERY_DIR [--top-k 10] [--threads 1] [--max-keypoints 2048]
 --threads sets cv2.setNumThreads (OpenCV's internal parallelism; the loop itself is serial, the
 way a user would write it).
 Run with Debian's /usr/bin/python3 (python3-opencv, python3-numpy).
@@ -32,7 +32,7 @@ def load(path):
     return cv2.cvtColor(img, cv2.COLOR_BGR2GRAY)
 
 
-SIFT = cv2.SIFT_create(4096, 3, 0.02, 10, 1.6)
+SIFT = None  # cv2.SIFT_create(max_keypoints, 3, 0.02, 10, 1.6), made in main()
 
 
 def rootsift(gray):
@@ -109,7 +109,10 @@ def main():
     ap.add_argument("queries")
     ap.add_argument("--top-k", type=int, default=10)
     ap.add_argument("--threads", type=int, default=1)
+    ap.add_argument("--max-keypoints", type=int, default=2048)
     a = ap.parse_args()
+    global SIFT
+    SIFT = cv2.SIFT_create(a.max_keypoints, 3, 0.02, 10, 1.6)
     cv2.setNumThreads(a.threads)
     t0 = time.perf_counter()
     db = [rootsift(load(p)) for p in images(a.db)]
@@ -138,7 +141,7 @@ def main():
                      "accepted": err is not None and err <= 10})
     query_wall_s = time.perf_counter() - tq
     print(json.dumps({"db_images": len(db), "queries": len(rows), "index_s": index_s,
-                      "threads": a.threads, "query_wall_s": query_wall_s,
+                      "threads": a.threads, "max_keypoints": a.max_keypoints, "query_wall_s": query_wall_s,
                       "ms_per_query_mean": float(np.mean(times)) if times else None,
                       "ms_per_query": times, "results": rows}, indent=1))
 

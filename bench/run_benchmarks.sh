@@ -1,8 +1,9 @@
 #!/bin/bash
 # Reproduces docs/benchmarks.md in one command:
 #   1. build/bench/bench_pipeline (Google Benchmark, per stage)
-#   2. end to end on the simulator default preset: index (1 and 2 threads), query (1 and 2
-#      threads, --rerank-keypoints 1024 and 0), per-stage times from summary.json
+#   2. end to end on the simulator default preset: index (1 and 2 threads), query throughput
+#      (--parallel queries, 1 and 2 threads, --rerank-keypoints 1024 and 0) and latency
+#      (--parallel within, 2 threads), per-stage times from summary.json
 #   3. bench/python_baseline.py on the same data, R@1 at 2 m for both (bench/recall_at_1.py)
 #   4. COLMAP 3.8 on the same query-candidate pairs (when `colmap` is installed)
 #   5. (--variants) global-descriptor variants on the default and hard presets
@@ -27,6 +28,7 @@ COLMAP=1
 VARIANTS=0
 MAIN=1
 PY_THREADS="1 2"
+KP=2048  # keypoints per image in the baselines: underloc's --max-keypoints default
 COLMAP_THREADS="1 2"
 while [ $# -gt 0 ]; do
   case $1 in
@@ -116,23 +118,27 @@ if [ "$MAIN" = 1 ]; then
     measure "index_threads$t" - "$U" index --dataset "$DB" --out "$WORK/idx_t$t" --threads "$t" --quiet
   done
   IDX=$WORK/idx_t2
-  # 2./3. queries.
-  for rk in 1024 0; do
-    for t in 1 2; do
-      out=$WORK/q_rk${rk}_t$t
-      rm -rf "$out"
-      measure "query_rk${rk}_threads$t" - "$U" query --index "$IDX" --dataset "$Q" --out "$out" \
-        --threads "$t" --rerank-keypoints "$rk" --top-k 10 --quiet
-      stages "$out" > "$out/stages.json"
-      $RECALL --db "$DB" --query "$Q" --matches "$out/matches.csv" > "$out/recall.json"
-      measure "query_rk${rk}_threads${t}_stages" "$out/stages.json" true
-      measure "query_rk${rk}_threads${t}_recall" "$out/recall.json" true
+  # 2./3. queries: throughput (one query per thread) and latency (both threads on each query).
+  for mode in queries within; do
+    for rk in 1024 0; do
+      for t in 1 2; do
+        [ "$mode" = within ] && { [ "$t" = 1 ] || [ "$rk" = 0 ]; } && continue
+        name=rk${rk}_threads$t; [ "$mode" = within ] && name=latency_rk${rk}_threads$t
+        out=$WORK/q_$name
+        rm -rf "$out"
+        measure "query_$name" - "$U" query --index "$IDX" --dataset "$Q" --out "$out" \
+          --threads "$t" --parallel "$mode" --rerank-keypoints "$rk" --top-k 10 --quiet
+        stages "$out" > "$out/stages.json"
+        $RECALL --db "$DB" --query "$Q" --matches "$out/matches.csv" > "$out/recall.json"
+        measure "query_${name}_stages" "$out/stages.json" true
+        measure "query_${name}_recall" "$out/recall.json" true
+      done
     done
   done
   # 3. Python baseline (same data, same session).
   for t in $PY_THREADS; do
     measure "python_threads$t" - sh -c "$PY '$ROOT/bench/python_baseline.py' '$DB/rgb_0' '$Q/rgb_0' \
-      --top-k 10 --threads $t > '$WORK/python_t$t.json'"
+      --top-k 10 --threads $t --max-keypoints $KP > '$WORK/python_t$t.json'"
     $RECALL --db "$DB" --query "$Q" --python "$WORK/python_t$t.json" > "$WORK/python_t${t}_recall.json"
     $PY -c "import json,sys; d=json.load(open(sys.argv[1])); d.pop('ms_per_query'); d.pop('results'); print(json.dumps(d))" \
       "$WORK/python_t$t.json" > "$WORK/python_t${t}_summary.json"
@@ -145,7 +151,7 @@ fi
 if [ "$COLMAP" = 1 ] && command -v colmap > /dev/null; then
   for t in $COLMAP_THREADS; do
     measure "colmap_threads$t" "$WORK/colmap_t$t.json" sh -c "'$ROOT/bench/colmap_baseline.sh' \
-      '$DB' '$Q' '$WORK/q_rk1024_t1/matches.csv' '$WORK/colmap_t$t' $t > '$WORK/colmap_t$t.json'"
+      '$DB' '$Q' '$WORK/q_rk1024_threads1/matches.csv' '$WORK/colmap_t$t' $t $KP > '$WORK/colmap_t$t.json'"
   done
 fi
 
@@ -172,6 +178,8 @@ if [ "$VARIANTS" = 1 ]; then
     for k in 16 32 64 128; do run_variant "rootsift_vlad$k" "--vlad-clusters $k" ""; done
     for f in sift orb akaze; do run_variant "${f}_vlad64" "--features $f" ""; done
     run_variant "rootsift_vlad64_clahe" "--clahe" ""
+    run_variant "rootsift_vlad64_pca64" "--pca-dim 64" ""
+    run_variant "rootsift4096_vlad64" "--max-keypoints 4096" ""
     if [ -d "$XFEAT" ]; then
       run_variant "xfeat_vlad64" "--features xfeat --models $XFEAT" \
         "--matcher lighterglue --matcher-models $XFEAT" || echo "xfeat variant failed" >&2

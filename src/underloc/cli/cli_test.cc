@@ -78,14 +78,15 @@ double GrafCornerError(int n, const std::string& flags = "") {
 TEST(CliGraf, RegisterMatchesGroundTruth) {
   if (!fs::exists(Shared() / "graf" / "img1.png"))
     GTEST_SKIP() << "../shared/data/graf not present: skipping the real-image accuracy test";
-  // At the images' native 800x640 (the resolution of the reference measurements: graf1->graf3
-  // MAGSAC++ ~1.35 px, RANSAC ~5 px).
-  const std::string native = "--max-long-side 800 --max-short-side 640";
+  // The precision configuration: the images' native 800x640 (the resolution of the reference
+  // measurements: graf1->graf3 MAGSAC++ ~1.35 px, RANSAC ~5 px) and 4096 keypoints. With the
+  // 2048-keypoint default graf3 lands in a 3-4 px mode of the estimator (docs/benchmarks.md).
+  const std::string native = "--max-long-side 800 --max-short-side 640 --max-keypoints 4096";
   EXPECT_LT(GrafCornerError(2, native), 2.0);
   EXPECT_LT(GrafCornerError(3, native), 2.0);
-  // At the default 600x480 working resolution graf2 stays sub-2-px; graf3 (40 degrees of
-  // perspective) lands at 1-3 px depending on keypoint order (docs/benchmarks.md), so it is not
-  // asserted here.
+  // With the defaults (600x480 working resolution, 2048 keypoints) graf2 stays sub-2-px; graf3
+  // (40 degrees of perspective) lands at 1-4 px depending on the keypoint set
+  // (docs/benchmarks.md), so it is not asserted here.
   EXPECT_LT(GrafCornerError(2), 2.0);
 }
 

@@ -29,7 +29,10 @@ struct LocalFeatures {
 
 struct FeatureOptions {
   std::string type = "rootsift";  // rootsift | sift | orb | akaze (learned ones via onnx stage)
-  int max_keypoints = 4096;       // strongest kept (>= 16)
+  // Strongest kept (>= 16). 2048: measured on the simulator (docs/benchmarks.md) as accurate as
+  // 4096 for retrieval and the rerank at ~60 % of the cost; 4096 registers strongly slanted pairs
+  // more precisely (graf1->graf3 at native resolution).
+  int max_keypoints = 2048;
   double sift_contrast_threshold = 0.02;  // SIFT: lower finds more keypoints in low-contrast water
   int orb_fast_threshold = 10;            // ORB FAST threshold
   double akaze_threshold = 0.0005;        // AKAZE detector threshold

@@ -1,6 +1,9 @@
 #include "underloc/matching/matcher.h"
 
 #include <Eigen/Core>
+#ifdef _OPENMP
+#include <omp.h>
+#endif
 #include <cmath>
 #include <limits>
 #include <map>
@@ -17,6 +20,7 @@ void MatcherOptions::Check() const {
   if (!(ratio > 0 && ratio <= 1)) throw OptionError("matcher.ratio must be in (0, 1]");
   if (backend != "gemm" && backend != "flann")
     throw OptionError("matcher.backend must be gemm or flann, got '" + backend + "'");
+  if (threads < 1 || threads > 1024) throw OptionError("matcher.threads must be in [1, 1024]");
 }
 
 std::string MatcherOptions::Tag() const {
@@ -87,7 +91,7 @@ float MinOf(const float* __restrict v, int n, float init) {
 // row j of `b`: its nearest row of `a`. Ties go to the lower index. The dot products are computed
 // in blocks of rows (one GEMM each) so the working buffer stays in cache and no N0 x N1 matrix is
 // allocated; every scan over a block row is vectorisable.
-void NearestTwoGemm(const cv::Mat& a, const cv::Mat& b, std::vector<int>* nn,
+void NearestTwoGemm(const cv::Mat& a, const cv::Mat& b, int threads, std::vector<int>* nn,
                     std::vector<float>* d1, std::vector<float>* d2, std::vector<int>* back_nn) {
   constexpr float kMax = std::numeric_limits<float>::max();
   constexpr int kBlockRows = 256;  // 256 x 2048 floats: 2 MB, one core's L2
@@ -99,27 +103,48 @@ void NearestTwoGemm(const cv::Mat& a, const cv::Mat& b, std::vector<int>* nn,
   nn->assign(n0, -1);
   d1->assign(n0, kMax);
   d2->assign(n0, kMax);
-  back_nn->assign(n1, -1);
-  std::vector<float> back_d(n1, kMax);
-  int* back = back_nn->data();
-  float* bd = back_d.data();
-  RowMat S(std::min(kBlockRows, n0), n1);
-  for (int r0 = 0; r0 < n0; r0 += kBlockRows) {
-    const int rows = std::min(kBlockRows, n0 - r0);
-    S.topRows(rows).noalias() = A.middleRows(r0, rows) * B.transpose();
-    for (int r = 0; r < rows; ++r) {
-      const int i = r0 + r;
-      float* e = S.row(r).data();
-      const float b1 = DistanceRow(e, nb.data(), na[i], i, n1, bd, back, kMax);
-      const int j1 = FirstIndexOf(e, n1, b1);
-      if (j1 < 0) continue;  // every distance NaN
-      e[j1] = kMax;          // the second nearest: the minimum of the others
-      const float b2 = MinOf(e, n1, kMax);
-      (*nn)[i] = j1;
-      (*d1)[i] = std::max(b1, 0.f);
-      (*d2)[i] = std::max(b2, 0.f);
+  const int blocks = (n0 + kBlockRows - 1) / kBlockRows;
+  const int nt = std::max(1, std::min(threads, blocks));
+  // Column minima per thread over its (contiguous, ascending) range of blocks; merged below in
+  // thread order, so ties still go to the lowest row whatever the thread count.
+  std::vector<std::vector<float>> back_d(nt, std::vector<float>(n1, kMax));
+  std::vector<std::vector<int>> back(nt, std::vector<int>(n1, -1));
+#pragma omp parallel num_threads(nt) if (nt > 1)
+  {
+#ifdef _OPENMP
+    const int t = omp_get_thread_num();
+#else
+    const int t = 0;
+#endif
+    const int first = blocks * t / nt, last = blocks * (t + 1) / nt;
+    int* bk = back[t].data();
+    float* bd = back_d[t].data();
+    RowMat S(std::min(kBlockRows, n0), n1);
+    for (int blk = first; blk < last; ++blk) {
+      const int r0 = blk * kBlockRows;
+      const int rows = std::min(kBlockRows, n0 - r0);
+      S.topRows(rows).noalias() = A.middleRows(r0, rows) * B.transpose();
+      for (int r = 0; r < rows; ++r) {
+        const int i = r0 + r;
+        float* e = S.row(r).data();
+        const float b1 = DistanceRow(e, nb.data(), na[i], i, n1, bd, bk, kMax);
+        const int j1 = FirstIndexOf(e, n1, b1);
+        if (j1 < 0) continue;  // every distance NaN
+        e[j1] = kMax;          // the second nearest: the minimum of the others
+        const float b2 = MinOf(e, n1, kMax);
+        (*nn)[i] = j1;
+        (*d1)[i] = std::max(b1, 0.f);
+        (*d2)[i] = std::max(b2, 0.f);
+      }
     }
   }
+  *back_nn = std::move(back[0]);
+  for (int t = 1; t < nt; ++t)
+    for (int j = 0; j < n1; ++j)
+      if (back_d[t][j] < back_d[0][j]) {
+        back_d[0][j] = back_d[t][j];
+        (*back_nn)[j] = back[t][j];
+      }
 }
 
 void NearestTwoKnn(const cv::Mat& a, const cv::Mat& b, bool binary, std::vector<int>* nn,
@@ -185,7 +210,7 @@ std::vector<FeatureMatch> MatchMutualNearestNeighbour(const LocalFeatures& a,
   if (!binary && opt.backend == "gemm") {
     cv::Mat ca = a.descriptors.isContinuous() ? a.descriptors : a.descriptors.clone();
     cv::Mat cb = b.descriptors.isContinuous() ? b.descriptors : b.descriptors.clone();
-    NearestTwoGemm(ca, cb, &nn, &d1, &d2, &back);
+    NearestTwoGemm(ca, cb, opt.threads, &nn, &d1, &d2, &back);
   } else {
     NearestTwoKnn(a.descriptors, b.descriptors, binary, &nn, &d1, &d2, &back);
   }

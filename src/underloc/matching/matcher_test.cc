@@ -69,7 +69,7 @@ TEST(Matcher, EmptyAndNaNAndMismatch) {
 TEST(Matcher, GemmAgreesWithBruteForceAcrossBlocksAndTies) {
   std::mt19937 rng(3);
   std::uniform_int_distribution<int> q(0, 7);  // coarse values: many exact distance ties
-  for (const auto& [n0, n1] : {std::pair{600, 530}, std::pair{257, 17}, std::pair{5, 300}}) {
+  for (const auto& [n0, n1] : {std::pair{800, 530}, std::pair{257, 17}, std::pair{5, 300}}) {
     LocalFeatures a, b;
     a.type = b.type = "test";
     a.descriptors.create(n0, 8, CV_32F);
@@ -83,6 +83,7 @@ TEST(Matcher, GemmAgreesWithBruteForceAcrossBlocksAndTies) {
     }
     b.descriptors.row(3).copyTo(b.descriptors.row(n1 - 1));  // a duplicated database row
     MatcherOptions o;  // ratio 0.8; distances are small integers, exact in float and double
+    o.threads = 1;
     const auto got = MatchMutualNearestNeighbour(a, b, o);
     // Reference: squared distances, first minimum wins, second nearest among the others.
     auto d = [&](int i, int j) {
@@ -116,6 +117,12 @@ TEST(Matcher, GemmAgreesWithBruteForceAcrossBlocksAndTies) {
     std::vector<std::pair<int, int>> have;
     for (const auto& m : got) have.emplace_back(m.i0, m.i1);
     EXPECT_EQ(have, want) << n0 << "x" << n1;
+    for (int threads : {2, 3}) {  // row blocks split over threads: the same matches
+      o.threads = threads;
+      std::vector<std::pair<int, int>> par;
+      for (const auto& m : MatchMutualNearestNeighbour(a, b, o)) par.emplace_back(m.i0, m.i1);
+      EXPECT_EQ(par, want) << n0 << "x" << n1 << " threads " << threads;
+    }
     EXPECT_FALSE(want.empty()) << n0 << "x" << n1;
   }
 }

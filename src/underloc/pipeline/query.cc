@@ -48,7 +48,8 @@ struct QueryContext {
   const Index& index;
   const QueryOptions& opt;
   const Matcher& matcher;
-  RegistrationOptions coarse;  // rerank pass: inlier counts only, one robust run per candidate
+  const Matcher& final_matcher;  // the winner's full-keypoint pass: `inner` threads per pair
+  RegistrationOptions coarse;    // rerank pass: inlier counts only, one robust run per candidate
   const std::unordered_multimap<uint64_t, int>& by_hash;
   int k = 0;
 };
@@ -126,7 +127,7 @@ void ProcessQuery(const QueryContext& ctx, const ImageItem& item, FeatureExtract
     if (rk > 0 && (qf.size() > rk || dbf->size() > rk)) {
       RegistrationOptions final_opt = opt.registration;
       final_opt.homography.threads = inner_threads;
-      b.registration = RegisterFeatures(qf, *dbf, ctx.matcher, final_opt);
+      b.registration = RegisterFeatures(qf, *dbf, ctx.final_matcher, final_opt);
       b.final_pass = true;
     }
   }
@@ -150,15 +151,18 @@ QueryRun RunQueries(const Index& index, const std::vector<ImageItem>& queries,
   }
   std::unordered_multimap<uint64_t, int> by_hash;
   for (int i = 0; i < index.size(); ++i) by_hash.emplace(index.content_hash(i), i);
-  const auto matcher = CreateMatcher(opt.matcher);
-  RegistrationOptions coarse_registration = opt.registration;
-  coarse_registration.homography.restarts = 1;
-  const QueryContext ctx{index, opt, *matcher, coarse_registration, by_hash, k};
   const bool within =
       opt.parallel == "within" ||
       (opt.parallel == "auto" && queries.size() < static_cast<std::size_t>(opt.threads));
   const int outer = within ? 1 : opt.threads;
   const int inner = within ? opt.threads : 1;
+  const auto matcher = CreateMatcher(opt.matcher);
+  MatcherOptions final_matcher_opt = opt.matcher;
+  final_matcher_opt.threads = inner;
+  const auto final_matcher = CreateMatcher(final_matcher_opt);
+  RegistrationOptions coarse_registration = opt.registration;
+  coarse_registration.homography.restarts = 1;
+  const QueryContext ctx{index, opt, *matcher, *final_matcher, coarse_registration, by_hash, k};
   run.parallel = within ? "within" : "queries";
 
   Stopwatch wall;
