@@ -14,6 +14,7 @@ namespace {
 struct RegisterArgs {
   std::string first, second, out;
   bool json = false;
+  int threads = 2;
   PreprocessOptions preprocess;
   FeatureOptions features;
   MatcherOptions matcher;
@@ -26,6 +27,8 @@ int Run(RegisterArgs& a) {
   auto extractor = CreateFeatureExtractor(a.features);
   MatcherOptions mo = a.matcher;
   if (mo.model_dir.empty()) mo.model_dir = a.features.model_dir;
+  mo.threads = a.threads;  // matching and MAGSAC++ restarts; results do not depend on it
+  a.registration.homography.threads = a.threads;
   auto matcher = CreateMatcher(mo);
   Stopwatch sw;
   const auto f1 = extractor->Extract(Preprocess(LoadImageBgr(a.first), a.preprocess));
@@ -70,6 +73,11 @@ CommandRegistrar reg("register", "Register two images: homography from the first
                            ->check(CLI::ExistingFile);
                        app.add_flag("--json", a->json, "Print one JSON object");
                        app.add_option("--out", a->out, "Also write the JSON to this file");
+                       app.add_option("--threads", a->threads,
+                                      "Threads for matching and the MAGSAC++ restarts (the "
+                                      "result does not depend on it)")
+                           ->default_val(2)
+                           ->check(CLI::Range(1, 1024));
                        AddPreprocessFlags(app, a->preprocess);
                        AddFeatureFlags(app, a->features);
                        AddMatcherFlags(app, a->matcher);
