@@ -1,5 +1,7 @@
 #include "underloc/retrieval/vlad.h"
 
+#include <omp.h>
+
 #include <algorithm>
 #include <cmath>
 #include <cstring>
@@ -25,6 +27,8 @@ std::vector<int> AssignNearest(const RowMatrixXf& data, const RowMatrixXf& cente
   for (Eigen::Index s = 0; s < data.rows(); s += kBlock) {
     const Eigen::Index n = std::min(kBlock, data.rows() - s);
     const RowMatrixXf dots = data.middleRows(s, n) * centers.transpose();
+    // Rows are independent: the same answer on any number of threads.
+#pragma omp parallel for schedule(static) if (n >= 1024 && !omp_in_parallel())
     for (Eigen::Index i = 0; i < n; ++i) {
       float best = std::numeric_limits<float>::max();
       int bi = 0;
@@ -54,12 +58,13 @@ RowMatrixXf KMeans(const RowMatrixXf& data, const KMeansOptions& opt) {
   Eigen::Index first = std::uniform_int_distribution<Eigen::Index>(0, n - 1)(rng);
   centers.row(0) = data.row(first);
   for (Eigen::Index c = 1; c < k; ++c) {
-    double total = 0;
-    for (Eigen::Index i = 0; i < n; ++i) {
+    // Distances in parallel (element-wise), their total in order: thread-count independent.
+#pragma omp parallel for schedule(static) if (n >= 4096 && !omp_in_parallel())
+    for (Eigen::Index i = 0; i < n; ++i)
       dist[i] =
           std::min(dist[i], static_cast<double>((data.row(i) - centers.row(c - 1)).squaredNorm()));
-      total += dist[i];
-    }
+    double total = 0;
+    for (Eigen::Index i = 0; i < n; ++i) total += dist[i];
     Eigen::Index pick = 0;
     if (total > 0) {
       double r = std::uniform_real_distribution<double>(0, total)(rng);
