@@ -27,7 +27,7 @@ add_executable(underloc_cli main.cc flags.cc inputs.cc ${UNDERLOC_ENABLED_CMDS})
 set_target_properties(underloc_cli PROPERTIES OUTPUT_NAME underloc)
 target_include_directories(underloc_cli PRIVATE ${PROJECT_SOURCE_DIR}/src)
 target_link_libraries(underloc_cli PRIVATE CLI11::CLI11 spdlog::spdlog underloc_datasets underloc_pipeline
-                      underloc_core ${UNDERLOC_CLI_LIBS})
+                      underloc_core OpenMP::OpenMP_CXX ${UNDERLOC_CLI_LIBS})
 if(TARGET underloc_onnx)
   target_link_libraries(underloc_cli PRIVATE underloc_onnx)
   target_compile_definitions(underloc_cli PRIVATE UNDERLOC_HAVE_ONNX=1)

@@ -1,4 +1,5 @@
 // `underloc register A B`: register two images, print the result.
+#include <omp.h>
 #include <spdlog/spdlog.h>
 
 #include <iostream>
@@ -29,6 +30,7 @@ int Run(RegisterArgs& a) {
   if (mo.model_dir.empty()) mo.model_dir = a.features.model_dir;
   mo.threads = a.threads;  // matching and MAGSAC++ restarts; results do not depend on it
   a.registration.homography.threads = a.threads;
+  omp_set_num_threads(a.threads);  // and OpenBLAS's team outside those loops
   auto matcher = CreateMatcher(mo);
   Stopwatch sw;
   const auto f1 = extractor->Extract(Preprocess(LoadImageBgr(a.first), a.preprocess));

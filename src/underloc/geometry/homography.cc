@@ -1,6 +1,7 @@
 #include "underloc/geometry/homography.h"
 
 #include <cmath>
+#include <exception>
 #include <fstream>
 #include <limits>
 #include <opencv2/calib3d.hpp>
@@ -56,6 +57,7 @@ HomographyReport EstimateHomography(const std::vector<cv::Point2d>& p1,
       std::vector<cv::Mat> models(opt.restarts), masks(opt.restarts);
       std::vector<double> scores(opt.restarts, std::numeric_limits<double>::infinity());
       std::vector<std::string> errors(opt.restarts);
+      std::vector<std::exception_ptr> failures(opt.restarts);
       const int nt = std::min(opt.threads, opt.restarts);
 #pragma omp parallel for num_threads(nt) schedule(static, 1) if (nt > 1)
       for (int seed = 0; seed < opt.restarts; ++seed) {
@@ -83,8 +85,12 @@ HomographyReport EstimateHomography(const std::vector<cv::Point2d>& p1,
           scores[seed] = score;
         } catch (const cv::Exception& e) {
           errors[seed] = e.what();
+        } catch (...) {  // e.g. bad_alloc: must not leave the parallel region
+          failures[seed] = std::current_exception();
         }
       }
+      for (const auto& f : failures)
+        if (f) std::rethrow_exception(f);
       // Lowest score wins, ties to the lower seed: the same model for any number of threads.
       int best = -1;
       for (int seed = 0; seed < opt.restarts; ++seed) {

@@ -5,6 +5,7 @@
 #include <omp.h>
 #endif
 #include <cmath>
+#include <exception>
 #include <limits>
 #include <map>
 #include <mutex>
@@ -41,7 +42,11 @@ using RowMat = Eigen::Matrix<float, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMa
 // multiply-adds divided by the descriptor length: they are written for the vectoriser
 // (`omp simd`, branch-free selects) and compiled for AVX-512, AVX2 and baseline SSE2, picked at
 // run time. A select `v < m ? v : m` ignores NaN in v, like the comparisons it replaces.
+#if defined(__x86_64__) && defined(__GNUC__)
 #define UNDERLOC_SIMD_CLONES __attribute__((target_clones("avx512f", "avx2", "default")))
+#else
+#define UNDERLOC_SIMD_CLONES  // other architectures: the baseline vector ISA only
+#endif
 
 // In place: e[j] = |a_i|^2 + |b_j|^2 - 2 a_i.b_j (squared distance, from the dot product e[j]);
 // column minima (bd) and their first row (back) updated with row i. Returns the row's minimum
@@ -109,37 +114,46 @@ void NearestTwoGemm(const cv::Mat& a, const cv::Mat& b, int threads, std::vector
   // thread order, so ties still go to the lowest row whatever the thread count.
   std::vector<std::vector<float>> back_d(nt, std::vector<float>(n1, kMax));
   std::vector<std::vector<int>> back(nt, std::vector<int>(n1, -1));
+  int team = 1;  // threads that actually ran (fewer than nt inside an active parallel region)
+  std::exception_ptr failure;
 #pragma omp parallel num_threads(nt) if (nt > 1)
   {
 #ifdef _OPENMP
-    const int t = omp_get_thread_num();
+    const int t = omp_get_thread_num(), size = omp_get_num_threads();
 #else
-    const int t = 0;
+    const int t = 0, size = 1;
 #endif
-    const int first = blocks * t / nt, last = blocks * (t + 1) / nt;
-    int* bk = back[t].data();
-    float* bd = back_d[t].data();
-    RowMat S(std::min(kBlockRows, n0), n1);
-    for (int blk = first; blk < last; ++blk) {
-      const int r0 = blk * kBlockRows;
-      const int rows = std::min(kBlockRows, n0 - r0);
-      S.topRows(rows).noalias() = A.middleRows(r0, rows) * B.transpose();
-      for (int r = 0; r < rows; ++r) {
-        const int i = r0 + r;
-        float* e = S.row(r).data();
-        const float b1 = DistanceRow(e, nb.data(), na[i], i, n1, bd, bk, kMax);
-        const int j1 = FirstIndexOf(e, n1, b1);
-        if (j1 < 0) continue;  // every distance NaN
-        e[j1] = kMax;          // the second nearest: the minimum of the others
-        const float b2 = MinOf(e, n1, kMax);
-        (*nn)[i] = j1;
-        (*d1)[i] = std::max(b1, 0.f);
-        (*d2)[i] = std::max(b2, 0.f);
+    if (t == 0) team = size;
+    try {
+      const int first = blocks * t / size, last = blocks * (t + 1) / size;
+      int* bk = back[t].data();
+      float* bd = back_d[t].data();
+      RowMat S(std::min(kBlockRows, n0), n1);
+      for (int blk = first; blk < last; ++blk) {
+        const int r0 = blk * kBlockRows;
+        const int rows = std::min(kBlockRows, n0 - r0);
+        S.topRows(rows).noalias() = A.middleRows(r0, rows) * B.transpose();
+        for (int r = 0; r < rows; ++r) {
+          const int i = r0 + r;
+          float* e = S.row(r).data();
+          const float b1 = DistanceRow(e, nb.data(), na[i], i, n1, bd, bk, kMax);
+          const int j1 = FirstIndexOf(e, n1, b1);
+          if (j1 < 0) continue;  // every distance NaN
+          e[j1] = kMax;          // the second nearest: the minimum of the others
+          const float b2 = MinOf(e, n1, kMax);
+          (*nn)[i] = j1;
+          (*d1)[i] = std::max(b1, 0.f);
+          (*d2)[i] = std::max(b2, 0.f);
+        }
       }
+    } catch (...) {  // e.g. bad_alloc: must not leave the parallel region
+#pragma omp critical(underloc_match_failure)
+      if (!failure) failure = std::current_exception();
     }
   }
+  if (failure) std::rethrow_exception(failure);
   *back_nn = std::move(back[0]);
-  for (int t = 1; t < nt; ++t)
+  for (int t = 1; t < team; ++t)
     for (int j = 0; j < n1; ++j)
       if (back_d[t][j] < back_d[0][j]) {
         back_d[0][j] = back_d[t][j];

@@ -23,8 +23,8 @@ struct MatcherOptions {
   std::string backend =
       "gemm";             // float descriptors: gemm (exact, Eigen) | flann (approximate kd-tree)
   std::string model_dir;  // learned matchers: folder with model files
-  // gemm backend: row blocks of one pair on up to this many threads (OpenMP; none inside an
-  // active parallel region). Any value gives the same matches. In [1, 1024].
+  // gemm backend: row blocks of one pair on up to this many threads (OpenMP; one thread when
+  // called inside an active parallel region). Any value gives the same matches. In [1, 1024].
   int threads = 1;
 
   void Check() const;

@@ -123,6 +123,18 @@ TEST(Matcher, GemmAgreesWithBruteForceAcrossBlocksAndTies) {
       for (const auto& m : MatchMutualNearestNeighbour(a, b, o)) par.emplace_back(m.i0, m.i1);
       EXPECT_EQ(par, want) << n0 << "x" << n1 << " threads " << threads;
     }
+    // Called from inside an active parallel region OpenMP gives it one thread: still every row.
+    o.threads = 4;
+    std::vector<std::vector<std::pair<int, int>>> nested(2);
+#pragma omp parallel num_threads(2)
+    {
+#pragma omp for
+      for (int t = 0; t < 2; ++t)
+        for (const auto& m : MatchMutualNearestNeighbour(a, b, o))
+          nested[t].emplace_back(m.i0, m.i1);
+    }
+    EXPECT_EQ(nested[0], want) << n0 << "x" << n1 << " nested";
+    EXPECT_EQ(nested[1], want) << n0 << "x" << n1 << " nested";
     EXPECT_FALSE(want.empty()) << n0 << "x" << n1;
   }
 }

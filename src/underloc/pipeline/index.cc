@@ -35,9 +35,12 @@ void IndexOptions::Check() const {
   if (threads < 1 || threads > 1024) throw OptionError("threads must be in [1, 1024]");
 }
 
+std::string IndexOptions::FeatureTag() const {
+  return "features=" + features.Tag() + ";preprocess=" + preprocess.Tag();
+}
+
 std::string IndexOptions::ProducerTag() const {
-  return "features=" + features.Tag() + ";preprocess=" + preprocess.Tag() +
-         ";global=" + vlad.Tag() + (pca.dim > 0 ? ";pca=" + pca.Tag() : "");
+  return FeatureTag() + ";global=" + vlad.Tag() + (pca.dim > 0 ? ";pca=" + pca.Tag() : "");
 }
 
 nlohmann::json IndexSummary::ToJson() const {
@@ -119,6 +122,15 @@ void CheckSchema(const nlohmann::json& m, const fs::path& dir) {
                 ": rebuild it with `underloc index`");
 }
 
+// Sets this thread's OpenMP team size for its lifetime, then restores it.
+struct OmpThreadsScope {
+  explicit OmpThreadsScope(int n) : saved(omp_get_max_threads()) { omp_set_num_threads(n); }
+  ~OmpThreadsScope() { omp_set_num_threads(saved); }
+  OmpThreadsScope(const OmpThreadsScope&) = delete;
+  OmpThreadsScope& operator=(const OmpThreadsScope&) = delete;
+  int saved;
+};
+
 cv::Mat DescriptorsAsFloat(const LocalFeatures& f) {
   if (!f.binary()) return f.descriptors;
   cv::Mat out(f.descriptors.rows, f.descriptors.cols * 8, CV_32F);
@@ -146,6 +158,11 @@ IndexSummary BuildIndex(const std::vector<ImageItem>& images, const fs::path& di
   fs::create_directories(dir / "features");
   const fs::path manifest_path = dir / "index.json";
   const std::string tag = opt.ProducerTag();
+  const std::string feature_tag = opt.FeatureTag();
+  if (opt.pca.dim > 0 && opt.pca.dim >= static_cast<int>(images.size()))
+    throw Error("--pca-dim " + std::to_string(opt.pca.dim) + " needs more than " +
+                std::to_string(opt.pca.dim) + " database images, " + std::to_string(images.size()) +
+                " given: lower --pca-dim or leave it at 0");
 
   // Refuse to mix with an existing index made differently.
   std::map<std::string, std::string> existing_files;  // key -> feature file
@@ -192,9 +209,11 @@ IndexSummary BuildIndex(const std::vector<ImageItem>& images, const fs::path& di
             hashes[i] = FileContentHash(images[i].path);
             nlohmann::json prov;
             ReadFeatureFile(fpath, &prov);  // validates the file completely
-            if (prov.value("producer_tag", "") != tag)
-              throw Error("feature file " + fpath.string() + " was made by [" +
-                          prov.value("producer_tag", "") + "], expected [" + tag + "]");
+            // Files of older builds carry the whole producer tag, which starts with this one.
+            const std::string have = prov.value("producer_tag", "");
+            if (have != feature_tag && have.rfind(feature_tag + ";", 0) != 0)
+              throw Error("feature file " + fpath.string() + " was made by [" + have +
+                          "], expected [" + feature_tag + "]");
             reused[i] = 1;
           } else {
             const cv::Mat bgr = LoadImageBgr(images[i].path, &hashes[i]);
@@ -206,7 +225,7 @@ IndexSummary BuildIndex(const std::vector<ImageItem>& images, const fs::path& di
                 throw Error("non-finite descriptor from " + opt.features.type + " in " +
                             images[i].path.string());
             WriteFeatureFile(fpath, feats,
-                             {{"producer_tag", tag},
+                             {{"producer_tag", feature_tag},
                               {"image", images[i].path.string()},
                               {"key", images[i].key},
                               {"underloc_version", Version()}});
@@ -281,6 +300,8 @@ IndexSummary BuildIndex(const std::vector<ImageItem>& images, const fs::path& di
   auto vocab_opts = opt.vlad;
   vocab_opts.max_training_descriptors =
       std::max<int>(opt.vlad.num_clusters, static_cast<int>(train.rows()));
+  // k-means and PCA training (and OpenBLAS behind them) honour --threads.
+  const OmpThreadsScope omp_threads(opt.threads);
   const auto vocab = VladVocabulary::Train(train, vocab_opts);
   s.vocabulary_ms = sw.ElapsedMs();
 
@@ -301,6 +322,8 @@ IndexSummary BuildIndex(const std::vector<ImageItem>& images, const fs::path& di
     const auto pca = PcaWhitening::Train(global, opt.pca);
     global = pca.ApplyRows(global);
     pca.Write(dir / "pca.bin", prov);
+  } else {
+    fs::remove(dir / "pca.bin");  // left by an interrupted run with other options
   }
   s.encode_ms = sw.ElapsedMs();
   WriteMatrixFile(dir / "vocabulary.bin", vocab.centers(), {}, prov);
@@ -351,6 +374,10 @@ Index Index::Open(const fs::path& dir) {
     if (!fs::exists(pp))
       throw Error("index " + dir.string() + " was built with PCA-whitening but pca.bin is missing");
     idx.pca_ = PcaWhitening::Read(pp);
+    nlohmann::json pprov;
+    ReadMatrixFile(pp, nullptr, &pprov);
+    if (pprov.value("producer_tag", "") != tag)
+      throw Error("index " + dir.string() + ": pca.bin does not belong to index.json (rebuild)");
     if (idx.pca_.dim() != idx.options_.pca.dim || idx.pca_.input_dim() != idx.vocabulary_.dim() ||
         idx.pca_.dim() != idx.global_.cols())
       throw Error("index " + dir.string() + ": pca.bin does not belong to index.json (rebuild)");

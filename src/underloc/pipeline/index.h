@@ -51,6 +51,9 @@ struct IndexOptions {
   void Check() const;
   // Tag of everything that must match between an index and what is added to / queried against it.
   std::string ProducerTag() const;
+  // The part of it that local feature files depend on (features and preprocessing): feature
+  // files carry this, so a run that changes only the global descriptor options reuses them.
+  std::string FeatureTag() const;
 };
 
 struct ItemError {

@@ -124,6 +124,7 @@ TEST(Pipeline, IndexQueryFindsTheRightPlace) {
   q.top_k = 5;
   q.quiet = true;
   q.rerank_keypoints = 300;  // coarse-to-fine (the views have ~1000 keypoints)
+  q.threads = 1;             // the reference for the thread modes below
   const auto run = RunQueries(index, ImageItemsFromFolder(s.queries), q);
   ASSERT_EQ(run.results.size(), 3u);
   const char* expect[] = {"db_01.jpg", "db_04.jpg", "db_06.jpg"};
@@ -217,6 +218,16 @@ TEST(Pipeline, PcaWhitenedIndexStoresTheModelAndQueriesThroughIt) {
   } catch (const Error& e) {
     EXPECT_NE(std::string(e.what()).find("--pca-dim"), std::string::npos) << e.what();
   }
+  // Feature files depend only on features and preprocessing: an index folder whose run stopped
+  // before its manifest (here: a killed run) is resumed with other global options.
+  const fs::path part = Tmp("pca_partial");
+  auto p3 = SmallIndex();
+  p3.pca.dim = 3;
+  BuildIndex(ImageItemsFromFolder(s.db), part, p3);
+  fs::remove(part / "index.json");
+  const auto resumed = BuildIndex(ImageItemsFromFolder(s.db), part, SmallIndex());
+  EXPECT_EQ(resumed.reused, s.n);
+  EXPECT_EQ(resumed.failed, 0);
   fs::remove(idx / "pca.bin");
   try {
     Index::Open(idx);

@@ -156,7 +156,9 @@ QueryRun RunQueries(const Index& index, const std::vector<ImageItem>& queries,
       (opt.parallel == "auto" && queries.size() < static_cast<std::size_t>(opt.threads));
   const int outer = within ? 1 : opt.threads;
   const int inner = within ? opt.threads : 1;
-  const auto matcher = CreateMatcher(opt.matcher);
+  MatcherOptions rerank_matcher_opt = opt.matcher;
+  rerank_matcher_opt.threads = 1;  // the candidates themselves run in parallel
+  const auto matcher = CreateMatcher(rerank_matcher_opt);
   MatcherOptions final_matcher_opt = opt.matcher;
   final_matcher_opt.threads = inner;
   const auto final_matcher = CreateMatcher(final_matcher_opt);

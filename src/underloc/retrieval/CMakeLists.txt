@@ -4,3 +4,6 @@ underloc_add_library(retrieval
   PRIVATE_DEPS OpenMP::OpenMP_CXX)
 underloc_add_test(retrieval/vlad_test SOURCES vlad_test.cc DEPS underloc_retrieval)
 underloc_add_test(retrieval/pca_test SOURCES pca_test.cc DEPS underloc_retrieval)
+if(TARGET retrieval_vlad_test)
+  target_link_libraries(retrieval_vlad_test PRIVATE OpenMP::OpenMP_CXX)  # thread-count test
+endif()

@@ -287,6 +287,7 @@ TEST(PcaWhitening, OptionsValidationAndTag) {
     PcaWhiteningOptions b;
     b.dim = -3;
     b.Check();
+    FAIL() << "dim -3 accepted";
   } catch (const OptionError& e) {
     EXPECT_NE(std::string(e.what()).find("pca.dim"), std::string::npos) << e.what();
   }

@@ -1,6 +1,7 @@
 #include "underloc/retrieval/vlad.h"
 
 #include <gtest/gtest.h>
+#include <omp.h>
 
 #include <random>
 
@@ -55,6 +56,25 @@ TEST(Vlad, EmptyNaNAndWrongDim) {
   EXPECT_TRUE(v.allFinite());
   EXPECT_NEAR(v[2], 1.f, 1e-6);
   EXPECT_THROW(voc.Encode(Rows({{1, 2, 3}})), Error);
+}
+
+TEST(KMeans, SameCentresOnAnyNumberOfThreads) {
+  // Large enough for the parallel seeding and assignment loops (n >= 4096).
+  std::mt19937 rng(9);
+  std::normal_distribution<float> g(0.f, 1.f);
+  RowMatrixXf data(6000, 16);
+  for (Eigen::Index i = 0; i < data.rows(); ++i)
+    for (Eigen::Index j = 0; j < data.cols(); ++j) data(i, j) = g(rng) + float(i % 7);
+  KMeansOptions o;
+  o.num_clusters = 12;
+  const int saved = omp_get_max_threads();
+  omp_set_num_threads(1);
+  const RowMatrixXf one = KMeans(data, o);
+  omp_set_num_threads(2);
+  const RowMatrixXf two = KMeans(data, o);
+  omp_set_num_threads(saved);
+  EXPECT_EQ(one, two);
+  EXPECT_EQ(AssignNearest(data, one), AssignNearest(data, two));
 }
 
 TEST(KMeans, SeparatedBlobsAndDeterminism) {
