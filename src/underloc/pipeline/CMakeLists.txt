@@ -1,5 +1,5 @@
 underloc_add_library(pipeline
-  SOURCES registration.cc index.cc query.cc
+  SOURCES registration.cc index.cc query.cc thread_scope.cc
   PUBLIC_DEPS underloc_features underloc_matching underloc_geometry underloc_retrieval underloc_io
               underloc_core
   PRIVATE_DEPS OpenMP::OpenMP_CXX spdlog::spdlog)
@@ -8,4 +8,4 @@ underloc_add_library(pipeline
 underloc_add_library(testsupport SOURCES synthetic_views.cc PUBLIC_DEPS ${OpenCV_LIBS})
 
 underloc_add_test(pipeline/pipeline_test SOURCES pipeline_test.cc
-  DEPS underloc_pipeline underloc_testsupport)
+  DEPS underloc_pipeline underloc_testsupport OpenMP::OpenMP_CXX)

@@ -15,6 +15,7 @@
 #include "underloc/core/fs.h"
 #include "underloc/core/progress.h"
 #include "underloc/core/version.h"
+#include "underloc/pipeline/thread_scope.h"
 
 namespace underloc {
 namespace fs = std::filesystem;
@@ -122,15 +123,6 @@ void CheckSchema(const nlohmann::json& m, const fs::path& dir) {
                 ": rebuild it with `underloc index`");
 }
 
-// Sets this thread's OpenMP team size for its lifetime, then restores it.
-struct OmpThreadsScope {
-  explicit OmpThreadsScope(int n) : saved(omp_get_max_threads()) { omp_set_num_threads(n); }
-  ~OmpThreadsScope() { omp_set_num_threads(saved); }
-  OmpThreadsScope(const OmpThreadsScope&) = delete;
-  OmpThreadsScope& operator=(const OmpThreadsScope&) = delete;
-  int saved;
-};
-
 cv::Mat DescriptorsAsFloat(const LocalFeatures& f) {
   if (!f.binary()) return f.descriptors;
   cv::Mat out(f.descriptors.rows, f.descriptors.cols * 8, CV_32F);
@@ -195,8 +187,7 @@ IndexSummary BuildIndex(const std::vector<ImageItem>& images, const fs::path& di
     std::atomic<bool> abort{false};
     std::string abort_msg;
     std::mutex mu;
-    const int saved_cv_threads = cv::getNumThreads();
-    cv::setNumThreads(1);  // parallel over images instead
+    const ThreadScope threads(1, opt.threads);  // parallel over images instead of inside SIFT
 #pragma omp parallel num_threads(opt.threads)
     {
       auto extractor = CreateFeatureExtractor(opt.features);
@@ -243,7 +234,6 @@ IndexSummary BuildIndex(const std::vector<ImageItem>& images, const fs::path& di
         progress.Tick();
       }
     }
-    cv::setNumThreads(saved_cv_threads);
     progress.Finish();
     if (abort) throw Error("strict mode: " + abort_msg);
   }
@@ -301,7 +291,7 @@ IndexSummary BuildIndex(const std::vector<ImageItem>& images, const fs::path& di
   vocab_opts.max_training_descriptors =
       std::max<int>(opt.vlad.num_clusters, static_cast<int>(train.rows()));
   // k-means and PCA training (and OpenBLAS behind them) honour --threads.
-  const OmpThreadsScope omp_threads(opt.threads);
+  const ThreadScope threads(cv::getNumThreads(), opt.threads);
   const auto vocab = VladVocabulary::Train(train, vocab_opts);
   s.vocabulary_ms = sw.ElapsedMs();
 
@@ -373,9 +363,8 @@ Index Index::Open(const fs::path& dir) {
     const fs::path pp = dir / "pca.bin";
     if (!fs::exists(pp))
       throw Error("index " + dir.string() + " was built with PCA-whitening but pca.bin is missing");
-    idx.pca_ = PcaWhitening::Read(pp);
     nlohmann::json pprov;
-    ReadMatrixFile(pp, nullptr, &pprov);
+    idx.pca_ = PcaWhitening::Read(pp, &pprov);
     if (pprov.value("producer_tag", "") != tag)
       throw Error("index " + dir.string() + ": pca.bin does not belong to index.json (rebuild)");
     if (idx.pca_.dim() != idx.options_.pca.dim || idx.pca_.input_dim() != idx.vocabulary_.dim() ||

@@ -1,6 +1,8 @@
 #include <gtest/gtest.h>
+#include <omp.h>
 
 #include <fstream>
+#include <opencv2/core/utility.hpp>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
@@ -307,6 +309,20 @@ TEST(Pipeline, BadImagesAreSkippedAndReportedOrFatalInStrictMode) {
   ASSERT_FALSE(same.results[0].warnings.empty());
   EXPECT_NE(same.results[0].warnings[0].find("db_02.jpg"), std::string::npos);
   EXPECT_TRUE(same.results[0].accepted());
+  // Strict mode aborts on the broken query; the caller's OpenCV and OpenMP thread settings are
+  // restored on that path too (index and query both set them for their run).
+  cv::setNumThreads(3);
+  omp_set_num_threads(3);
+  q.strict = true;
+  for (const char* mode : {"queries", "within"}) {
+    q.parallel = mode;
+    EXPECT_THROW(RunQueries(index, ImageItemsFromFolder(s.queries), q), Error) << mode;
+    EXPECT_EQ(cv::getNumThreads(), 3) << mode;
+    EXPECT_EQ(omp_get_max_threads(), 3) << mode;
+  }
+  EXPECT_THROW(BuildIndex(ImageItemsFromFolder(s.db), Tmp("bad_idx3"), strict), Error);
+  EXPECT_EQ(cv::getNumThreads(), 3);
+  EXPECT_EQ(omp_get_max_threads(), 3);
 }
 
 }  // namespace

@@ -1,11 +1,8 @@
 #include "underloc/pipeline/query.h"
 
-#include <omp.h>
-
 #include <atomic>
 #include <cmath>
 #include <mutex>
-#include <opencv2/core/utility.hpp>
 #include <sstream>
 #include <unordered_map>
 
@@ -13,6 +10,7 @@
 #include "underloc/core/fs.h"
 #include "underloc/core/progress.h"
 #include "underloc/core/version.h"
+#include "underloc/pipeline/thread_scope.h"
 #include "underloc/retrieval/search.h"
 
 namespace underloc {
@@ -50,12 +48,13 @@ struct QueryContext {
   const Matcher& matcher;
   const Matcher& final_matcher;  // the winner's full-keypoint pass: `inner` threads per pair
   RegistrationOptions coarse;    // rerank pass: inlier counts only, one robust run per candidate
+  RegistrationOptions winner;    // the winner's pass: MAGSAC++ restarts on `inner` threads
   const std::unordered_multimap<uint64_t, int>& by_hash;
   int k = 0;
 };
 
-// One query end to end. `inner_threads` > 1 matches the candidates concurrently and runs the
-// final registration's MAGSAC++ restarts concurrently (the caller sets OpenCV's threads for SIFT).
+// One query end to end. `inner_threads` > 1 matches the candidates concurrently (the context's
+// final matcher and registration use the same threads; the caller sets OpenCV's for SIFT).
 // Throws for a bad query image.
 void ProcessQuery(const QueryContext& ctx, const ImageItem& item, FeatureExtractor& extractor,
                   int inner_threads, QueryResult& r) {
@@ -125,9 +124,7 @@ void ProcessQuery(const QueryContext& ctx, const ImageItem& item, FeatureExtract
     const auto dbf = index.Features(b.db);
     const int rk = opt.rerank_keypoints;
     if (rk > 0 && (qf.size() > rk || dbf->size() > rk)) {
-      RegistrationOptions final_opt = opt.registration;
-      final_opt.homography.threads = inner_threads;
-      b.registration = RegisterFeatures(qf, *dbf, ctx.final_matcher, final_opt);
+      b.registration = RegisterFeatures(qf, *dbf, ctx.final_matcher, ctx.winner);
       b.final_pass = true;
     }
   }
@@ -164,7 +161,10 @@ QueryRun RunQueries(const Index& index, const std::vector<ImageItem>& queries,
   const auto final_matcher = CreateMatcher(final_matcher_opt);
   RegistrationOptions coarse_registration = opt.registration;
   coarse_registration.homography.restarts = 1;
-  const QueryContext ctx{index, opt, *matcher, *final_matcher, coarse_registration, by_hash, k};
+  RegistrationOptions final_registration = opt.registration;
+  final_registration.homography.threads = inner;
+  const QueryContext ctx{
+      index, opt, *matcher, *final_matcher, coarse_registration, final_registration, by_hash, k};
   run.parallel = within ? "within" : "queries";
 
   Stopwatch wall;
@@ -172,14 +172,11 @@ QueryRun RunQueries(const Index& index, const std::vector<ImageItem>& queries,
   std::atomic<bool> abort{false};
   std::mutex mu;
   std::string abort_msg;
-  const int saved_cv_threads = cv::getNumThreads();
-  cv::setNumThreads(inner);  // SIFT's own parallel loops: all threads in "within", none else
-  // OpenBLAS (behind Eigen's products) sizes its thread team from this thread's OpenMP setting
-  // when called outside an active parallel region. The products here are small (one query's
-  // descriptors); its thread team only adds wake-up and spinning, measured 2-7x slower on a busy
-  // machine, so it runs single-threaded: the threads go to the loops above.
-  const int saved_omp_threads = omp_get_max_threads();
-  omp_set_num_threads(1);
+  // SIFT's own parallel loops get all threads in "within", none in "queries". OpenBLAS (behind
+  // Eigen's products) stays single-threaded: the products here are small (one query's
+  // descriptors) and its thread team only adds wake-up and spinning (on a busy machine the match
+  // stage once ran 23x slower with it); the threads go to the loops of this file instead.
+  const ThreadScope threads(inner, 1);
 #pragma omp parallel num_threads(outer) if (outer > 1)
   {
     auto extractor = CreateFeatureExtractor(index.options().features);
@@ -203,8 +200,6 @@ QueryRun RunQueries(const Index& index, const std::vector<ImageItem>& queries,
       progress.Tick();
     }
   }
-  cv::setNumThreads(saved_cv_threads);
-  omp_set_num_threads(saved_omp_threads);
   progress.Finish();
   if (abort) throw Error("strict mode: " + abort_msg);
   run.wall_ms = wall.ElapsedMs();

@@ -259,7 +259,7 @@ void PcaWhitening::Write(const std::filesystem::path& path,
   WriteMatrixFile(path, m, names, prov);
 }
 
-PcaWhitening PcaWhitening::Read(const std::filesystem::path& path) {
+PcaWhitening PcaWhitening::Read(const std::filesystem::path& path, nlohmann::json* provenance) {
   const std::string where = "PCA-whitening model " + path.string();
   std::vector<std::string> names;
   nlohmann::json prov;
@@ -314,6 +314,7 @@ PcaWhitening PcaWhitening::Read(const std::filesystem::path& path) {
   }
   p.mean_ = m.row(0).transpose();
   p.projection_ = m.bottomRows(m.rows() - 1);
+  if (provenance) *provenance = std::move(prov);
   return p;
 }
 

@@ -7,8 +7,9 @@
 // Training is exact: the eigen-decomposition (Eigen::SelfAdjointEigenSolver, double) is done on
 // the N x N centred Gram matrix when N <= D (principal directions recovered as X^T u / sqrt(mu)),
 // on the D x D covariance otherwise; its cost is O(N^2 D + min(N, D)^3), dominated by the
-// eigen-solver: D = 8192, dim 256, one thread on a 2-core box: N = 1000 1.1 s, N = 2000 7.3 s,
-// N = 3000 26 s (roughly 15 min at N = 10000: hence the default cap of 2000 training rows).
+// eigen-solver (serial): D = 8192 on this project's 2-core VM, N = 500 0.2 s, N = 2000 11-15 s
+// (`bench_pipeline --benchmark_filter=PcaTrain`), growing ~N^3: hence the default cap of 2000
+// training rows.
 #include <Eigen/Core>
 #include <filesystem>
 #include <nlohmann/json.hpp>
@@ -77,8 +78,9 @@ class PcaWhitening {
   // One WriteMatrixFile file: row 0 = mean, rows 1..dim = projection(). `provenance` is kept and
   // gets a "pca_whitening" object (options, eigenvalues, regulariser, sizes, solver).
   void Write(const std::filesystem::path& path, const nlohmann::json& provenance) const;
-  // Validates magic, shape and metadata; every Error names the file.
-  static PcaWhitening Read(const std::filesystem::path& path);
+  // Validates magic, shape and metadata; every Error names the file. `provenance` (optional)
+  // receives the file's provenance as written (the caller's fields plus "pca_whitening").
+  static PcaWhitening Read(const std::filesystem::path& path, nlohmann::json* provenance = nullptr);
 
  private:
   Eigen::VectorXf mean_;

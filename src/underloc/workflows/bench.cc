@@ -1,17 +1,15 @@
 #include "underloc/workflows/bench.h"
 
-#include <omp.h>
-
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <limits>
 #include <map>
-#include <opencv2/core/utility.hpp>
 
 #include "underloc/core/error.h"
 #include "underloc/core/progress.h"
 #include "underloc/core/version.h"
+#include "underloc/pipeline/thread_scope.h"
 #include "underloc/report/bench_report.h"
 
 namespace underloc::workflows {
@@ -117,8 +115,7 @@ eval::MethodRun BruteForceRun(const Index& index, const std::vector<ImageItem>& 
   double t_extract = 0, t_match = 0;
   Progress progress("bench: brute force pairs", queries.size() * index.size(), quiet);
   auto extractor = CreateFeatureExtractor(index.options().features);
-  const int saved = cv::getNumThreads();
-  cv::setNumThreads(1);
+  const ThreadScope threads(1, 1);  // SIFT and OpenBLAS single-threaded: parallel over pairs
   for (std::size_t q = 0; q < queries.size(); ++q) {
     Stopwatch sw;
     LocalFeatures qf;
@@ -149,7 +146,6 @@ eval::MethodRun BruteForceRun(const Index& index, const std::vector<ImageItem>& 
     if (best.has_homography && best.error.count > 0)
       m.best_reprojection_error_px[q] = best.error.bidirectional_px;
   }
-  cv::setNumThreads(saved);
   progress.Finish();
   m.timing = {{"extract", t_extract}, {"match_all_pairs", t_match}};
   return m;
