@@ -1,7 +1,8 @@
 # Google Benchmark programs. Run e.g.:
 #   build/bench/bench_pipeline --benchmark_format=json > pipeline.json
 add_executable(bench_pipeline bench_pipeline.cc)
-target_link_libraries(bench_pipeline PRIVATE underloc_pipeline underloc_testsupport benchmark::benchmark)
+target_link_libraries(bench_pipeline PRIVATE underloc_pipeline underloc_testsupport benchmark::benchmark
+                      OpenMP::OpenMP_CXX)
 foreach(extra change)
   if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/${extra}_bench.cc AND TARGET underloc_${extra})
     add_executable(bench_${extra} ${extra}_bench.cc)

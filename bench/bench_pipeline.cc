@@ -1,5 +1,6 @@
 // Per-stage speed of the classical default at 640x480 (see docs/benchmarks.md).
 #include <benchmark/benchmark.h>
+#include <omp.h>
 
 #include <opencv2/core/utility.hpp>
 #include <random>
@@ -8,6 +9,7 @@
 #include "underloc/pipeline/index.h"
 #include "underloc/pipeline/query.h"
 #include "underloc/pipeline/synthetic_views.h"
+#include "underloc/retrieval/pca.h"
 #include "underloc/retrieval/search.h"
 
 namespace underloc {
@@ -95,6 +97,30 @@ void BM_ExactTopK(benchmark::State& st) {
   for (auto _ : st) benchmark::DoNotOptimize(ExactTopK(db, q, 10));
 }
 BENCHMARK(BM_ExactTopK)->Arg(1000)->Arg(10000)->Unit(benchmark::kMillisecond);
+
+// PCA-whitening training (`index --pca-dim 64`) on N database VLAD-64 vectors (8192-d), on T
+// OpenMP/OpenBLAS threads as `index --threads T` sets them. Args: N, T.
+void BM_PcaTrain(benchmark::State& st) {
+  const int n = static_cast<int>(st.range(0));
+  std::mt19937_64 rng(2);
+  std::normal_distribution<float> g;
+  RowMatrixXf x(n, 8192);
+  for (Eigen::Index i = 0; i < x.size(); ++i) x.data()[i] = g(rng);
+  x.rowwise().normalize();
+  PcaWhiteningOptions o;
+  o.dim = 64;
+  const int saved = omp_get_max_threads();
+  omp_set_num_threads(static_cast<int>(st.range(1)));
+  for (auto _ : st) benchmark::DoNotOptimize(PcaWhitening::Train(x, o));
+  omp_set_num_threads(saved);
+}
+BENCHMARK(BM_PcaTrain)
+    ->Args({500, 1})
+    ->Args({2000, 1})
+    ->Args({2000, 2})
+    ->Iterations(1)
+    ->UseRealTime()
+    ->Unit(benchmark::kMillisecond);
 
 // One query end to end (load, extract, VLAD, top-10, 10 x match + MAGSAC++ + gate) against an index
 // of 40 synthetic 640x480 views with cached features; one thread.
