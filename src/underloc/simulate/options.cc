@@ -10,6 +10,8 @@
 
 #include "underloc/core/error.h"
 #include "underloc/core/fs.h"
+#include "underloc/simulate/distortion.h"
+#include "underloc/simulate/survey.h"
 
 namespace underloc::simulate {
 namespace {
@@ -126,6 +128,11 @@ std::vector<Field> Fields(SimulatorOptions& o) {
       F("camera.height_px", o.camera.height_px),
       F("camera.hfov_deg", o.camera.hfov_deg),
       F("camera.supersample", o.camera.supersample),
+      F("camera.k1", o.camera.k1),
+      F("camera.k2", o.camera.k2),
+      F("camera.p1", o.camera.p1),
+      F("camera.p2", o.camera.p2),
+      F("camera.k3", o.camera.k3),
       F("survey.pattern", u.pattern),
       F("survey.altitude_m", u.altitude_m),
       F("survey.altitude_noise_m", u.altitude_noise_m),
@@ -252,6 +259,19 @@ void SimulatorOptions::Check() const {
   Range("camera.height_px", camera.height_px, 16, 8192);
   Range("camera.hfov_deg", camera.hfov_deg, 10, 150);
   Range("camera.supersample", camera.supersample, 1, 4);
+  Range("camera.k1", camera.k1, -1, 1);
+  Range("camera.k2", camera.k2, -1, 1);
+  Range("camera.p1", camera.p1, -0.1, 0.1);
+  Range("camera.p2", camera.p2, -0.1, 0.1);
+  Range("camera.k3", camera.k3, -1, 1);
+  if (const DistortionCoverage cover = CheckDistortionCoverage(MakeCamera(camera)); !cover.ok) {
+    std::ostringstream ss;
+    ss << "simulate options 'camera.k1' = " << camera.k1 << ", 'camera.k2' = " << camera.k2
+       << ", 'camera.p1' = " << camera.p1 << ", 'camera.p2' = " << camera.p2
+       << ", 'camera.k3' = " << camera.k3 << ": the lens distortion cannot be inverted over the "
+       << camera.width_px << "x" << camera.height_px << " image: " << cover.problem;
+    throw OptionError(ss.str());
+  }
   Range("survey.altitude_m", u.altitude_m, 0.3, 50);
   Range("survey.altitude_noise_m", u.altitude_noise_m, 0, 5);
   Range("survey.attitude_jitter_deg", u.attitude_jitter_deg, 0, 30);

@@ -60,6 +60,14 @@ struct CameraOptions {
   int height_px = 480;     // image height [px], 16..8192
   double hfov_deg = 70.0;  // horizontal field of view [deg], 10..150
   int supersample = 2;     // render at N x N samples per pixel and box-average, 1..4
+  // Lens distortion, OpenCV's radial-tangential model in original pixels with the same K
+  // (distortion.h); all 0 = ideal pinhole. The distortion must stay monotonic (no fold) out to the
+  // image corners. Truth stays in undistorted pixels.
+  double k1 = 0.0;  // radial r^2 coefficient, -1..1
+  double k2 = 0.0;  // radial r^4 coefficient, -1..1
+  double p1 = 0.0;  // tangential coefficient, -0.1..0.1
+  double p2 = 0.0;  // tangential coefficient, -0.1..0.1
+  double k3 = 0.0;  // radial r^6 coefficient, -1..1
 };
 
 struct SurveyOptions {

@@ -109,6 +109,32 @@ TEST(SimulatorOptions, YamlNestedAndDottedKeys) {
   EXPECT_EQ(o.survey.pattern, Pattern::kSpiral);
   EXPECT_EQ(o.survey.overlap, Overlap::kCrossing);
   EXPECT_EQ(o.optics.attenuation_per_m_rgb[0], 0.5);
+  ApplyYaml(o, "camera: {k1: -0.2, p1: 0.001}\ncamera.k3: 0.05\ncamera.k2: 1e-2\n", "t.yaml");
+  EXPECT_EQ(o.camera.k1, -0.2);
+  EXPECT_EQ(o.camera.k2, 0.01);
+  EXPECT_EQ(o.camera.p1, 0.001);
+  EXPECT_EQ(o.camera.p2, 0.0);
+  EXPECT_EQ(o.camera.k3, 0.05);
+  EXPECT_THROW(ApplyYaml(o, "camera: {k1: strong}\n", "t.yaml"), OptionError);
+}
+
+TEST(SimulatorOptions, DistortionDefaultsToNoneAndIsChecked) {
+  const SimulatorOptions d;
+  EXPECT_EQ(d.camera.k1, 0.0);
+  EXPECT_EQ(d.camera.k2, 0.0);
+  EXPECT_EQ(d.camera.p1, 0.0);
+  EXPECT_EQ(d.camera.p2, 0.0);
+  EXPECT_EQ(d.camera.k3, 0.0);
+  SimulatorOptions o;
+  o.camera.p2 = 0.5;
+  const std::string msg = CheckMessage(o);
+  EXPECT_NE(msg.find("camera.p2"), std::string::npos) << msg;
+  EXPECT_NE(msg.find("[-0.1, 0.1]"), std::string::npos) << msg;
+  o.camera.p2 = 0;
+  o.camera.k1 = -0.6;  // folds back inside a 70 deg image
+  EXPECT_NE(CheckMessage(o).find("camera.k1"), std::string::npos) << CheckMessage(o);
+  o.camera.k1 = -0.1;
+  EXPECT_EQ(CheckMessage(o), "");
 }
 
 TEST(SimulatorOptions, JsonRoundTripsThroughYaml) {
@@ -116,10 +142,17 @@ TEST(SimulatorOptions, JsonRoundTripsThroughYaml) {
   o.seed = 12345678901234ULL;
   o.seafloor.texture_dir = "";
   o.optics.veiling_light_rgb = {0.1, 0.2, 0.3};
+  o.camera.k1 = -0.123456789012345;
+  o.camera.k2 = 0.02;
+  o.camera.p1 = 1e-3;
+  o.camera.p2 = -2.5e-4;
+  o.camera.k3 = 1.0 / 3;
   SimulatorOptions back;
   ApplyYaml(back, ToJson(o).dump(), "json");
   back.preset = o.preset;
   EXPECT_EQ(ToJson(back), ToJson(o));
+  EXPECT_EQ(back.camera.k1, o.camera.k1);
+  EXPECT_EQ(back.camera.k3, o.camera.k3);
   const nlohmann::json j = ToJson(o);
   for (std::string key : OptionKeys()) {
     std::replace(key.begin(), key.end(), '.', '/');

@@ -5,6 +5,8 @@
 #include <opencv2/imgproc.hpp>
 #include <vector>
 
+#include "underloc/simulate/distortion.h"
+
 namespace underloc::simulate {
 namespace {
 
@@ -141,16 +143,21 @@ cv::Mat WarpMap(const cv::Mat& map_bgr, const cv::Matx33d& H, cv::Size size, int
   return out;
 }
 
-cv::Mat RenderImage(const cv::Mat& map_bgr, const MapGeometry& geom, const CameraModel& camera,
+namespace {
+
+// The ideal pinhole image of `view` (no distortion): the warped map (CV_8UC3) with optics off, else
+// linear RGB after water, light and motion blur (CV_32FC3, BGR order). Exposure and white balance
+// come from the principal point.
+cv::Mat RenderIdeal(const cv::Mat& map_bgr, const MapGeometry& geom, const CameraModel& view,
                     const CameraPose& pose, const VisitOptics& vo, const OpticsOptions& o,
-                    int supersample, std::uint64_t noise_seed, double time_s) {
-  const cv::Matx33d H = MapToImageHomography(geom, camera, pose);
-  const cv::Size size(camera.width_px, camera.height_px);
+                    int supersample, double time_s) {
+  const cv::Matx33d H = MapToImageHomography(geom, view, pose);
+  const cv::Size size(view.width_px, view.height_px);
   cv::Mat warped = WarpMap(map_bgr, H, size, supersample);
   if (!o.enabled) return warped;
 
   PixelModel m;
-  m.Kinv = camera.K.inv();
+  m.Kinv = view.K.inv();
   m.R = pose.R_world_camera;
   m.C = pose.centre_m;
   m.axis = m.R * cv::Vec3d(0, 0, 1);
@@ -162,10 +169,10 @@ cv::Mat RenderImage(const cv::Mat& map_bgr, const MapGeometry& geom, const Camer
   m.caustic_k = 2 * kPi / o.caustics_scale_m;
   m.time_s = time_s;
 
-  // Exposure and white balance from a grey seafloor at the image centre.
+  // Exposure and white balance from a grey seafloor at the principal point (the image centre).
   const double grey[3] = {0.45, 0.45, 0.45};
   double centre[3];
-  m.Eval((size.width - 1) / 2.0, (size.height - 1) / 2.0, grey, centre);
+  m.Eval(view.K(0, 2), view.K(1, 2), grey, centre);
   const double g = centre[1] > 1e-9 ? 0.5 / centre[1] : 1.0;
   double gain[3];
   for (int c = 0; c < 3; ++c)
@@ -223,7 +230,12 @@ cv::Mat RenderImage(const cv::Mat& map_bgr, const MapGeometry& geom, const Camer
     img = blurred;
   }
 
-  // Sensor noise: std = sqrt(read^2 + shot^2 * signal).
+  return img;
+}
+
+// Sensor noise (std = sqrt(read^2 + shot^2 * signal)) on a linear image, then sRGB encoding.
+cv::Mat AddNoiseAndEncode(const cv::Mat& img, const OpticsOptions& o, std::uint64_t noise_seed) {
+  const cv::Size size = img.size();
   cv::Mat noise(size, CV_32FC3);
   cv::RNG rng(noise_seed);
   rng.fill(noise, cv::RNG::NORMAL, 0.0, 1.0);
@@ -245,6 +257,31 @@ cv::Mat RenderImage(const cv::Mat& map_bgr, const MapGeometry& geom, const Camer
     }
   }
   return out;
+}
+
+}  // namespace
+
+cv::Mat RenderImage(const cv::Mat& map_bgr, const MapGeometry& geom, const CameraModel& camera,
+                    const CameraPose& pose, const VisitOptics& vo, const OpticsOptions& o,
+                    int supersample, std::uint64_t noise_seed, double time_s,
+                    const DistortionRemap* remap) {
+  cv::Mat img;
+  if (!camera.HasDistortion()) {
+    img = RenderIdeal(map_bgr, geom, camera, pose, vo, o, supersample, time_s);
+  } else {
+    DistortionRemap local;
+    if (remap == nullptr) {
+      local = MakeDistortionRemap(camera, DistortionPadPx(o));
+      remap = &local;
+    }
+    img = ApplyDistortion(RenderIdeal(map_bgr, geom, remap->view, pose, vo, o, supersample, time_s),
+                          *remap);
+  }
+  return o.enabled ? AddNoiseAndEncode(img, o, noise_seed) : img;
+}
+
+int DistortionPadPx(const OpticsOptions& o) {
+  return o.enabled ? static_cast<int>(std::ceil(o.motion_blur_px / 2)) + 1 : 1;
 }
 
 }  // namespace underloc::simulate

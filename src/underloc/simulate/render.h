@@ -10,12 +10,14 @@
 //         + ambient_c (1 + caustics)
 // then exposure/white balance (fixed per image from the centre pixel of a grey seafloor), motion
 // blur along the track (symmetric kernel), shot + read noise, sRGB encoding. None of it moves
-// pixels.
+// pixels. Lens distortion (camera.k1 .. k3), when set, moves pixels after the blur and before the
+// noise (see RenderImage).
 #include <array>
 #include <cstdint>
 #include <opencv2/core.hpp>
 #include <random>
 
+#include "underloc/simulate/distortion.h"
 #include "underloc/simulate/options.h"
 #include "underloc/simulate/survey.h"
 
@@ -39,11 +41,19 @@ cv::Mat WarpMap(const cv::Mat& map_bgr, const cv::Matx33d& H_map_to_image, cv::S
                 int supersample);
 
 // The full image: WarpMap, then (if options.enabled) the water optics above with noise drawn from
-// `noise_seed`. `time_s` animates caustics.
+// `noise_seed`. `time_s` animates caustics. A camera with lens distortion shows the ideal render
+// (water, light and blur included) distorted by its model, then gets the sensor noise: the ideal
+// view of remap->view is rendered and sampled at remap->map (distortion.h). `remap` must be
+// MakeDistortionRemap(camera, DistortionPadPx(options)); nullptr computes it here (once per camera
+// is enough, it does not depend on the pose).
 cv::Mat RenderImage(const cv::Mat& map_bgr, const MapGeometry& geom, const CameraModel& camera,
                     const CameraPose& pose, const VisitOptics& visit_optics,
                     const OpticsOptions& options, int supersample, std::uint64_t noise_seed,
-                    double time_s);
+                    double time_s, const DistortionRemap* remap = nullptr);
+
+// Pixels the ideal view of a distorted camera extends beyond the undistorted locations, so that
+// motion blur does not reach the view's border.
+int DistortionPadPx(const OpticsOptions& options);
 
 // Map pixel -> image pixel homography of a pose (= WorldToImageHomography * MetresToMap^-1). Its
 // third coordinate is the point's depth along the optical axis (positive in front of the camera).

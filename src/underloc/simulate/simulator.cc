@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <cstdlib>
 #include <mutex>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
@@ -14,6 +15,7 @@
 #include "underloc/core/fs.h"
 #include "underloc/core/progress.h"
 #include "underloc/core/version.h"
+#include "underloc/simulate/distortion.h"
 #include "underloc/simulate/render.h"
 #include "underloc/simulate/seafloor.h"
 #include "underloc/simulate/survey.h"
@@ -107,8 +109,21 @@ std::vector<cv::Mat> LoadPhotos(const std::string& dir, std::vector<std::string>
   return photos;
 }
 
+// Shortest "%.{15,16,17}g" text that reads back as exactly v.
+std::string RoundTrip(double v) {
+  for (const char* f : {"%.15g", "%.16g"}) {
+    const std::string s = Fmt(f, v);
+    if (std::strtod(s.c_str(), nullptr) == v) return s;
+  }
+  return Fmt("%.17g", v);
+}
+
 std::string CalibrationYaml(const CameraModel& cam, double fps) {
-  std::string y = "%YAML 1.2\n---\n# Written by underloc simulate: ideal pinhole, no distortion.\n";
+  std::string y = "%YAML 1.2\n---\n";
+  y += cam.HasDistortion()
+           ? "# Written by underloc simulate: pinhole with radial-tangential distortion (OpenCV k1 "
+             "k2 p1 p2 k3).\n"
+           : "# Written by underloc simulate: ideal pinhole, no distortion.\n";
   y += "cameras:\n";
   y += "  - cam_name: rgb_0\n";
   y += "    cam_type: rgb\n";
@@ -116,8 +131,15 @@ std::string CalibrationYaml(const CameraModel& cam, double fps) {
   y += "    focal_length: [" + Fmt("%.9g", cam.K(0, 0)) + ", " + Fmt("%.9g", cam.K(1, 1)) + "]\n";
   y +=
       "    principal_point: [" + Fmt("%.9g", cam.K(0, 2)) + ", " + Fmt("%.9g", cam.K(1, 2)) + "]\n";
-  y += "    distortion_type: radtan\n";
-  y += "    distortion_coefficients: [0.0, 0.0, 0.0, 0.0]\n";
+  if (cam.HasDistortion()) {
+    const auto& d = cam.distortion;
+    y += "    distortion_type: radtan5\n";
+    y += "    distortion_coefficients: [" + RoundTrip(d[0]) + ", " + RoundTrip(d[1]) + ", " +
+         RoundTrip(d[2]) + ", " + RoundTrip(d[3]) + ", " + RoundTrip(d[4]) + "]\n";
+  } else {
+    y += "    distortion_type: radtan\n";
+    y += "    distortion_coefficients: [0.0, 0.0, 0.0, 0.0]\n";
+  }
   y += "    image_dimension: [" + std::to_string(cam.width_px) + ", " +
        std::to_string(cam.height_px) + "]\n";
   y += "    fps: " + Fmt("%.6g", fps) + "\n";
@@ -136,6 +158,9 @@ SimulateStats Simulate(const SimulatorOptions& o, const fs::path& out_dir, bool 
 
   const CameraModel cam = MakeCamera(o.camera);
   const MapGeometry geom = MakeMapGeometry(o);
+  // Where each distorted pixel samples the ideal render; the same for every image.
+  DistortionRemap remap;
+  if (cam.HasDistortion()) remap = MakeDistortionRemap(cam, DistortionPadPx(o.optics));
   stats.visits = o.site.visits;
   stats.map_size = {geom.width_px, geom.height_px};
   stats.metres_per_px = geom.metres_per_px;
@@ -235,8 +260,9 @@ SimulateStats Simulate(const SimulatorOptions& o, const fs::path& out_dir, bool 
     for (int i = 0; i < n; ++i) {
       try {
         const double t_s = (poses[i].ts_ns - plan.start_ns) * 1e-9;
-        const cv::Mat img = RenderImage(map, geom, cam, poses[i], vo, o.optics,
-                                        o.camera.supersample, Derive(o.seed, 6, v, i), t_s);
+        const cv::Mat img =
+            RenderImage(map, geom, cam, poses[i], vo, o.optics, o.camera.supersample,
+                        Derive(o.seed, 6, v, i), t_s, cam.HasDistortion() ? &remap : nullptr);
         WriteImage(vdir / "rgb_0" / files[i], img, o.output.jpeg_quality);
         std::lock_guard<std::mutex> lock(mu);
         progress.Tick();
@@ -359,7 +385,13 @@ SimulateStats Simulate(const SimulatorOptions& o, const fs::path& out_dir, bool 
        {{"width_px", cam.width_px},
         {"height_px", cam.height_px},
         {"hfov_deg", o.camera.hfov_deg},
-        {"K", MatJson(cam.K)}}},
+        {"K", MatJson(cam.K)},
+        {"distortion_k1_k2_p1_p2_k3",
+         {cam.distortion[0], cam.distortion[1], cam.distortion[2], cam.distortion[3],
+          cam.distortion[4]}},
+        {"truth_pixels",
+         "undistorted: homographies, masks and labels are in ideal pinhole pixels of K, i.e. an "
+         "image after cv::undistort(image, K, distortion, K)"}}},
       {"labels", labels_json},
       {"texture_photos", photo_names},
       {"objects", sf.blobs.size()},

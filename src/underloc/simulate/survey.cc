@@ -5,6 +5,7 @@
 #include <limits>
 
 #include "underloc/core/error.h"
+#include "underloc/simulate/distortion.h"
 
 namespace underloc::simulate {
 namespace {
@@ -74,7 +75,9 @@ MapGeometry MakeMapGeometry(const SimulatorOptions& o) {
   const auto& u = o.survey;
   const double alt_max = u.altitude_m + u.revisit_altitude_change_m + 4 * u.altitude_noise_m;
   const double tx = (cam.width_px / 2.0) / cam.K(0, 0), ty = (cam.height_px / 2.0) / cam.K(1, 1);
-  const double half_diag = std::atan(std::sqrt(tx * tx + ty * ty));
+  double half_diag = std::atan(std::sqrt(tx * tx + ty * ty));
+  // Barrel distortion shows more of the seafloor than the ideal view.
+  if (cam.HasDistortion()) half_diag = std::max(half_diag, std::atan(UndistortedHalfDiagonal(cam)));
   const double tilt = Rad(3.0 * std::sqrt(2.0) * u.attitude_jitter_deg);
   const double reach = alt_max * std::tan(std::min(half_diag + tilt, Rad(75)));
   const double margin = reach + u.revisit_offset_m + 0.1;
@@ -96,6 +99,7 @@ CameraModel MakeCamera(const CameraOptions& o) {
   c.height_px = o.height_px;
   const double f = (o.width_px / 2.0) / std::tan(Rad(o.hfov_deg) / 2.0);
   c.K = {f, 0, (o.width_px - 1) / 2.0, 0, f, (o.height_px - 1) / 2.0, 0, 0, 1};
+  c.distortion = {o.k1, o.k2, o.p1, o.p2, o.k3};
   return c;
 }
 

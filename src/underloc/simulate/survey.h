@@ -6,7 +6,9 @@
 // (compass, deg) has its image "up" pointing along psi. The map is an image of the seafloor plane:
 // map pixel (u, v) (centres at integers) is world (x0_m + u * metres_per_px, y0_m - v *
 // metres_per_px), so the map is north-up.
+#include <algorithm>
 #include <cstdint>
+#include <iterator>
 #include <opencv2/core.hpp>
 #include <random>
 #include <vector>
@@ -35,7 +37,14 @@ struct CameraModel {
   cv::Matx33d K;  // intrinsics; principal point at ((w-1)/2, (h-1)/2) with integer pixel centres
   int width_px = 0;
   int height_px = 0;
+  // Lens distortion, OpenCV order k1 k2 p1 p2 k3 (distortion.h); all 0 = ideal pinhole.
+  cv::Vec<double, 5> distortion;
+  bool HasDistortion() const {
+    return std::any_of(std::begin(distortion.val), std::end(distortion.val),
+                       [](double k) { return k != 0.0; });
+  }
 };
+// K from the image size and hfov, distortion from camera.k1 .. k3.
 CameraModel MakeCamera(const CameraOptions& options);
 
 struct CameraPose {

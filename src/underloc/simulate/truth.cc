@@ -100,6 +100,12 @@ SurveyTruth LoadSurveyTruth(const fs::path& dir) {
     const auto& c = t.manifest.at("camera");
     t.image_size = {c.at("width_px").get<int>(), c.at("height_px").get<int>()};
     t.K = ReadMat(c.at("K"), mpath.string() + " camera.K");
+    if (c.contains("distortion_k1_k2_p1_p2_k3")) {
+      const auto& d = c.at("distortion_k1_k2_p1_p2_k3");
+      if (!d.is_array() || d.size() != 5)
+        throw Error(mpath.string() + " camera.distortion_k1_k2_p1_p2_k3: expected 5 numbers");
+      for (int i = 0; i < 5; ++i) t.distortion[i] = d[i].get<double>();
+    }
     for (const auto& v : t.manifest.at("visits")) {
       TruthVisit tv;
       tv.visit = v.at("visit").get<int>();

@@ -9,6 +9,12 @@
 // Image names are the keys of homographies.json: "visit_<v>/rgb_0/<file>", relative to the survey
 // folder. Functions taking a name also accept a path to the image file (absolute or relative to the
 // current folder) inside the survey folder.
+//
+// Pixel frame of all truth: UNDISTORTED pixels, the ideal pinhole image of K. H_map_to_image,
+// TrueHomography, TrueChangeMaskInImage and TrueLabelsInImage describe an image after
+// cv::undistort(image, K, distortion, K), which is what UnderLoc's preprocessing makes of it with
+// the sequence's calibration.yaml. A survey simulated with lens distortion (camera.k1 .. k3) writes
+// distorted image files; without distortion the image files are already in this frame.
 #include <cstdint>
 #include <filesystem>
 #include <map>
@@ -47,6 +53,7 @@ struct SurveyTruth {
   cv::Size map_size;
   cv::Size image_size;
   cv::Matx33d K;                   // camera intrinsics (all images)
+  cv::Vec<double, 5> distortion;   // lens distortion of the image files, OpenCV k1 k2 p1 p2 k3
   std::vector<TruthVisit> visits;  // visits[v - 1]
   std::vector<TruthImage> images;  // sorted by visit, then index
   nlohmann::json manifest;         // truth/manifest.json as written
