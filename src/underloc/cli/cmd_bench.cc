@@ -51,30 +51,33 @@ CommandRegistrar reg(
           ->required();
       app.add_option("--out", a->out, "Report folder")->required();
       app.add_option("--title", a->title, "Report title");
-      app.add_option("--methods", o.methods, "Methods: global rerank rerank_gate bruteforce random")
+      app.add_option("--methods", o.methods,
+                     "Methods: global rerank rerank_gate bruteforce random; the first three also "
+                     "as METHOD:GLOBAL to compare global descriptors (global:vlad,global:megaloc)")
           ->delimiter(',')
           ->default_str("global,rerank,rerank_gate,bruteforce,random");
       app.add_option("--k", o.ks, "Recall@K values")->delimiter(',')->default_str("1,5,10,20");
       app.add_option("--top-k", o.query.top_k, "Candidates reranked by the hierarchical method")
-          ->default_val(10);
+          ->default_val(o.query.top_k);
       app.add_option("--max-pairs", o.max_pairs, "Skip brute force above this many pairs")
           ->default_val(o.max_pairs);
       app.add_option("--trials", o.trials, "Random guesser Monte Carlo trials per query")
           ->default_val(o.trials);
-      app.add_option("--seed", o.seed, "Random guesser seed")->default_val(o.seed);
+      app.add_option("--random-seed", o.seed, "Random guesser seed")->default_val(o.seed);
       app.add_option("--threads", o.query.threads,
                      "Worker threads (default 1, so every method is timed on one core alike)")
           ->default_val(1);
       app.add_flag("--quiet", o.quiet, "No progress output");
       AddPreprocessFlags(app, o.index.preprocess);
       AddFeatureFlags(app, o.index.features);
-      app.add_option("--vlad-clusters", o.index.vlad.num_clusters, "VLAD vocabulary size")
-          ->default_val(o.index.vlad.num_clusters);
+      AddGlobalFlags(app, o.index.global);
       AddPcaFlags(app, o.index.pca);
       AddMatcherFlags(app, o.query.matcher);
       AddRegistrationFlags(app, o.query.registration);
       app.callback([a]() {
         a->options.index.threads = a->options.query.threads;
+        auto& model = a->options.index.global.model;
+        if (model.model_dir.empty()) model.model_dir = a->options.index.features.model_dir;
         if (a->options.query.matcher.model_dir.empty())
           a->options.query.matcher.model_dir = a->options.index.features.model_dir;
       });

@@ -3,6 +3,7 @@
 #include <iostream>
 
 #include "underloc/cli/command.h"
+#include "underloc/cli/flags.h"
 #include "underloc/workflows/demo.h"
 
 namespace underloc::cli {
@@ -25,7 +26,13 @@ CommandRegistrar reg(
       app.add_option("--change-pairs", o->change_pairs, "Accepted pairs compared for change")
           ->default_val(o->change_pairs);
       app.add_flag("--quiet", o->quiet, "No progress output");
+      AddGlobalFlags(app, o->global);
+      app.add_option("--models", o->global.model.model_dir,
+                     "Folder with the learned global model's .onnx file");
       return [o]() {
+        if (!o->global.model.model_path.empty())
+          o->global.model.model_path =
+              std::filesystem::absolute(o->global.model.model_path).string();
         const auto s = workflows::RunDemo(*o);
         std::cout << s["markdown"].get<std::string>();
         std::cout << "wrote " << o->out.string() << "/\n";

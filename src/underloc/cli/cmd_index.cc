@@ -17,8 +17,12 @@ struct IndexArgs {
 };
 
 int Run(IndexArgs& a) {
+  namespace fs = std::filesystem;
   if (!a.options.features.model_dir.empty())
-    a.options.features.model_dir = std::filesystem::absolute(a.options.features.model_dir).string();
+    a.options.features.model_dir = fs::absolute(a.options.features.model_dir).string();
+  auto& model = a.options.global.model;
+  if (model.model_dir.empty()) model.model_dir = a.options.features.model_dir;
+  if (!model.model_path.empty()) model.model_path = fs::absolute(model.model_path).string();
   std::vector<std::filesystem::path> skipped;
   const auto items = CollectImages(a.images, a.dataset, &skipped, &a.options.preprocess);
   for (const auto& s : skipped) spdlog::warn("not an image, skipped: {}", s.string());
@@ -36,7 +40,7 @@ int Run(IndexArgs& a) {
 }
 
 CommandRegistrar reg(
-    "index", "Index database images: local features + VLAD global descriptors (resumable)",
+    "index", "Index database images: local features + global descriptors (resumable)",
     [](CLI::App& app) {
       auto a = std::make_shared<IndexArgs>();
       auto* g = app.add_option_group("input", "Database images");
@@ -45,12 +49,13 @@ CommandRegistrar reg(
           ->check(CLI::ExistingDirectory);
       g->require_option(1);
       app.add_option("--out", a->out, "Index folder (created; rerun to resume)")->required();
-      app.add_option("--threads", a->options.threads, "Worker threads")->default_val(2);
+      app.add_option("--threads", a->options.threads, "Worker threads")
+          ->default_val(a->options.threads);
       app.add_flag("--strict", a->options.strict, "Abort on the first bad image");
       app.add_flag("--quiet", a->options.quiet, "No progress output");
       AddPreprocessFlags(app, a->options.preprocess);
       AddFeatureFlags(app, a->options.features);
-      AddVladFlags(app, a->options.vlad);
+      AddGlobalFlags(app, a->options.global);
       AddPcaFlags(app, a->options.pca);
       return [a]() { return Run(*a); };
     });

@@ -15,13 +15,18 @@ namespace {
 
 struct QueryArgs {
   std::string index, images, dataset, out, features;
+  IndexOpenOptions open;
   QueryOptions options;
   bool change = false;
   std::string masks_dir;
 };
 
 int Run(QueryArgs& a) {
-  const Index index = Index::Open(a.index);
+  namespace fs = std::filesystem;
+  if (!a.open.models_dir.empty()) a.open.models_dir = fs::absolute(a.open.models_dir).string();
+  if (!a.open.global_model.empty())
+    a.open.global_model = fs::absolute(a.open.global_model).string();
+  const Index index = Index::Open(a.index, a.open);
   const auto& have = index.options().features.type;
   if (!a.features.empty() && a.features != have)
     throw Error("index " + a.index + " was built with features '" + have +
@@ -30,8 +35,9 @@ int Run(QueryArgs& a) {
   if (a.options.matcher.model_dir.empty())
     a.options.matcher.model_dir = index.options().features.model_dir;
   std::vector<std::filesystem::path> skipped;
-  PreprocessOptions pre;
+  PreprocessOptions pre;  // receives the query dataset's own calibration
   const auto items = CollectImages(a.images, a.dataset, &skipped, &pre);
+  a.options.calibration = pre.calibration;
   for (const auto& s : skipped) spdlog::warn("not an image, skipped: {}", s.string());
   const auto run = RunQueries(index, items, a.options);
   WriteQueryOutputs(index, run, a.options, a.out);
@@ -77,7 +83,7 @@ CommandRegistrar reg(
       g->require_option(1);
       app.add_option("--out", a->out, "Output folder")->required();
       app.add_option("--top-k", a->options.top_k, "Candidates from global retrieval")
-          ->default_val(10);
+          ->default_val(a->options.top_k);
       app.add_flag("--rerank,!--no-rerank", a->options.rerank, "Rerank candidates by inlier count")
           ->default_val(true);
       app.add_option("--rerank-keypoints", a->options.rerank_keypoints,
@@ -86,7 +92,12 @@ CommandRegistrar reg(
           ->default_val(a->options.rerank_keypoints);
       app.add_option("--features", a->features,
                      "Expected local features (must match the index; default: the index's)");
-      app.add_option("--threads", a->options.threads, "Worker threads")->default_val(2);
+      app.add_option("--models", a->open.models_dir,
+                     "Folder with the index's ONNX model files, when they moved since indexing");
+      app.add_option("--global-model", a->open.global_model,
+                     "The index's global model file, when it moved since indexing");
+      app.add_option("--threads", a->options.threads, "Worker threads")
+          ->default_val(a->options.threads);
       app.add_option("--parallel", a->options.parallel,
                      "queries: one query per thread (throughput) | within: all threads on one "
                      "query at a time (latency) | auto: within when fewer queries than threads")

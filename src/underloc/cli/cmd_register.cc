@@ -1,5 +1,4 @@
 // `underloc register A B`: register two images, print the result.
-#include <omp.h>
 #include <spdlog/spdlog.h>
 
 #include <iostream>
@@ -15,42 +14,24 @@ namespace {
 struct RegisterArgs {
   std::string first, second, out;
   bool json = false;
-  int threads = 2;
-  PreprocessOptions preprocess;
-  FeatureOptions features;
-  MatcherOptions matcher;
-  RegistrationOptions registration;
+  RegisterOptions options;
 };
 
 int Run(RegisterArgs& a) {
-  a.preprocess.Check();
-  a.registration.Check();
-  auto extractor = CreateFeatureExtractor(a.features);
-  MatcherOptions mo = a.matcher;
-  if (mo.model_dir.empty()) mo.model_dir = a.features.model_dir;
-  mo.threads = a.threads;  // matching and MAGSAC++ restarts; results do not depend on it
-  a.registration.homography.threads = a.threads;
-  omp_set_num_threads(a.threads);  // and OpenBLAS's team outside those loops
-  auto matcher = CreateMatcher(mo);
-  Stopwatch sw;
-  const auto f1 = extractor->Extract(Preprocess(LoadImageBgr(a.first), a.preprocess));
-  const auto f2 = extractor->Extract(Preprocess(LoadImageBgr(a.second), a.preprocess));
-  const double extract_ms = sw.ElapsedMs();
-  sw.Reset();
-  const auto r = RegisterFeatures(f1, f2, *matcher, a.registration);
+  const auto reg = RegisterImages(LoadImageBgr(a.first), LoadImageBgr(a.second), a.options);
+  const auto& r = reg.detail;
   nlohmann::json j = r.ToJson();
   j["first"] = a.first;
   j["second"] = a.second;
-  j["features"] = extractor->Name();
-  j["matcher"] = matcher->Name();
-  j["num_keypoints"] = {f1.size(), f2.size()};
-  j["reprojection_error_over"] = a.registration.reprojection_over;
-  j["chi_px"] = a.registration.max_reprojection_error_px;
+  j["features"] = reg.features;
+  j["matcher"] = reg.matcher;
+  j["num_keypoints"] = {reg.num_keypoints_first, reg.num_keypoints_second};
+  j["reprojection_error_over"] = a.options.registration.reprojection_over;
+  j["chi_px"] = a.options.registration.max_reprojection_error_px;
   j["convention"] =
       "H maps a pixel (x, y, 1) of the first image to the second, original pixels, pixel centres "
-      "at "
-      "integer coordinates; errors in working-resolution pixels";
-  j["timing_ms"] = {{"extract_both", extract_ms}, {"match_and_verify", sw.ElapsedMs()}};
+      "at integer coordinates; errors in working-resolution pixels";
+  j["timing_ms"] = {{"extract_both", reg.extract_ms}, {"match_and_verify", reg.match_ms}};
   if (!a.out.empty()) WriteJsonAtomic(a.out, j);
   if (a.json) {
     std::cout << j.dump(2) << "\n";
@@ -75,15 +56,15 @@ CommandRegistrar reg("register", "Register two images: homography from the first
                            ->check(CLI::ExistingFile);
                        app.add_flag("--json", a->json, "Print one JSON object");
                        app.add_option("--out", a->out, "Also write the JSON to this file");
-                       app.add_option("--threads", a->threads,
+                       app.add_option("--threads", a->options.threads,
                                       "Threads for matching and the MAGSAC++ restarts (the "
                                       "result does not depend on it)")
-                           ->default_val(2)
+                           ->default_val(a->options.threads)
                            ->check(CLI::Range(1, 1024));
-                       AddPreprocessFlags(app, a->preprocess);
-                       AddFeatureFlags(app, a->features);
-                       AddMatcherFlags(app, a->matcher);
-                       AddRegistrationFlags(app, a->registration);
+                       AddPreprocessFlags(app, a->options.preprocess);
+                       AddFeatureFlags(app, a->options.features);
+                       AddMatcherFlags(app, a->options.matcher);
+                       AddRegistrationFlags(app, a->options.registration);
                        return [a]() { return Run(*a); };
                      });
 

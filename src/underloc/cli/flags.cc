@@ -57,7 +57,34 @@ void AddVladFlags(CLI::App& app, VladOptions& o) {
   app.add_option("--vlad-clusters", o.num_clusters,
                  "VLAD vocabulary size (k-means on the database)")
       ->default_val(o.num_clusters);
-  app.add_option("--seed", o.seed, "Seed of the vocabulary's k-means")->default_val(o.seed);
+  app.add_option("--vlad-seed", o.seed, "Seed of the vocabulary's k-means")->default_val(o.seed);
+}
+
+void AddGlobalFlags(CLI::App& app, GlobalOptions& o) {
+  std::string names;
+  for (const auto& t : GlobalDescriptorTypes()) names += (names.empty() ? "" : " | ") + t;
+  app.add_option("--global", o.type, "Global descriptor: " + names)->default_val(o.type);
+  AddVladFlags(app, o.vlad);
+  auto& m = o.model;
+  app.add_option("--global-model", m.model_path,
+                 "ONNX file of a learned global descriptor (default: the one <name>*.onnx in "
+                 "--models)");
+  app.add_option("--global-width", m.width, "Learned global model: input width, px");
+  app.add_option("--global-height", m.height, "Learned global model: input height, px");
+  app.add_option("--global-multiple", m.multiple,
+                 "Learned global model: input = working size rounded to this multiple");
+  app.add_option("--global-mean", m.mean, "Learned global model: 3 per-channel means (x / 255)")
+      ->delimiter(',')
+      ->expected(3);
+  app.add_option("--global-std", m.std, "Learned global model: 3 per-channel std deviations")
+      ->delimiter(',')
+      ->expected(3);
+  app.add_option("--global-channel-order", m.channel_order, "Learned global model: rgb | bgr")
+      ->check(CLI::IsMember({"rgb", "bgr"}));
+  app.add_option("--global-output", m.output_name, "Learned global model: output to read");
+  app.add_option("--global-threads", m.threads,
+                 "Learned global model: ONNX Runtime intra-op threads")
+      ->default_val(m.threads);
 }
 
 void AddPcaFlags(CLI::App& app, PcaWhiteningOptions& o) {

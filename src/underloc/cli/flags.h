@@ -12,6 +12,8 @@ void AddFeatureFlags(CLI::App& app, FeatureOptions& o);
 void AddMatcherFlags(CLI::App& app, MatcherOptions& o);
 void AddRegistrationFlags(CLI::App& app, RegistrationOptions& o);
 void AddVladFlags(CLI::App& app, VladOptions& o);
+// --global NAME and the options of learned global models (--global-model, --global-width, ...).
+void AddGlobalFlags(CLI::App& app, GlobalOptions& o);
 void AddPcaFlags(CLI::App& app, PcaWhiteningOptions& o);
 
 }  // namespace underloc::cli

@@ -1,4 +1,4 @@
-#include "underloc/pipeline/thread_scope.h"
+#include "underloc/core/thread_scope.h"
 
 #include <omp.h>
 

@@ -11,6 +11,7 @@
 
 #include "underloc/core/error.h"
 #include "underloc/core/fs.h"
+#include "underloc/core/json_fields.h"
 
 namespace underloc {
 
@@ -43,6 +44,24 @@ nlohmann::json FeatureOptions::ToJson() const {
           {"akaze_threshold", akaze_threshold},
           {"model_dir", model_dir},
           {"tag", Tag()}};
+}
+
+FeatureOptions FeatureOptions::FromJson(const nlohmann::json& j) {
+  const JsonFields f(j, "features");
+  FeatureOptions o;
+  f.Get("type", o.type);
+  f.Get("max_keypoints", o.max_keypoints);
+  f.Get("sift_contrast_threshold", o.sift_contrast_threshold);
+  f.Get("orb_fast_threshold", o.orb_fast_threshold);
+  f.Get("akaze_threshold", o.akaze_threshold);
+  f.Get("model_dir", o.model_dir);
+  o.Check();
+  return o;
+}
+
+std::string ExtractorTag(const FeatureExtractor& extractor, const FeatureOptions& options) {
+  const std::string model = extractor.ModelId();
+  return model.empty() ? options.Tag() : options.Tag() + ";model=" + model;
 }
 
 namespace {

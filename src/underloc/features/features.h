@@ -39,8 +39,15 @@ struct FeatureOptions {
   std::string model_dir;                  // learned extractors: folder with model files
 
   void Check() const;
-  std::string Tag() const;  // stable description of everything that changes the output
-  nlohmann::json ToJson() const;
+  // Stable description of every option that changes the output. For learned extractors the model
+  // file is not part of it: artefacts are tagged with ExtractorTag, which adds it.
+  std::string Tag() const;
+  nlohmann::json ToJson() const;  // every field, plus the derived "tag"
+  // Inverse of ToJson, FromJson(o.ToJson()) == o: missing keys keep the in-class defaults, a key
+  // of the wrong type throws Error naming "features.<key>", unknown keys and "tag" are ignored;
+  // OptionError when Check() refuses the values.
+  static FeatureOptions FromJson(const nlohmann::json& j);
+  bool operator==(const FeatureOptions&) const = default;
 };
 
 class FeatureExtractor {
@@ -49,7 +56,18 @@ class FeatureExtractor {
   // `image` is the preprocessed working image; extractors use image.gray or image.bgr.
   virtual LocalFeatures Extract(const PreparedImage& image) = 0;
   virtual std::string Name() const = 0;
+  // Identity of the model file behind a learned extractor: "<file name>@<first 16 hex digits of
+  // its sha256>", the file name without its folder (an index can move). Empty for extractors
+  // whose output the options alone determine (the built-in classical ones).
+  virtual std::string ModelId() const { return {}; }
 };
+
+// The producer tag of features made by `extractor`, created from `options`: options.Tag(), then
+// ";model=" + ModelId() when the extractor has a model file, e.g.
+// "xfeat,n2048;model=xfeat_4096_640x360.onnx@0123456789abcdef". Feature artefacts store this, so
+// features of two different model files never mix; for the classical extractors it is exactly
+// options.Tag() (their existing artefacts stay valid).
+std::string ExtractorTag(const FeatureExtractor& extractor, const FeatureOptions& options);
 
 // Sorts keypoints (and their scores and descriptors) by descending score, stable.
 void SortByScore(LocalFeatures* f);

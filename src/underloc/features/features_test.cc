@@ -86,5 +86,117 @@ TEST(Features, FileRoundTripAndCorruption) {
   }
 }
 
+// ---- options <-> JSON -------------------------------------------------------------------------
+
+// Runs `f`, expects an Error that is not an OptionError (a JSON field error) whose message
+// contains every needle.
+template <class F>
+void ExpectJsonError(F&& f, std::initializer_list<std::string> needles) {
+  try {
+    f();
+    ADD_FAILURE() << "expected an Error";
+  } catch (const OptionError& e) {
+    ADD_FAILURE() << "expected a JSON field error, got OptionError: " << e.what();
+  } catch (const Error& e) {
+    for (const auto& n : needles)
+      EXPECT_NE(std::string(e.what()).find(n), std::string::npos) << e.what();
+  }
+}
+
+// Runs `f`, expects an OptionError (Check() refusing a value) whose message contains `needle`.
+template <class F>
+void ExpectOptionError(F&& f, const std::string& needle) {
+  try {
+    f();
+    ADD_FAILURE() << "expected an OptionError";
+  } catch (const OptionError& e) {
+    EXPECT_NE(std::string(e.what()).find(needle), std::string::npos) << e.what();
+  }
+}
+
+FeatureOptions NonDefaultFeatures() {
+  FeatureOptions o;
+  o.type = "orb";
+  o.max_keypoints = 4096;
+  o.sift_contrast_threshold = 0.035;
+  o.orb_fast_threshold = 17;
+  o.akaze_threshold = 0.00125;
+  o.model_dir = "/data/models";
+  return o;
+}
+
+TEST(FeaturesJson, RoundTripsEveryField) {
+  const FeatureOptions o = NonDefaultFeatures();
+  const FeatureOptions d;
+  EXPECT_NE(o.type, d.type);
+  EXPECT_NE(o.max_keypoints, d.max_keypoints);
+  EXPECT_NE(o.sift_contrast_threshold, d.sift_contrast_threshold);
+  EXPECT_NE(o.orb_fast_threshold, d.orb_fast_threshold);
+  EXPECT_NE(o.akaze_threshold, d.akaze_threshold);
+  EXPECT_NE(o.model_dir, d.model_dir);
+  const nlohmann::json j = o.ToJson();
+  EXPECT_EQ(j.at("tag"), o.Tag());
+  for (const nlohmann::json& in : {j, nlohmann::json::parse(j.dump())}) {
+    const FeatureOptions r = FeatureOptions::FromJson(in);
+    EXPECT_EQ(r, o);
+    EXPECT_EQ(r.Tag(), o.Tag());
+  }
+}
+
+TEST(FeaturesJson, MissingKeysKeepDefaultsUnknownAndTagIgnored) {
+  EXPECT_EQ(FeatureOptions::FromJson(nlohmann::json::object()), FeatureOptions{});
+  FeatureOptions want;
+  want.max_keypoints = 1024;
+  EXPECT_EQ(FeatureOptions::FromJson({{"max_keypoints", 1024}, {"tag", "orb,n9"}, {"x", 1}}), want);
+}
+
+TEST(FeaturesJson, WrongTypesNameTheField) {
+  ExpectJsonError(
+      [] {
+        FeatureOptions::FromJson({{"type", 3}});
+      },
+      {"features.type", "expected a string"});
+  ExpectJsonError(
+      [] {
+        FeatureOptions::FromJson({{"max_keypoints", "2048"}});
+      },
+      {"features.max_keypoints", "expected an integer"});
+  ExpectJsonError(
+      [] {
+        FeatureOptions::FromJson({{"sift_contrast_threshold", false}});
+      },
+      {"features.sift_contrast_threshold", "expected a number"});
+  ExpectJsonError(
+      [] {
+        FeatureOptions::FromJson({{"orb_fast_threshold", 10.5}});
+      },
+      {"features.orb_fast_threshold", "expected an integer"});
+  ExpectJsonError(
+      [] {
+        FeatureOptions::FromJson({{"akaze_threshold", nullptr}});
+      },
+      {"features.akaze_threshold", "expected a number, got null"});
+  ExpectJsonError(
+      [] {
+        FeatureOptions::FromJson({{"model_dir", {"a"}}});
+      },
+      {"features.model_dir", "expected a string"});
+  ExpectOptionError(
+      [] {
+        FeatureOptions::FromJson({{"max_keypoints", 8}});
+      },
+      "features.max_keypoints must be in [16, 100000]");
+}
+
+TEST(FeaturesJson, ClassicalExtractorTagIsTheOptionsTag) {
+  for (const char* type : {"rootsift", "sift", "orb", "akaze"}) {
+    FeatureOptions o;
+    o.type = type;
+    const auto x = CreateFeatureExtractor(o);
+    EXPECT_EQ(x->ModelId(), "") << type;
+    EXPECT_EQ(ExtractorTag(*x, o), o.Tag()) << type;
+  }
+}
+
 }  // namespace
 }  // namespace underloc

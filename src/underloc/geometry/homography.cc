@@ -7,6 +7,7 @@
 #include <opencv2/calib3d.hpp>
 
 #include "underloc/core/error.h"
+#include "underloc/core/json_fields.h"
 
 namespace underloc {
 
@@ -26,7 +27,22 @@ void HomographyOptions::Check() const {
 nlohmann::json HomographyOptions::ToJson() const {
   return {{"method", method},           {"threshold_px", threshold_px},
           {"confidence", confidence},   {"max_iterations", max_iterations},
-          {"min_inliers", min_inliers}, {"restarts", restarts}};
+          {"min_inliers", min_inliers}, {"restarts", restarts},
+          {"threads", threads}};
+}
+
+HomographyOptions HomographyOptions::FromJson(const nlohmann::json& j) {
+  const JsonFields f(j, "homography");
+  HomographyOptions o;
+  f.Get("method", o.method);
+  f.Get("threshold_px", o.threshold_px);
+  f.Get("confidence", o.confidence);
+  f.Get("max_iterations", o.max_iterations);
+  f.Get("min_inliers", o.min_inliers);
+  f.Get("restarts", o.restarts);
+  f.Get("threads", o.threads);
+  o.Check();
+  return o;
 }
 
 cv::Point2d ApplyHomography(const cv::Matx33d& H, const cv::Point2d& p) {

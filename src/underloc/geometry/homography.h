@@ -31,7 +31,12 @@ struct HomographyOptions {
   int threads = 1;
 
   void Check() const;
-  nlohmann::json ToJson() const;
+  nlohmann::json ToJson() const;  // every field
+  // Inverse of ToJson, FromJson(o.ToJson()) == o: missing keys keep the in-class defaults, a key
+  // of the wrong type throws Error naming "homography.<key>", unknown keys are ignored;
+  // OptionError when Check() refuses the values.
+  static HomographyOptions FromJson(const nlohmann::json& j);
+  bool operator==(const HomographyOptions&) const = default;
 };
 
 struct HomographyReport {

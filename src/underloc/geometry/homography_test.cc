@@ -138,5 +138,110 @@ TEST(Homography, CornerErrorGolden) {
   EXPECT_DOUBLE_EQ(MeanCornerError(T, cv::Matx33d::eye(), 640, 480), 5.0);
 }
 
+// ---- options <-> JSON -------------------------------------------------------------------------
+
+// Runs `f`, expects an Error that is not an OptionError (a JSON field error) whose message
+// contains every needle.
+template <class F>
+void ExpectJsonError(F&& f, std::initializer_list<std::string> needles) {
+  try {
+    f();
+    ADD_FAILURE() << "expected an Error";
+  } catch (const OptionError& e) {
+    ADD_FAILURE() << "expected a JSON field error, got OptionError: " << e.what();
+  } catch (const Error& e) {
+    for (const auto& n : needles)
+      EXPECT_NE(std::string(e.what()).find(n), std::string::npos) << e.what();
+  }
+}
+
+// Runs `f`, expects an OptionError (Check() refusing a value) whose message contains `needle`.
+template <class F>
+void ExpectOptionError(F&& f, const std::string& needle) {
+  try {
+    f();
+    ADD_FAILURE() << "expected an OptionError";
+  } catch (const OptionError& e) {
+    EXPECT_NE(std::string(e.what()).find(needle), std::string::npos) << e.what();
+  }
+}
+
+HomographyOptions NonDefaultHomography() {
+  HomographyOptions o;
+  o.method = "ransac";
+  o.threshold_px = 2.25;
+  o.confidence = 0.9995;
+  o.max_iterations = 5000;
+  o.min_inliers = 20;
+  o.restarts = 2;
+  o.threads = 4;
+  return o;
+}
+
+TEST(HomographyJson, RoundTripsEveryField) {
+  const HomographyOptions o = NonDefaultHomography();
+  const HomographyOptions d;
+  EXPECT_NE(o.method, d.method);
+  EXPECT_NE(o.threshold_px, d.threshold_px);
+  EXPECT_NE(o.confidence, d.confidence);
+  EXPECT_NE(o.max_iterations, d.max_iterations);
+  EXPECT_NE(o.min_inliers, d.min_inliers);
+  EXPECT_NE(o.restarts, d.restarts);
+  EXPECT_NE(o.threads, d.threads);
+  const nlohmann::json j = o.ToJson();
+  EXPECT_EQ(HomographyOptions::FromJson(j), o);
+  EXPECT_EQ(HomographyOptions::FromJson(nlohmann::json::parse(j.dump())), o);
+}
+
+TEST(HomographyJson, MissingKeysKeepDefaultsUnknownIgnored) {
+  EXPECT_EQ(HomographyOptions::FromJson(nlohmann::json::object()), HomographyOptions{});
+  HomographyOptions want;
+  want.restarts = 1;
+  EXPECT_EQ(HomographyOptions::FromJson({{"restarts", 1}, {"unknown", "x"}}), want);
+}
+
+TEST(HomographyJson, WrongTypesNameTheField) {
+  ExpectJsonError(
+      [] {
+        HomographyOptions::FromJson({{"method", 1}});
+      },
+      {"homography.method", "expected a string"});
+  ExpectJsonError(
+      [] {
+        HomographyOptions::FromJson({{"threshold_px", "3"}});
+      },
+      {"homography.threshold_px", "expected a number"});
+  ExpectJsonError(
+      [] {
+        HomographyOptions::FromJson({{"confidence", true}});
+      },
+      {"homography.confidence", "expected a number"});
+  ExpectJsonError(
+      [] {
+        HomographyOptions::FromJson({{"max_iterations", 1e4}});
+      },
+      {"homography.max_iterations", "expected an integer"});
+  ExpectJsonError(
+      [] {
+        HomographyOptions::FromJson({{"min_inliers", "15"}});
+      },
+      {"homography.min_inliers", "expected an integer"});
+  ExpectJsonError(
+      [] {
+        HomographyOptions::FromJson({{"restarts", nullptr}});
+      },
+      {"homography.restarts", "expected an integer"});
+  ExpectJsonError(
+      [] {
+        HomographyOptions::FromJson({{"threads", -3000000000LL}});
+      },
+      {"homography.threads", "expected an integer in ["});
+  ExpectOptionError(
+      [] {
+        HomographyOptions::FromJson({{"restarts", 0}});
+      },
+      "homography.restarts must be in [1, 64]");
+}
+
 }  // namespace
 }  // namespace underloc

@@ -10,6 +10,7 @@
 #include <sstream>
 
 #include "underloc/core/error.h"
+#include "underloc/core/json_fields.h"
 
 namespace underloc {
 namespace fs = std::filesystem;
@@ -84,6 +85,36 @@ cv::Mat LoadImageBgr(const fs::path& path, uint64_t* content_hash) {
   return img;
 }
 
+namespace {
+// PinholeCalibration::FromJson with the owner named in messages (nested: "preprocess.calibration").
+PinholeCalibration CalibrationFromJson(const nlohmann::json& j, const std::string& owner) {
+  const JsonFields f(j, owner);
+  PinholeCalibration c;
+  f.Get("fx", c.fx);
+  f.Get("fy", c.fy);
+  f.Get("cx", c.cx);
+  f.Get("cy", c.cy);
+  f.Get("k1", c.k1);
+  f.Get("k2", c.k2);
+  f.Get("p1", c.p1);
+  f.Get("p2", c.p2);
+  f.Get("k3", c.k3);
+  f.Get("width", c.width);
+  f.Get("height", c.height);
+  f.Get("fps", c.fps);
+  return c;
+}
+}  // namespace
+
+nlohmann::json PinholeCalibration::ToJson() const {
+  return {{"fx", fx}, {"fy", fy}, {"cx", cx}, {"cy", cy},       {"k1", k1},         {"k2", k2},
+          {"p1", p1}, {"p2", p2}, {"k3", k3}, {"width", width}, {"height", height}, {"fps", fps}};
+}
+
+PinholeCalibration PinholeCalibration::FromJson(const nlohmann::json& j) {
+  return CalibrationFromJson(j, "calibration");
+}
+
 void PreprocessOptions::Check() const {
   if (max_long_side < 16 || max_long_side > 16384)
     throw OptionError("preprocess.max_long_side must be in [16, 16384], got " +
@@ -111,8 +142,24 @@ nlohmann::json PreprocessOptions::ToJson() const {
           {"clahe", clahe},
           {"clahe_clip", clahe_clip},
           {"clahe_tiles", clahe_tiles},
+          {"calibration", calibration ? calibration->ToJson() : nlohmann::json(nullptr)},
           {"undistort", calibration.has_value() && calibration->HasDistortion()},
           {"tag", Tag()}};
+}
+
+PreprocessOptions PreprocessOptions::FromJson(const nlohmann::json& j) {
+  const JsonFields f(j, "preprocess");
+  PreprocessOptions o;
+  f.Get("max_long_side", o.max_long_side);
+  f.Get("max_short_side", o.max_short_side);
+  f.Get("allow_upscale", o.allow_upscale);
+  f.Get("clahe", o.clahe);
+  f.Get("clahe_clip", o.clahe_clip);
+  f.Get("clahe_tiles", o.clahe_tiles);
+  if (const nlohmann::json* c = f.Find("calibration"); c && !c->is_null())
+    o.calibration = CalibrationFromJson(*c, f.Name("calibration"));
+  o.Check();
+  return o;
 }
 
 cv::Matx33d ImageFrame::OriginalToWorking() const {

@@ -45,6 +45,12 @@ struct PinholeCalibration {
   int width = 0, height = 0;  // image size, px (0 = unknown)
   double fps = 0.0;           // frame rate (0 = unknown)
   bool HasDistortion() const { return k1 != 0 || k2 != 0 || p1 != 0 || p2 != 0 || k3 != 0; }
+  // {fx, fy, cx, cy, k1, k2, p1, p2, k3, width, height, fps}.
+  nlohmann::json ToJson() const;
+  // Inverse of ToJson: missing keys keep the defaults (0), a key of the wrong type throws Error
+  // naming "calibration.<key>", unknown keys are ignored.
+  static PinholeCalibration FromJson(const nlohmann::json& j);
+  bool operator==(const PinholeCalibration&) const = default;
 };
 
 struct PreprocessOptions {
@@ -59,7 +65,16 @@ struct PreprocessOptions {
   void Check() const;
   // Stable text tag of every setting that changes pixels; stored in artefacts so mixing is refused.
   std::string Tag() const;
+  // Every field ("calibration": the full PinholeCalibration or null), plus the derived keys
+  // "undistort" (a calibration with distortion is set) and "tag" for readers of artefacts.
   nlohmann::json ToJson() const;
+  // Inverse of ToJson, FromJson(o.ToJson()) == o: missing keys keep the in-class defaults, a key
+  // of the wrong type throws Error naming "preprocess.<key>", unknown keys and the derived
+  // "undistort" and "tag" are ignored (JSON with "undistort" true but no "calibration" gives
+  // options without one, whose Tag() then differs from the stored "tag"); OptionError when
+  // Check() refuses the values.
+  static PreprocessOptions FromJson(const nlohmann::json& j);
+  bool operator==(const PreprocessOptions&) const = default;
 };
 
 // Geometry of the working image relative to the original.

@@ -93,5 +93,193 @@ TEST(Image, ListingSkipsNonImagesAndRejectsEmptyFolders) {
   EXPECT_THROW(ListImages(e), Error);
 }
 
+// ---- options <-> JSON ---------------------------------------------------------------------------
+
+// Runs `f`, expects an Error (not an OptionError) whose message contains every needle.
+template <class F>
+void ExpectJsonError(F&& f, std::initializer_list<std::string> needles) {
+  try {
+    f();
+    ADD_FAILURE() << "expected an Error";
+  } catch (const OptionError& e) {
+    ADD_FAILURE() << "expected a JSON field error, got OptionError: " << e.what();
+  } catch (const Error& e) {
+    for (const auto& n : needles)
+      EXPECT_NE(std::string(e.what()).find(n), std::string::npos) << e.what();
+  }
+}
+
+PinholeCalibration SomeCalibration() {
+  PinholeCalibration c;
+  c.fx = 812.5;
+  c.fy = 810.25;
+  c.cx = 399.5;
+  c.cy = 300.125;
+  c.k1 = -0.28;
+  c.k2 = 0.07;
+  c.p1 = 1e-4;
+  c.p2 = -2e-4;
+  c.k3 = 0.0123456789012345;
+  c.width = 800;
+  c.height = 600;
+  c.fps = 29.97;
+  return c;
+}
+
+PreprocessOptions NonDefaultPreprocess() {
+  PreprocessOptions o;
+  o.max_long_side = 1024;
+  o.max_short_side = 768;
+  o.allow_upscale = true;
+  o.clahe = true;
+  o.clahe_clip = 3.5;
+  o.clahe_tiles = 4;
+  o.calibration = SomeCalibration();
+  return o;
+}
+
+TEST(ImageJson, CalibrationRoundTrips) {
+  const PinholeCalibration c = SomeCalibration();
+  const nlohmann::json j = c.ToJson();
+  for (const char* k :
+       {"fx", "fy", "cx", "cy", "k1", "k2", "p1", "p2", "k3", "width", "height", "fps"})
+    EXPECT_TRUE(j.contains(k)) << k;
+  EXPECT_EQ(PinholeCalibration::FromJson(j), c);
+  EXPECT_EQ(PinholeCalibration::FromJson(nlohmann::json::parse(j.dump())), c);
+  EXPECT_EQ(PinholeCalibration::FromJson(nlohmann::json::object()), PinholeCalibration{});
+  ExpectJsonError(
+      [] {
+        PinholeCalibration::FromJson({{"width", 800.5}});
+      },
+      {"calibration.width", "expected an integer"});
+}
+
+TEST(ImageJson, PreprocessRoundTripsEveryField) {
+  const PreprocessOptions o = NonDefaultPreprocess();
+  const PreprocessOptions d;  // every field differs from the default
+  EXPECT_NE(o.max_long_side, d.max_long_side);
+  EXPECT_NE(o.max_short_side, d.max_short_side);
+  EXPECT_NE(o.allow_upscale, d.allow_upscale);
+  EXPECT_NE(o.clahe, d.clahe);
+  EXPECT_NE(o.clahe_clip, d.clahe_clip);
+  EXPECT_NE(o.clahe_tiles, d.clahe_tiles);
+  EXPECT_NE(o.calibration, d.calibration);
+  const nlohmann::json j = o.ToJson();
+  // The keys readers of artefacts use are still there, and the full calibration too.
+  EXPECT_EQ(j.at("undistort"), true);
+  EXPECT_EQ(j.at("tag"), o.Tag());
+  EXPECT_EQ(j.at("calibration").at("fx"), 812.5);
+  EXPECT_EQ(j.at("calibration").at("height"), 600);
+  for (const nlohmann::json& in : {j, nlohmann::json::parse(j.dump())}) {
+    const PreprocessOptions r = PreprocessOptions::FromJson(in);
+    EXPECT_EQ(r, o);
+    EXPECT_EQ(r.Tag(), o.Tag());
+  }
+  // Without a calibration, and with one that has no distortion (kept, yet no undistortion).
+  PreprocessOptions none;
+  EXPECT_TRUE(none.ToJson().at("calibration").is_null());
+  EXPECT_EQ(PreprocessOptions::FromJson(none.ToJson()), none);
+  PreprocessOptions pinhole;
+  pinhole.calibration = PinholeCalibration{500, 500, 320, 240, 0, 0, 0, 0, 0, 640, 480, 10};
+  EXPECT_EQ(pinhole.ToJson().at("undistort"), false);
+  EXPECT_EQ(PreprocessOptions::FromJson(pinhole.ToJson()), pinhole);
+  EXPECT_EQ(PreprocessOptions::FromJson(pinhole.ToJson()).Tag(), pinhole.Tag());
+}
+
+TEST(ImageJson, TagIsUnchanged) {
+  // Artefacts already store these tags.
+  EXPECT_EQ(PreprocessOptions{}.Tag(), "fit640x480");
+  EXPECT_EQ(NonDefaultPreprocess().Tag(), "fit1024x768+up,clahe3.5/4,undistort");
+}
+
+TEST(ImageJson, PreprocessMissingKeysKeepDefaults) {
+  EXPECT_EQ(PreprocessOptions::FromJson(nlohmann::json::object()), PreprocessOptions{});
+  // JSON without "calibration" (as artefacts of undistortion-free runs hold) loads.
+  nlohmann::json j = {{"max_long_side", 800}, {"undistort", false}, {"tag", "fit800x480"}};
+  PreprocessOptions want;
+  want.max_long_side = 800;
+  EXPECT_EQ(PreprocessOptions::FromJson(j), want);
+  // Unknown keys and the derived "tag" are ignored on input.
+  j["future_option"] = {1, 2, 3};
+  j["tag"] = "anything";
+  EXPECT_EQ(PreprocessOptions::FromJson(j), want);
+  // A calibration with only some keys keeps 0 for the others.
+  const auto r = PreprocessOptions::FromJson({{"calibration", {{"fx", 100.0}, {"k1", -0.1}}}});
+  ASSERT_TRUE(r.calibration.has_value());
+  EXPECT_EQ(r.calibration->fx, 100.0);
+  EXPECT_EQ(r.calibration->k1, -0.1);
+  EXPECT_EQ(r.calibration->fy, 0.0);
+  EXPECT_EQ(r.calibration->width, 0);
+}
+
+TEST(ImageJson, PreprocessWrongTypesNameTheField) {
+  ExpectJsonError(
+      [] {
+        PreprocessOptions::FromJson({{"max_long_side", "640"}});
+      },
+      {"preprocess.max_long_side", "expected an integer", "string \"640\""});
+  ExpectJsonError(
+      [] {
+        PreprocessOptions::FromJson({{"max_short_side", 479.5}});
+      },
+      {"preprocess.max_short_side", "expected an integer"});
+  ExpectJsonError(
+      [] {
+        PreprocessOptions::FromJson({{"max_long_side", 10000000000LL}});
+      },
+      {"preprocess.max_long_side", "expected an integer in [-2147483648, 2147483647]"});
+  ExpectJsonError(
+      [] {
+        PreprocessOptions::FromJson({{"allow_upscale", 1}});
+      },
+      {"preprocess.allow_upscale", "expected a boolean"});
+  ExpectJsonError(
+      [] {
+        PreprocessOptions::FromJson({{"clahe_clip", "2"}});
+      },
+      {"preprocess.clahe_clip", "expected a number"});
+  ExpectJsonError(
+      [] {
+        PreprocessOptions::FromJson({{"clahe_tiles", nullptr}});
+      },
+      {"preprocess.clahe_tiles", "expected an integer, got null"});
+  ExpectJsonError(
+      [] {
+        PreprocessOptions::FromJson({{"calibration", {1, 2}}});
+      },
+      {"preprocess.calibration", "expected a JSON object, got array"});
+  ExpectJsonError(
+      [] {
+        PreprocessOptions::FromJson({{"calibration", {{"k2", true}}}});
+      },
+      {"preprocess.calibration.k2", "expected a number"});
+  ExpectJsonError([] { PreprocessOptions::FromJson(nlohmann::json::array()); },
+                  {"preprocess", "expected a JSON object"});
+  // A number where a double is expected may be written as an integer.
+  EXPECT_EQ(PreprocessOptions::FromJson({{"clahe_clip", 3}}).clahe_clip, 3.0);
+}
+
+TEST(ImageJson, PreprocessRefusesWhatCheckRefuses) {
+  try {
+    PreprocessOptions::FromJson({{"max_long_side", 8}});
+    FAIL() << "expected an OptionError";
+  } catch (const OptionError& e) {
+    EXPECT_NE(std::string(e.what()).find("preprocess.max_long_side must be in [16, 16384]"),
+              std::string::npos)
+        << e.what();
+  }
+}
+
+TEST(ImageJson, PreprocessDerivedKeysAreIgnored) {
+  // "undistort" true without a calibration cannot be restored: no calibration, and the tag
+  // shows the difference to the stored one.
+  const nlohmann::json j = {{"undistort", true}, {"tag", "fit640x480,undistort"}};
+  const PreprocessOptions r = PreprocessOptions::FromJson(j);
+  EXPECT_FALSE(r.calibration.has_value());
+  EXPECT_NE(r.Tag(), j.at("tag"));
+  // A wrong type in a derived key is not an error either.
+  EXPECT_EQ(PreprocessOptions::FromJson({{"undistort", "yes"}, {"tag", 3}}), PreprocessOptions{});
+}
+
 }  // namespace
 }  // namespace underloc

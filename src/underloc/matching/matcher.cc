@@ -14,6 +14,7 @@
 #include <sstream>
 
 #include "underloc/core/error.h"
+#include "underloc/core/json_fields.h"
 
 namespace underloc {
 
@@ -31,7 +32,26 @@ std::string MatcherOptions::Tag() const {
 }
 
 nlohmann::json MatcherOptions::ToJson() const {
-  return {{"type", type}, {"ratio", ratio}, {"mutual", mutual}, {"backend", backend}};
+  return {{"type", type},       {"ratio", ratio},         {"mutual", mutual},
+          {"backend", backend}, {"model_dir", model_dir}, {"threads", threads}};
+}
+
+MatcherOptions MatcherOptions::FromJson(const nlohmann::json& j) {
+  const JsonFields f(j, "matcher");
+  MatcherOptions o;
+  f.Get("type", o.type);
+  f.Get("ratio", o.ratio);
+  f.Get("mutual", o.mutual);
+  f.Get("backend", o.backend);
+  f.Get("model_dir", o.model_dir);
+  f.Get("threads", o.threads);
+  o.Check();
+  return o;
+}
+
+std::string MatcherTag(const Matcher& matcher, const MatcherOptions& options) {
+  const std::string model = matcher.ModelId();
+  return model.empty() ? options.Tag() : options.Tag() + ";model=" + model;
 }
 
 namespace {

@@ -28,8 +28,15 @@ struct MatcherOptions {
   int threads = 1;
 
   void Check() const;
+  // The options that change the matches (type, ratio, mutual, backend; threads never do). For
+  // learned matchers the model file is not part of it: MatcherTag adds it.
   std::string Tag() const;
-  nlohmann::json ToJson() const;
+  nlohmann::json ToJson() const;  // every field
+  // Inverse of ToJson, FromJson(o.ToJson()) == o: missing keys keep the in-class defaults, a key
+  // of the wrong type throws Error naming "matcher.<key>", unknown keys are ignored; OptionError
+  // when Check() refuses the values.
+  static MatcherOptions FromJson(const nlohmann::json& j);
+  bool operator==(const MatcherOptions&) const = default;
 };
 
 class Matcher {
@@ -38,7 +45,14 @@ class Matcher {
   // Thread-safe: may be called concurrently for different pairs.
   virtual std::vector<FeatureMatch> Match(const LocalFeatures& a, const LocalFeatures& b) const = 0;
   virtual std::string Name() const = 0;
+  // Identity of the model file behind a learned matcher, "<file name>@<first 16 hex digits of
+  // its sha256>" (as FeatureExtractor::ModelId); empty for the classical matcher.
+  virtual std::string ModelId() const { return {}; }
 };
+
+// Description of the matches `matcher`, created from `options`, makes: options.Tag(), then
+// ";model=" + ModelId() when the matcher has a model file (exactly options.Tag() otherwise).
+std::string MatcherTag(const Matcher& matcher, const MatcherOptions& options);
 
 using MatcherFactory = std::function<std::unique_ptr<Matcher>(const MatcherOptions&)>;
 void RegisterMatcher(const std::string& type, MatcherFactory factory);

@@ -148,5 +148,118 @@ TEST(Matcher, FactoryRejectsUnknown) {
   EXPECT_THROW(CreateMatcher(o), OptionError);
 }
 
+// ---- options <-> JSON -------------------------------------------------------------------------
+
+// Runs `f`, expects an Error that is not an OptionError (a JSON field error) whose message
+// contains every needle.
+template <class F>
+void ExpectJsonError(F&& f, std::initializer_list<std::string> needles) {
+  try {
+    f();
+    ADD_FAILURE() << "expected an Error";
+  } catch (const OptionError& e) {
+    ADD_FAILURE() << "expected a JSON field error, got OptionError: " << e.what();
+  } catch (const Error& e) {
+    for (const auto& n : needles)
+      EXPECT_NE(std::string(e.what()).find(n), std::string::npos) << e.what();
+  }
+}
+
+// Runs `f`, expects an OptionError (Check() refusing a value) whose message contains `needle`.
+template <class F>
+void ExpectOptionError(F&& f, const std::string& needle) {
+  try {
+    f();
+    ADD_FAILURE() << "expected an OptionError";
+  } catch (const OptionError& e) {
+    EXPECT_NE(std::string(e.what()).find(needle), std::string::npos) << e.what();
+  }
+}
+
+MatcherOptions NonDefaultMatcher() {
+  MatcherOptions o;
+  o.type = "lighterglue";
+  o.ratio = 0.65;
+  o.mutual = false;
+  o.backend = "flann";
+  o.model_dir = "/data/models";
+  o.threads = 3;
+  return o;
+}
+
+TEST(MatcherJson, RoundTripsEveryField) {
+  const MatcherOptions o = NonDefaultMatcher();
+  const MatcherOptions d;
+  EXPECT_NE(o.type, d.type);
+  EXPECT_NE(o.ratio, d.ratio);
+  EXPECT_NE(o.mutual, d.mutual);
+  EXPECT_NE(o.backend, d.backend);
+  EXPECT_NE(o.model_dir, d.model_dir);
+  EXPECT_NE(o.threads, d.threads);
+  const nlohmann::json j = o.ToJson();
+  for (const nlohmann::json& in : {j, nlohmann::json::parse(j.dump())}) {
+    const MatcherOptions r = MatcherOptions::FromJson(in);
+    EXPECT_EQ(r, o);
+    EXPECT_EQ(r.Tag(), o.Tag());
+  }
+}
+
+TEST(MatcherJson, MissingKeysKeepDefaultsUnknownIgnored) {
+  EXPECT_EQ(MatcherOptions::FromJson(nlohmann::json::object()), MatcherOptions{});
+  // The four keys of older artefacts.
+  MatcherOptions want;
+  want.ratio = 0.9;
+  want.backend = "flann";
+  EXPECT_EQ(
+      MatcherOptions::FromJson(
+          {{"type", "mnn"}, {"ratio", 0.9}, {"mutual", true}, {"backend", "flann"}, {"x", 1}}),
+      want);
+}
+
+TEST(MatcherJson, WrongTypesNameTheField) {
+  ExpectJsonError(
+      [] {
+        MatcherOptions::FromJson({{"type", nullptr}});
+      },
+      {"matcher.type", "expected a string, got null"});
+  ExpectJsonError(
+      [] {
+        MatcherOptions::FromJson({{"ratio", "0.8"}});
+      },
+      {"matcher.ratio", "expected a number"});
+  ExpectJsonError(
+      [] {
+        MatcherOptions::FromJson({{"mutual", "yes"}});
+      },
+      {"matcher.mutual", "expected a boolean"});
+  ExpectJsonError(
+      [] {
+        MatcherOptions::FromJson({{"backend", 1}});
+      },
+      {"matcher.backend", "expected a string"});
+  ExpectJsonError(
+      [] {
+        MatcherOptions::FromJson({{"model_dir", false}});
+      },
+      {"matcher.model_dir", "expected a string"});
+  ExpectJsonError(
+      [] {
+        MatcherOptions::FromJson({{"threads", 2.5}});
+      },
+      {"matcher.threads", "expected an integer"});
+  ExpectOptionError(
+      [] {
+        MatcherOptions::FromJson({{"backend", "brute"}});
+      },
+      "matcher.backend must be gemm or flann");
+}
+
+TEST(MatcherJson, ClassicalMatcherTagIsTheOptionsTag) {
+  const MatcherOptions o;
+  const auto m = CreateMatcher(o);
+  EXPECT_EQ(m->ModelId(), "");
+  EXPECT_EQ(MatcherTag(*m, o), o.Tag());
+}
+
 }  // namespace
 }  // namespace underloc

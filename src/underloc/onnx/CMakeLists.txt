@@ -16,7 +16,7 @@ option(UNDERLOC_ONNX_CUDA "Offer ONNX Runtime's CUDA execution provider (needs a
 underloc_add_library(onnx
   SOURCES onnx_model.cc xfeat.cc superpoint.cc global_model.cc model_registry.cc register.cc
           sam2.cc
-  PUBLIC_DEPS underloc_features underloc_matching underloc_io underloc_core ${OpenCV_LIBS}
+  PUBLIC_DEPS underloc_features underloc_matching underloc_retrieval underloc_io underloc_core ${OpenCV_LIBS}
               Eigen3::Eigen nlohmann_json::nlohmann_json underloc_change
   PRIVATE_DEPS ONNXRuntime::ONNXRuntime)
 if(UNDERLOC_ONNX_CUDA)

@@ -1,7 +1,9 @@
 #include "underloc/onnx/global_model.h"
 
 #include <cmath>
+#include <cstdio>
 #include <opencv2/imgproc.hpp>
+#include <sstream>
 
 #include "underloc/core/error.h"
 #include "underloc/onnx/xfeat.h"
@@ -138,6 +140,111 @@ Eigen::VectorXf GlobalDescriptorModel::Describe(const cv::Mat& bgr) const {
     if (n > 0) v /= n;
   }
   return v;
+}
+
+namespace fs = std::filesystem;
+
+fs::path ResolveGlobalModelFile(const GlobalOptions& o) {
+  if (!o.model.model_path.empty()) {
+    if (!fs::is_regular_file(o.model.model_path))
+      throw Error("global model file not found: " + o.model.model_path + " (--global-model)");
+    return o.model.model_path;
+  }
+  const std::string family = o.type.substr(0, o.type.find('-'));
+  if (o.model.model_dir.empty())
+    throw Error("global descriptor '" + o.type + "' needs its model file: --global-model FILE, " +
+                "or --models DIR holding one " + family + "*.onnx");
+  std::vector<fs::path> found;
+  if (fs::is_directory(o.model.model_dir))
+    for (const auto& e : fs::directory_iterator(o.model.model_dir)) {
+      const std::string n = e.path().filename().string();
+      if (e.is_regular_file() && e.path().extension() == ".onnx" && n.rfind(family, 0) == 0)
+        found.push_back(e.path());
+    }
+  std::sort(found.begin(), found.end());
+  if (found.size() != 1) {
+    std::ostringstream m;
+    m << "global descriptor '" << o.type << "': " << found.size() << " files " << family
+      << "*.onnx in " << o.model.model_dir;
+    for (std::size_t i = 0; i < found.size(); ++i)
+      m << (i == 0 ? " (" : ", ") << found[i].filename().string()
+        << (i + 1 == found.size() ? ")" : "");
+    m << "; name one with --global-model FILE";
+    throw Error(m.str());
+  }
+  return found[0];
+}
+
+namespace {
+
+GlobalModelOptions ModelOptions(const GlobalOptions& g, const fs::path& file) {
+  GlobalModelOptions o = GlobalPreset(g.type);
+  const auto& m = g.model;
+  o.model_path = file.string();
+  if (m.width > 0) {
+    o.size_policy = "fixed";
+    o.width = m.width;
+    o.height = m.height;
+  }
+  if (m.multiple > 0) {
+    o.size_policy = "multiple";
+    o.multiple = m.multiple;
+  }
+  if (g.type == "custom" && m.width == 0 && m.multiple == 0)
+    throw OptionError("global descriptor 'custom' needs --global-width/--global-height or " +
+                      std::string("--global-multiple"));
+  if (!m.mean.empty()) std::copy(m.mean.begin(), m.mean.end(), o.mean.begin());
+  if (!m.std.empty()) std::copy(m.std.begin(), m.std.end(), o.std.begin());
+  if (!m.channel_order.empty()) o.channel_order = m.channel_order;
+  if (!m.output_name.empty()) o.output_name = m.output_name;
+  o.session.threads = m.threads;
+  o.session.provider = m.provider;
+  return o;
+}
+
+std::string Num(float v) {
+  char b[32];
+  std::snprintf(b, sizeof b, "%g", v);
+  return b;
+}
+
+class OnnxGlobal final : public GlobalDescriptor {
+ public:
+  explicit OnnxGlobal(const GlobalOptions& g) : name_(g.type) {
+    const fs::path file = ResolveGlobalModelFile(g);
+    const GlobalModelOptions o = ModelOptions(g, file);
+    model_ = std::make_unique<GlobalDescriptorModel>(o);
+    std::ostringstream t;
+    t << name_ << ",";
+    if (o.size_policy == "fixed")
+      t << o.width << "x" << o.height;
+    else
+      t << "mult" << o.multiple;
+    t << "," << o.channel_order;
+    if (o.normalize)
+      t << ",mean" << Num(o.mean[0]) << "/" << Num(o.mean[1]) << "/" << Num(o.mean[2]) << ",std"
+        << Num(o.std[0]) << "/" << Num(o.std[1]) << "/" << Num(o.std[2]);
+    if (!o.output_name.empty()) t << ",out=" << o.output_name;
+    t << ",model=" << ModelFileId(file);
+    tag_ = t.str();
+  }
+  std::string Name() const override { return name_; }
+  std::string Tag() const override { return tag_; }
+  bool UsesImage() const override { return true; }
+  int Dim() const override { return model_->dim(); }
+  Eigen::VectorXf Describe(const PreparedImage& image, const LocalFeatures&) const override {
+    return model_->Describe(image.bgr);
+  }
+
+ private:
+  std::string name_, tag_;
+  std::unique_ptr<GlobalDescriptorModel> model_;
+};
+
+}  // namespace
+
+std::unique_ptr<GlobalDescriptor> CreateGlobalDescriptorAdapter(const GlobalOptions& options) {
+  return std::make_unique<OnnxGlobal>(options);
 }
 
 }  // namespace underloc::onnx

@@ -24,6 +24,7 @@
 #include <vector>
 
 #include "underloc/onnx/onnx_model.h"
+#include "underloc/retrieval/global_descriptor.h"
 
 namespace underloc::onnx {
 
@@ -69,5 +70,16 @@ class GlobalDescriptorModel {
   std::unique_ptr<OnnxModel> model_;
   int dim_ = 0;
 };
+
+// The global-descriptor stage's adapter (retrieval/global_descriptor.h) for the preset
+// `options.type`: the preset's preprocessing with every non-empty field of `options.model`
+// applied over it, run on the preprocessed working image. The model file is `model.model_path`,
+// else the one file in `model.model_dir` whose name starts with the preset's family
+// (megaloc*.onnx for megaloc, megaloc-native and megaloc-colmap; mixvpr*.onnx; ...). Its Tag()
+// carries the preprocessing and "model=<file name>@<sha256, 16 hex>".
+std::unique_ptr<GlobalDescriptor> CreateGlobalDescriptorAdapter(const GlobalOptions& options);
+
+// The model file CreateGlobalDescriptorAdapter would use; throws Error saying what was looked for.
+std::filesystem::path ResolveGlobalModelFile(const GlobalOptions& options);
 
 }  // namespace underloc::onnx

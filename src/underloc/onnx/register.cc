@@ -4,6 +4,7 @@
 
 #include "underloc/features/features.h"
 #include "underloc/matching/matcher.h"
+#include "underloc/onnx/global_model.h"
 #include "underloc/onnx/superpoint.h"
 #include "underloc/onnx/xfeat.h"
 
@@ -61,6 +62,8 @@ void RegisterOnnxModels() {
       l.session = onnx::DefaultSessionOptions();
       return std::unique_ptr<Matcher>(new onnx::LightGlueMatcher(l));
     });
+    for (const auto& preset : onnx::GlobalPresetNames())
+      RegisterGlobalDescriptor(preset, onnx::CreateGlobalDescriptorAdapter);
   });
 }
 

@@ -1,6 +1,7 @@
 #pragma once
 // Registers the learned models of this stage with the feature/matcher registries:
-//   features "xfeat", "superpoint"; matchers "lighterglue", "lightglue".
+//   features "xfeat", "superpoint"; matchers "lighterglue", "lightglue"; global descriptors
+//   megaloc, megaloc-native, megaloc-colmap, mixvpr, cosplace, netvlad, cricavpr, custom.
 // FeatureOptions::model_dir / MatcherOptions::model_dir (CLI --models DIR) name the folder that
 // holds the .onnx files (file names per `underloc models`). Idempotent; call once from main().
 #include "underloc/onnx/onnx_model.h"

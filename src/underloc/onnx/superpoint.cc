@@ -174,6 +174,7 @@ SuperPointExtractor::SuperPointExtractor(const SuperPointOptions& options) : opt
     if (m.empty()) {
       layout_ = layouts[k];
       model_ = std::make_unique<OnnxModel>(path, variants[k], options_.session);
+      model_id_ = ModelFileId(path);
       return;
     }
     why += "\n  " + variants[k].model + ": " + m;
@@ -314,6 +315,7 @@ LightGlueMatcher::LightGlueMatcher(const LightGlueOptions& options) : options_(o
     c.outputs = {{"matches0", ElementType::kInt64, d}, {"mscores0", ElementType::kFloat32, d}};
   }
   model_ = std::make_unique<OnnxModel>(path, c, options_.session);
+  model_id_ = ModelFileId(path);
 }
 
 std::vector<FeatureMatch> LightGlueMatcher::Match(const LocalFeatures& a,

@@ -80,12 +80,14 @@ class SuperPointExtractor : public FeatureExtractor {
   explicit SuperPointExtractor(const SuperPointOptions& options);
   LocalFeatures Extract(const PreparedImage& image) override;
   std::string Name() const override { return "superpoint"; }
+  std::string ModelId() const override { return model_id_; }  // ModelFileId of the file used
   Layout layout() const { return layout_; }
 
  private:
   SuperPointOptions options_;
   Layout layout_ = Layout::kSparse;
   std::unique_ptr<OnnxModel> model_;
+  std::string model_id_;
 };
 
 struct LightGlueOptions {
@@ -104,6 +106,7 @@ class LightGlueMatcher : public Matcher {
   explicit LightGlueMatcher(const LightGlueOptions& options);
   std::vector<FeatureMatch> Match(const LocalFeatures& a, const LocalFeatures& b) const override;
   std::string Name() const override { return "lightglue"; }
+  std::string ModelId() const override { return model_id_; }  // ModelFileId of the file used
   Layout layout() const { return layout_; }
 
  private:
@@ -113,6 +116,7 @@ class LightGlueMatcher : public Matcher {
   int size_rank_ = 2;
   bool matches_per_keypoint_ = false;
   std::unique_ptr<OnnxModel> model_;
+  std::string model_id_;
 };
 
 // The end-to-end LightGlue-ONNX model (SuperPoint + LightGlue in one graph): images 2k and 2k+1

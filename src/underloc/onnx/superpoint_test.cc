@@ -6,6 +6,7 @@
 #include <filesystem>
 
 #include "underloc/core/error.h"
+#include "underloc/onnx/model_registry.h"
 
 namespace fs = std::filesystem;
 using namespace underloc;
@@ -251,6 +252,38 @@ TEST(LightGlueFake, EndToEndPairLayout) {
   EXPECT_EQ(r[1].matches[0].i1, 0);
   EXPECT_FLOAT_EQ(r[1].matches[0].score, 0.7f);
   EXPECT_THROW(e2e.MatchPairs({img}, {}), Error);
+}
+
+TEST(SuperPointFake, TagNamesTheModelFileAndItsSha256) {
+  NEED_TESTDATA();
+  const fs::path dense = kData / "superpoint" / "superpoint_dense.onnx";
+  SuperPointOptions o;
+  o.model_path = dense.string();
+  const SuperPointExtractor a(o), a2(o);
+  o.model_path = (kData / "superpoint" / "superpoint_logits.onnx").string();
+  const SuperPointExtractor b(o);
+  EXPECT_EQ(a.ModelId(), "superpoint_dense.onnx@" + Sha256File(dense).substr(0, 16));
+  EXPECT_EQ(a2.ModelId(), a.ModelId());
+  EXPECT_NE(b.ModelId(), a.ModelId());
+  FeatureOptions fo;
+  fo.type = "superpoint";
+  EXPECT_EQ(ExtractorTag(a, fo), "superpoint,n2048;model=" + a.ModelId());
+  EXPECT_NE(ExtractorTag(b, fo), ExtractorTag(a, fo));
+  EXPECT_NE(ExtractorTag(b, fo).find("superpoint_logits.onnx@"), std::string::npos);
+}
+
+TEST(LightGlueFake, TagNamesTheModelFile) {
+  NEED_TESTDATA();
+  LightGlueOptions o;
+  o.model_path = (kData / "glue" / "lightglue_legacy.onnx").string();
+  const LightGlueMatcher a(o);
+  o.model_path = (kData / "glue" / "lightglue_colmap.onnx").string();
+  const LightGlueMatcher b(o);
+  EXPECT_EQ(a.ModelId().rfind("lightglue_legacy.onnx@", 0), 0u) << a.ModelId();
+  EXPECT_NE(b.ModelId(), a.ModelId());
+  MatcherOptions mo;
+  mo.type = "lightglue";
+  EXPECT_EQ(MatcherTag(b, mo), mo.Tag() + ";model=" + b.ModelId());
 }
 
 TEST(SuperPointOptions, Check) {

@@ -1,11 +1,15 @@
 #include "underloc/onnx/xfeat.h"
 
 #include <algorithm>
+#include <map>
+#include <mutex>
 #include <numeric>
 #include <opencv2/imgproc.hpp>
 #include <regex>
+#include <tuple>
 
 #include "underloc/core/error.h"
+#include "underloc/onnx/model_registry.h"
 
 namespace underloc::onnx {
 
@@ -105,6 +109,23 @@ fs::path FindModelFile(const fs::path& dir, const std::string& prefix, const std
   return hits.front();
 }
 
+std::string ModelFileId(const fs::path& path) {
+  // Cache key: absolute path, size, modification time; value: the sha256 hex.
+  using Key = std::tuple<std::string, std::uintmax_t, fs::file_time_type::rep>;
+  static std::mutex mutex;
+  static std::map<Key, std::string> cache;
+  std::error_code ec;
+  const std::uintmax_t size = fs::file_size(path, ec);
+  const auto mtime = ec ? 0 : fs::last_write_time(path, ec).time_since_epoch().count();
+  if (ec) throw Error("cannot read model file " + path.string() + ": " + ec.message());
+  const Key key{fs::absolute(path).lexically_normal().string(), size, mtime};
+  // Hashing under the lock: concurrent constructions of the same model wait for one hash.
+  std::lock_guard lock(mutex);
+  auto it = cache.find(key);
+  if (it == cache.end()) it = cache.emplace(key, Sha256File(path)).first;
+  return path.filename().string() + "@" + it->second.substr(0, 16);
+}
+
 fs::path FindXFeatModel(const fs::path& dir, int max_keypoints) {
   if (!fs::is_directory(dir)) throw Error("xfeat: model folder not found: " + dir.string());
   static const std::regex re("xfeat_([0-9]+)_.*\\.onnx");
@@ -144,6 +165,7 @@ XFeatExtractor::XFeatExtractor(const XFeatOptions& options) : options_(options) 
                 ShapeText(dims));
   in_h_ = static_cast<int>(dims[2]);
   in_w_ = static_cast<int>(dims[3]);
+  model_id_ = ModelFileId(path);
 }
 
 LocalFeatures XFeatExtractor::Extract(const PreparedImage& image) {
@@ -242,6 +264,7 @@ LighterGlueMatcher::LighterGlueMatcher(const LighterGlueOptions& options) : opti
   model_ = std::make_unique<OnnxModel>(path, c, options_.session);
   const auto dd = model_->InputDims("desc0");
   dim_ = dd[2] > 0 ? static_cast<int>(dd[2]) : -1;
+  model_id_ = ModelFileId(path);
 }
 
 namespace {

@@ -72,6 +72,7 @@ class XFeatExtractor : public FeatureExtractor {
   explicit XFeatExtractor(const XFeatOptions& options);
   LocalFeatures Extract(const PreparedImage& image) override;
   std::string Name() const override { return "xfeat"; }
+  std::string ModelId() const override { return model_id_; }  // ModelFileId of the file used
   int input_width() const { return in_w_; }
   int input_height() const { return in_h_; }
   const OnnxModel& model() const { return *model_; }
@@ -79,6 +80,7 @@ class XFeatExtractor : public FeatureExtractor {
  private:
   XFeatOptions options_;
   std::unique_ptr<OnnxModel> model_;
+  std::string model_id_;
   int in_w_ = 0, in_h_ = 0;
 };
 
@@ -105,10 +107,12 @@ class LighterGlueMatcher : public Matcher {
   // Both feature sets need float descriptors of the model's width and a frame (for the size).
   std::vector<FeatureMatch> Match(const LocalFeatures& a, const LocalFeatures& b) const override;
   std::string Name() const override { return "lighterglue"; }
+  std::string ModelId() const override { return model_id_; }  // ModelFileId of the file used
 
  private:
   LighterGlueOptions options_;
   std::unique_ptr<OnnxModel> model_;
+  std::string model_id_;
   int dim_ = 64;
 };
 
@@ -116,5 +120,12 @@ class LighterGlueMatcher : public Matcher {
 // Throws Error naming the folder and what was looked for when there is none.
 std::filesystem::path FindModelFile(const std::filesystem::path& dir, const std::string& prefix,
                                     const std::string& what);
+
+// "<file name>@<first 16 hex digits of the file's sha256>": the ModelId() of the learned
+// extractors and matchers (the folder is left out so an index can move). The sum is computed
+// once per process for a given path, size and modification time (a mutex-guarded process-wide
+// cache), so creating one extractor per thread hashes a large model file once. Thread-safe;
+// throws Error naming the file when it cannot be read.
+std::string ModelFileId(const std::filesystem::path& path);
 
 }  // namespace underloc::onnx

@@ -1,17 +1,18 @@
-#include "underloc/onnx/xfeat.h"
-
 #include <gtest/gtest.h>
 
 #include <algorithm>
 #include <chrono>
 #include <filesystem>
+#include <fstream>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
 #include "underloc/core/error.h"
 #include "underloc/geometry/homography.h"
 #include "underloc/io/image.h"
+#include "underloc/onnx/model_registry.h"
 #include "underloc/onnx/register.h"
+#include "underloc/onnx/xfeat.h"
 #include "underloc/pipeline/registration.h"
 
 namespace fs = std::filesystem;
@@ -317,6 +318,74 @@ TEST(OnnxRegistry, RegistersXFeatAndLighterGlue) {
   EXPECT_THROW(CreateMatcher(mo), Error);
 }
 
+// ---- model identity in producer tags -----------------------------------------------------------
+
+TEST(ModelFileId, FileNameAndSha256PrefixCachedByPathSizeAndTime) {
+  const fs::path dir = fs::path(UNDERLOC_TEST_TMP) / "onnx" / "model_file_id";
+  fs::remove_all(dir);
+  fs::create_directories(dir / "sub");
+  const fs::path p = dir / "sub" / "m.onnx";
+  std::ofstream(p, std::ios::binary) << "abc";
+  const std::string id = ModelFileId(p);
+  EXPECT_EQ(id, "m.onnx@" + Sha256Hex("abc").substr(0, 16));  // no folder in it
+  EXPECT_EQ(ModelFileId(p), id);
+  // Another size: hashed again.
+  std::ofstream(p, std::ios::binary | std::ios::app) << "d";
+  EXPECT_EQ(ModelFileId(p), "m.onnx@" + Sha256Hex("abcd").substr(0, 16));
+  // Same size, another modification time: hashed again.
+  const auto t = fs::last_write_time(p);
+  std::ofstream(p, std::ios::binary) << "abce";
+  fs::last_write_time(p, t + std::chrono::seconds(2));
+  EXPECT_EQ(ModelFileId(p), "m.onnx@" + Sha256Hex("abce").substr(0, 16));
+  // The same content under another folder has the same identity (an index can move).
+  fs::copy_file(p, dir / "m.onnx");
+  EXPECT_EQ(ModelFileId(dir / "m.onnx"), ModelFileId(p));
+  try {
+    ModelFileId(dir / "missing.onnx");
+    FAIL() << "expected an Error";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("missing.onnx"), std::string::npos) << e.what();
+  }
+}
+
+TEST(XFeatFake, TagNamesTheModelFileAndItsSha256) {
+  NEED_TESTDATA();
+  const fs::path dir = kTestData / "xfeat";
+  XFeatOptions o;
+  o.model_path = (dir / "xfeat_4_40x64.onnx").string();
+  const XFeatExtractor a(o), a2(o);
+  o.model_path = (dir / "xfeat_2_40x64.onnx").string();
+  const XFeatExtractor b(o);
+  EXPECT_EQ(a.ModelId(),
+            "xfeat_4_40x64.onnx@" + Sha256File(dir / "xfeat_4_40x64.onnx").substr(0, 16));
+  EXPECT_EQ(a2.ModelId(), a.ModelId());  // same file, same tag
+  EXPECT_NE(b.ModelId(), a.ModelId());   // another export, another tag
+  FeatureOptions fo;
+  fo.type = "xfeat";
+  EXPECT_EQ(ExtractorTag(a, fo), "xfeat,n2048;model=" + a.ModelId());
+  EXPECT_NE(ExtractorTag(a, fo), ExtractorTag(b, fo));
+  EXPECT_NE(ExtractorTag(b, fo).find("xfeat_2_40x64.onnx@"), std::string::npos);
+  // Through the registry: the file model_dir and max_keypoints pick (xfeat_4 for 2048).
+  RegisterOnnxModels();
+  fo.model_dir = dir.string();
+  EXPECT_EQ(ExtractorTag(*CreateFeatureExtractor(fo), fo), ExtractorTag(a, fo));
+}
+
+TEST(LighterGlueFake, TagNamesTheModelFile) {
+  NEED_TESTDATA();
+  LighterGlueOptions o;
+  o.model_path = (kTestData / "glue" / "lighterglue_fake.onnx").string();
+  const LighterGlueMatcher a(o), a2(o);
+  o.model_path = (kTestData / "bad" / "lighterglue_out_of_range.onnx").string();
+  const LighterGlueMatcher b(o);
+  EXPECT_EQ(a.ModelId().rfind("lighterglue_fake.onnx@", 0), 0u) << a.ModelId();
+  EXPECT_EQ(a2.ModelId(), a.ModelId());
+  EXPECT_NE(b.ModelId(), a.ModelId());
+  MatcherOptions mo;
+  mo.type = "lighterglue";
+  EXPECT_EQ(MatcherTag(a, mo), mo.Tag() + ";model=" + a.ModelId());
+}
+
 TEST(XFeatReal, DeterministicAcrossRuns) {
   if (!HaveRealXFeat()) GTEST_SKIP() << "needs the real XFeat files";
   XFeatOptions xo;
@@ -355,7 +424,8 @@ TEST(XFeatReal, DeterministicAcrossRuns) {
   }
 }
 
-// Timing, printed only (no assertion): UNDERLOC_ONNX_BENCH=1 onnx_xfeatlg_test --gtest_filter=*Speed*
+// Timing, printed only (no assertion): UNDERLOC_ONNX_BENCH=1 onnx_xfeatlg_test
+// --gtest_filter=*Speed*
 TEST(XFeatReal, Speed) {
   if (!HaveRealXFeat()) GTEST_SKIP() << "needs the real XFeat files";
   if (!std::getenv("UNDERLOC_ONNX_BENCH")) GTEST_SKIP() << "set UNDERLOC_ONNX_BENCH=1";

@@ -1,5 +1,5 @@
 underloc_add_library(pipeline
-  SOURCES registration.cc index.cc query.cc thread_scope.cc
+  SOURCES registration.cc index.cc query.cc
   PUBLIC_DEPS underloc_features underloc_matching underloc_geometry underloc_retrieval underloc_io
               underloc_core
   PRIVATE_DEPS OpenMP::OpenMP_CXX spdlog::spdlog)

@@ -13,9 +13,10 @@
 
 #include "underloc/core/error.h"
 #include "underloc/core/fs.h"
+#include "underloc/core/json_fields.h"
 #include "underloc/core/progress.h"
+#include "underloc/core/thread_scope.h"
 #include "underloc/core/version.h"
-#include "underloc/pipeline/thread_scope.h"
 
 namespace underloc {
 namespace fs = std::filesystem;
@@ -31,32 +32,50 @@ std::vector<ImageItem> ImageItemsFromFolder(const fs::path& dir, std::vector<fs:
 void IndexOptions::Check() const {
   preprocess.Check();
   features.Check();
-  vlad.Check();
+  global.Check();
   pca.Check();
   if (threads < 1 || threads > 1024) throw OptionError("threads must be in [1, 1024]");
 }
 
-std::string IndexOptions::FeatureTag() const {
-  return "features=" + features.Tag() + ";preprocess=" + preprocess.Tag();
+nlohmann::json IndexOptions::ToJson() const {
+  return {{"preprocess", preprocess.ToJson()},
+          {"features", features.ToJson()},
+          {"global", global.ToJson()},
+          {"pca", pca.ToJson()}};
 }
 
-std::string IndexOptions::ProducerTag() const {
-  return FeatureTag() + ";global=" + vlad.Tag() + (pca.dim > 0 ? ";pca=" + pca.Tag() : "");
+IndexOptions IndexOptions::FromJson(const nlohmann::json& j) {
+  IndexOptions o;
+  const JsonFields f(j, "index");
+  if (const auto* v = f.Find("preprocess")) o.preprocess = PreprocessOptions::FromJson(*v);
+  if (const auto* v = f.Find("features")) o.features = FeatureOptions::FromJson(*v);
+  if (const auto* v = f.Find("global")) o.global = GlobalOptions::FromJson(*v);
+  if (const auto* v = f.Find("pca")) o.pca = PcaWhiteningOptions::FromJson(*v);
+  o.Check();
+  return o;
+}
+
+ProducerTags MakeProducerTags(const IndexOptions& o, const FeatureExtractor& extractor,
+                              const GlobalDescriptor& global) {
+  ProducerTags t;
+  t.features =
+      "features=" + ExtractorTag(extractor, o.features) + ";preprocess=" + o.preprocess.Tag();
+  t.global = global.Tag();
+  t.producer = t.features + ";global=" + t.global + (o.pca.dim > 0 ? ";pca=" + o.pca.Tag() : "");
+  return t;
 }
 
 nlohmann::json IndexSummary::ToJson() const {
   nlohmann::json e = nlohmann::json::array();
   for (const auto& x : errors) e.push_back({{"key", x.key}, {"path", x.path}, {"error", x.error}});
-  return {{"total", total},
-          {"extracted", extracted},
-          {"reused", reused},
-          {"failed", failed},
-          {"errors", e},
-          {"timing_ms",
-           {{"extract", extract_ms},
-            {"vocabulary", vocabulary_ms},
-            {"encode", encode_ms},
-            {"total", total_ms}}}};
+  return {
+      {"total", total},
+      {"extracted", extracted},
+      {"reused", reused},
+      {"failed", failed},
+      {"errors", e},
+      {"timing_ms",
+       {{"extract", extract_ms}, {"train", train_ms}, {"encode", encode_ms}, {"total", total_ms}}}};
 }
 
 namespace {
@@ -73,44 +92,44 @@ std::string FeatureFileName(const std::string& key) {
   return s + "-" + std::string(hex, 8) + ".ulf";
 }
 
-nlohmann::json ProducerJson(const IndexOptions& o) {
-  return {{"features", o.features.ToJson()},
-          {"preprocess", o.preprocess.ToJson()},
-          {"global", {{"type", "vlad"}, {"options", o.vlad.ToJson()}, {"pca", o.pca.ToJson()}}},
-          {"producer_tag", o.ProducerTag()}};
+// "a;b;c" vs "a;x;c" -> "b -> x": the parts of two producer tags that differ.
+std::string TagDifference(const std::string& have, const std::string& want) {
+  auto split = [](const std::string& t) {
+    std::vector<std::string> parts;
+    std::size_t b = 0;
+    while (b <= t.size()) {
+      const std::size_t e = std::min(t.find(';', b), t.size());
+      parts.push_back(t.substr(b, e - b));
+      b = e + 1;
+    }
+    return parts;
+  };
+  const auto a = split(have), w = split(want);
+  std::string out;
+  for (std::size_t i = 0; i < std::max(a.size(), w.size()); ++i) {
+    const std::string x = i < a.size() ? a[i] : "", y = i < w.size() ? w[i] : "";
+    if (x != y)
+      out += (out.empty() ? "" : "; ") + (x.empty() ? "(none)" : x) + " vs " +
+             (y.empty() ? "(none)" : y);
+  }
+  return out;
 }
 
-IndexOptions OptionsFromManifest(const nlohmann::json& m) {
-  IndexOptions o;
-  const auto& f = m.at("producer").at("features");
-  o.features.type = f.at("type");
-  o.features.max_keypoints = f.at("max_keypoints");
-  o.features.sift_contrast_threshold = f.at("sift_contrast_threshold");
-  o.features.orb_fast_threshold = f.at("orb_fast_threshold");
-  o.features.akaze_threshold = f.at("akaze_threshold");
-  o.features.model_dir = f.value("model_dir", "");
-  const auto& p = m.at("producer").at("preprocess");
-  o.preprocess.max_long_side = p.at("max_long_side");
-  o.preprocess.max_short_side = p.at("max_short_side");
-  o.preprocess.allow_upscale = p.at("allow_upscale");
-  o.preprocess.clahe = p.at("clahe");
-  o.preprocess.clahe_clip = p.at("clahe_clip");
-  o.preprocess.clahe_tiles = p.at("clahe_tiles");
-  const auto& v = m.at("producer").at("global").at("options");
-  o.vlad.num_clusters = v.at("num_clusters");
-  o.vlad.power_norm = v.at("power_norm");
-  o.vlad.intra_norm = v.at("intra_norm");
-  o.vlad.max_training_descriptors = v.at("max_training_descriptors");
-  o.vlad.kmeans_iterations = v.at("kmeans_iterations");
-  o.vlad.seed = v.at("seed");
-  if (m.at("producer").at("global").contains("pca")) {
-    const auto& w = m.at("producer").at("global").at("pca");
-    o.pca.dim = w.at("dim");
-    o.pca.eps = w.at("eps");
-    o.pca.whiten = w.at("whiten");
-    o.pca.max_training_rows = w.at("max_training_rows");
-  }
-  return o;
+// Identity of the images a training/encoding stage saw: their keys and contents, in order.
+std::string TrainingSet(const std::string& feature_tag, const std::vector<std::string>& keys,
+                        const std::vector<uint64_t>& hashes) {
+  std::string s = feature_tag;
+  for (std::size_t i = 0; i < keys.size(); ++i)
+    s += '\n' + keys[i] + '\t' + std::to_string(hashes[i]);
+  char hex[17];
+  std::snprintf(hex, sizeof(hex), "%016llx", static_cast<unsigned long long>(Fnv1a64(s)));
+  return hex;
+}
+
+bool SameProducer(const std::optional<nlohmann::json>& prov, const std::string& tag,
+                  const std::string& training_set) {
+  return prov && prov->is_object() && prov->value("producer_tag", "") == tag &&
+         prov->value("training_set", "") == training_set;
 }
 
 void CheckSchema(const nlohmann::json& m, const fs::path& dir) {
@@ -123,22 +142,7 @@ void CheckSchema(const nlohmann::json& m, const fs::path& dir) {
                 ": rebuild it with `underloc index`");
 }
 
-cv::Mat DescriptorsAsFloat(const LocalFeatures& f) {
-  if (!f.binary()) return f.descriptors;
-  cv::Mat out(f.descriptors.rows, f.descriptors.cols * 8, CV_32F);
-  for (int i = 0; i < f.descriptors.rows; ++i) {
-    const uchar* r = f.descriptors.ptr<uchar>(i);
-    float* o = out.ptr<float>(i);
-    for (int j = 0; j < f.descriptors.cols * 8; ++j) o[j] = (r[j / 8] >> (j % 8)) & 1 ? 1.f : 0.f;
-  }
-  return out;
-}
-
 }  // namespace
-
-Eigen::VectorXf GlobalDescriptor(const VladVocabulary& voc, const LocalFeatures& f) {
-  return voc.Encode(DescriptorsAsFloat(f));
-}
 
 IndexSummary BuildIndex(const std::vector<ImageItem>& images, const fs::path& dir,
                         const IndexOptions& opt) {
@@ -147,14 +151,15 @@ IndexSummary BuildIndex(const std::vector<ImageItem>& images, const fs::path& di
   IndexSummary s;
   s.total = static_cast<int>(images.size());
   if (images.empty()) throw Error("no images to index");
-  fs::create_directories(dir / "features");
-  const fs::path manifest_path = dir / "index.json";
-  const std::string tag = opt.ProducerTag();
-  const std::string feature_tag = opt.FeatureTag();
   if (opt.pca.dim > 0 && opt.pca.dim >= static_cast<int>(images.size()))
     throw Error("--pca-dim " + std::to_string(opt.pca.dim) + " needs more than " +
                 std::to_string(opt.pca.dim) + " database images, " + std::to_string(images.size()) +
                 " given: lower --pca-dim or leave it at 0");
+  const auto descriptor = CreateGlobalDescriptor(opt.global);
+  const ProducerTags tags =
+      MakeProducerTags(opt, *CreateFeatureExtractor(opt.features), *descriptor);
+  fs::create_directories(dir / "features");
+  const fs::path manifest_path = dir / "index.json";
 
   // Refuse to mix with an existing index made differently.
   std::map<std::string, std::string> existing_files;  // key -> feature file
@@ -162,9 +167,10 @@ IndexSummary BuildIndex(const std::vector<ImageItem>& images, const fs::path& di
     const auto m = ReadJsonFile(manifest_path);
     CheckSchema(m, dir);
     const std::string have = m.at("producer").value("producer_tag", "");
-    if (have != tag)
-      throw Error("index " + dir.string() + " was built with [" + have + "], this run asks for [" +
-                  tag + "]; use another --out folder or the same options");
+    if (have != tags.producer)
+      throw Error("index " + dir.string() + " was built with other options (" +
+                  TagDifference(have, tags.producer) + " [index vs this run]); use another --out " +
+                  "folder or the same options");
     for (const auto& im : m.at("images")) existing_files[im.at("key")] = im.at("feature_file");
   }
   // Unique keys, deterministic feature file names.
@@ -181,6 +187,7 @@ IndexSummary BuildIndex(const std::vector<ImageItem>& images, const fs::path& di
     files[i] = e != existing_files.end() ? e->second : FeatureFileName(images[i].key);
   }
 
+  // Stage 1, extract: one feature file per image (skipped per image when it exists).
   Stopwatch sw;
   {
     Progress progress("index: features", images.size(), opt.quiet);
@@ -190,7 +197,7 @@ IndexSummary BuildIndex(const std::vector<ImageItem>& images, const fs::path& di
     const ThreadScope threads(1, opt.threads);  // parallel over images instead of inside SIFT
 #pragma omp parallel num_threads(opt.threads)
     {
-      auto extractor = CreateFeatureExtractor(opt.features);
+      std::unique_ptr<FeatureExtractor> extractor;
 #pragma omp for schedule(dynamic, 1)
       for (std::size_t i = 0; i < images.size(); ++i) {
         if (abort) continue;
@@ -202,11 +209,12 @@ IndexSummary BuildIndex(const std::vector<ImageItem>& images, const fs::path& di
             ReadFeatureFile(fpath, &prov);  // validates the file completely
             // Files of older builds carry the whole producer tag, which starts with this one.
             const std::string have = prov.value("producer_tag", "");
-            if (have != feature_tag && have.rfind(feature_tag + ";", 0) != 0)
+            if (have != tags.features && have.rfind(tags.features + ";", 0) != 0)
               throw Error("feature file " + fpath.string() + " was made by [" + have +
-                          "], expected [" + feature_tag + "]");
+                          "], expected [" + tags.features + "]");
             reused[i] = 1;
           } else {
+            if (!extractor) extractor = CreateFeatureExtractor(opt.features);
             const cv::Mat bgr = LoadImageBgr(images[i].path, &hashes[i]);
             const auto prepared = Preprocess(bgr, opt.preprocess);
             auto feats = extractor->Extract(prepared);
@@ -216,7 +224,7 @@ IndexSummary BuildIndex(const std::vector<ImageItem>& images, const fs::path& di
                 throw Error("non-finite descriptor from " + opt.features.type + " in " +
                             images[i].path.string());
             WriteFeatureFile(fpath, feats,
-                             {{"producer_tag", feature_tag},
+                             {{"producer_tag", tags.features},
                               {"image", images[i].path.string()},
                               {"key", images[i].key},
                               {"underloc_version", Version()}});
@@ -242,9 +250,13 @@ IndexSummary BuildIndex(const std::vector<ImageItem>& images, const fs::path& di
   nlohmann::json manifest_images = nlohmann::json::array();
   nlohmann::json manifest_errors = nlohmann::json::array();
   std::vector<int> good;
+  std::vector<std::string> names;
+  std::vector<uint64_t> good_hashes;
   for (std::size_t i = 0; i < images.size(); ++i) {
     if (ok[i]) {
       good.push_back(static_cast<int>(i));
+      names.push_back(images[i].key);
+      good_hashes.push_back(hashes[i]);
       (reused[i] ? s.reused : s.extracted)++;
       manifest_images.push_back({{"key", images[i].key},
                                  {"path", fs::absolute(images[i].path).string()},
@@ -259,124 +271,215 @@ IndexSummary BuildIndex(const std::vector<ImageItem>& images, const fs::path& di
     }
   }
   if (good.empty()) throw Error("no image could be indexed (first error: " + errors[0] + ")");
+  const std::string training_set = TrainingSet(tags.features, names, good_hashes);
+  const std::string global_stage_tag = tags.features + ";global=" + tags.global;
+  const nlohmann::json global_prov = {{"producer_tag", global_stage_tag},
+                                      {"training_set", training_set},
+                                      {"underloc_version", Version()}};
+  const nlohmann::json prov = {{"producer_tag", tags.producer},
+                               {"training_set", training_set},
+                               {"underloc_version", Version()}};
 
-  // Vocabulary: sample descriptors evenly from every image, deterministic.
-  sw.Reset();
-  std::vector<LocalFeatures> feats(good.size());
+  // Local features of the good images, read once and only when a later stage needs them.
+  std::vector<LocalFeatures> feats;
+  auto load_features = [&] {
+    if (!feats.empty()) return;
+    feats.resize(good.size());
 #pragma omp parallel for num_threads(opt.threads) schedule(dynamic, 4)
-  for (std::size_t g = 0; g < good.size(); ++g)
-    feats[g] = ReadFeatureFile(dir / "features" / files[good[g]]);
-  const int dim = feats[0].binary() ? feats[0].descriptors.cols * 8 : feats[0].descriptors.cols;
-  Eigen::Index total_desc = 0;
-  for (const auto& f : feats) total_desc += f.size();
-  const Eigen::Index per_image = std::max<Eigen::Index>(
-      1, (opt.vlad.max_training_descriptors + good.size() - 1) / good.size());
-  RowMatrixXf train(std::min<Eigen::Index>(total_desc, per_image * good.size()), dim);
-  Eigen::Index row = 0;
-  for (const auto& f : feats) {
-    const cv::Mat d = DescriptorsAsFloat(f);
-    const Eigen::Index take = std::min<Eigen::Index>(d.rows, per_image);
-    for (Eigen::Index j = 0; j < take; ++j) {
-      // Evenly spaced rows: deterministic and spread over the image's keypoints.
-      const int r = static_cast<int>(j * d.rows / take);
-      train.row(row++) = Eigen::Map<const Eigen::RowVectorXf>(d.ptr<float>(r), dim);
+    for (std::size_t g = 0; g < good.size(); ++g)
+      feats[g] = ReadFeatureFile(dir / "features" / files[good[g]]);
+  };
+  // Training and encoding (and OpenBLAS behind them) honour --threads.
+  const ThreadScope threads(cv::getNumThreads(), opt.threads);
+
+  // Stage 2, train: the global descriptor's state (skipped when vocabulary.bin matches).
+  sw.Reset();
+  if (descriptor->Trainable()) {
+    if (SameProducer(descriptor->Load(dir), global_stage_tag, training_set)) {
+      s.skipped_stages.push_back("train");
+    } else {
+      load_features();
+      std::vector<const LocalFeatures*> ptrs;
+      for (const auto& f : feats) ptrs.push_back(&f);
+      descriptor->Train(ptrs);
+      descriptor->Save(dir, global_prov);
     }
   }
-  train.conservativeResize(row, dim);
-  if (train.rows() < opt.vlad.num_clusters)
-    throw Error("only " + std::to_string(train.rows()) + " local descriptors in the database, " +
-                "fewer than the " + std::to_string(opt.vlad.num_clusters) +
-                " VLAD clusters: index more (textured) images or lower --vlad-clusters");
-  auto vocab_opts = opt.vlad;
-  vocab_opts.max_training_descriptors =
-      std::max<int>(opt.vlad.num_clusters, static_cast<int>(train.rows()));
-  // k-means and PCA training (and OpenBLAS behind them) honour --threads.
-  const ThreadScope threads(cv::getNumThreads(), opt.threads);
-  const auto vocab = VladVocabulary::Train(train, vocab_opts);
-  s.vocabulary_ms = sw.ElapsedMs();
+  s.train_ms = sw.ElapsedMs();
 
+  // Stage 3, encode: global.bin (and pca.bin), skipped when both match.
   sw.Reset();
-  RowMatrixXf global(good.size(), vocab.dim());
-  std::vector<std::string> names(good.size());
-#pragma omp parallel for num_threads(opt.threads) schedule(dynamic, 4)
-  for (std::size_t g = 0; g < good.size(); ++g) {
-    global.row(g) = GlobalDescriptor(vocab, feats[g]).transpose();
-    names[g] = images[good[g]].key;
+  bool encoded = false;
+  if (fs::exists(dir / "global.bin") && (opt.pca.dim == 0 || fs::exists(dir / "pca.bin"))) {
+    try {
+      std::vector<std::string> have_names;
+      nlohmann::json have;
+      ReadMatrixFile(dir / "global.bin", &have_names, &have);
+      nlohmann::json pca_have = prov;
+      if (opt.pca.dim > 0) PcaWhitening::Read(dir / "pca.bin", &pca_have);
+      encoded = have_names == names && SameProducer(have, tags.producer, training_set) &&
+                SameProducer(pca_have, tags.producer, training_set);
+    } catch (const Error&) {
+      encoded = false;  // unreadable (e.g. of another build): encode again
+    }
   }
-  const nlohmann::json prov = {{"producer_tag", tag}, {"underloc_version", Version()}};
-  if (opt.pca.dim > 0) {
-    if (opt.pca.dim >= static_cast<int>(good.size()))
-      throw Error("--pca-dim " + std::to_string(opt.pca.dim) + " needs more than " +
-                  std::to_string(opt.pca.dim) + " database images, the index has " +
-                  std::to_string(good.size()) + ": lower --pca-dim or leave it at 0");
-    const auto pca = PcaWhitening::Train(global, opt.pca);
-    global = pca.ApplyRows(global);
-    pca.Write(dir / "pca.bin", prov);
+  if (encoded) {
+    s.skipped_stages.push_back("encode");
   } else {
-    fs::remove(dir / "pca.bin");  // left by an interrupted run with other options
+    if (!descriptor->UsesImage()) load_features();
+    std::vector<Eigen::VectorXf> rows(good.size());
+    std::vector<std::string> encode_errors(good.size());
+    {
+      Progress progress("index: global descriptors", good.size(),
+                        opt.quiet || !descriptor->UsesImage());
+#pragma omp parallel for num_threads(opt.threads) schedule(dynamic, 1)
+      for (std::size_t g = 0; g < good.size(); ++g) {
+        try {
+          if (descriptor->UsesImage()) {
+            const auto& item = images[good[g]];
+            const PreparedImage prepared = Preprocess(LoadImageBgr(item.path), opt.preprocess);
+            rows[g] = descriptor->Describe(prepared, LocalFeatures{});
+          } else {
+            rows[g] = descriptor->Describe(PreparedImage{}, feats[g]);
+          }
+          if (!rows[g].allFinite()) throw Error("non-finite global descriptor");
+        } catch (const std::exception& e) {
+          encode_errors[g] = images[good[g]].key + ": " + e.what();
+        }
+#pragma omp critical(progress)
+        progress.Tick();
+      }
+      progress.Finish();
+    }
+    for (const auto& e : encode_errors)
+      if (!e.empty()) throw Error("global descriptor " + opt.global.type + " failed on " + e);
+    RowMatrixXf global(static_cast<Eigen::Index>(good.size()), rows[0].size());
+    for (std::size_t g = 0; g < good.size(); ++g) {
+      if (rows[g].size() != global.cols())
+        throw Error("global descriptor " + opt.global.type + " gave " +
+                    std::to_string(rows[g].size()) + " values for " + names[g] + " and " +
+                    std::to_string(global.cols()) + " for " + names[0]);
+      global.row(static_cast<Eigen::Index>(g)) = rows[g].transpose();
+    }
+    if (opt.pca.dim > 0) {
+      if (opt.pca.dim >= static_cast<int>(good.size()))
+        throw Error("--pca-dim " + std::to_string(opt.pca.dim) + " needs more than " +
+                    std::to_string(opt.pca.dim) + " database images, the index has " +
+                    std::to_string(good.size()) + ": lower --pca-dim or leave it at 0");
+      const auto pca = PcaWhitening::Train(global, opt.pca);
+      global = pca.ApplyRows(global);
+      pca.Write(dir / "pca.bin", prov);
+    } else {
+      fs::remove(dir / "pca.bin");  // left by an interrupted run with other options
+    }
+    WriteMatrixFile(dir / "global.bin", global, names, prov);
   }
   s.encode_ms = sw.ElapsedMs();
-  WriteMatrixFile(dir / "vocabulary.bin", vocab.centers(), {}, prov);
-  WriteMatrixFile(dir / "global.bin", global, names, prov);
 
-  nlohmann::json manifest = {{"kind", "underloc-index"},      {"schema_version", kIndexSchema},
-                             {"underloc_version", Version()}, {"git_revision", GitRevision()},
-                             {"producer", ProducerJson(opt)}, {"images", manifest_images},
+  // Stage 4, manifest: the index is complete once index.json exists.
+  nlohmann::json manifest = {{"kind", "underloc-index"},
+                             {"schema_version", kIndexSchema},
+                             {"underloc_version", Version()},
+                             {"git_revision", GitRevision()},
+                             {"producer",
+                              {{"options", opt.ToJson()},
+                               {"tags", {{"features", tags.features}, {"global", tags.global}}},
+                               {"producer_tag", tags.producer},
+                               {"training_set", training_set}}},
+                             {"images", manifest_images},
                              {"errors", manifest_errors}};
-  WriteJsonAtomic(manifest_path, manifest);  // last: the index is complete once this exists
+  WriteJsonAtomic(manifest_path, manifest);
   s.total_ms = total.ElapsedMs();
   return s;
 }
 
-Index Index::Open(const fs::path& dir) {
+IndexSummary Index::Build(const std::vector<ImageItem>& images, const fs::path& dir,
+                          const IndexOptions& options) {
+  return BuildIndex(images, dir, options);
+}
+
+Index Index::Open(const fs::path& dir, const IndexOpenOptions& open) {
   const fs::path mp = dir / "index.json";
   if (!fs::exists(mp)) throw Error("no index at " + dir.string() + " (index.json missing)");
   Index idx;
   idx.dir_ = dir;
   idx.manifest_ = ReadJsonFile(mp);
   CheckSchema(idx.manifest_, dir);
+  std::string training_set;
   try {
-    idx.options_ = OptionsFromManifest(idx.manifest_);
+    const auto& p = idx.manifest_.at("producer");
+    idx.options_ = IndexOptions::FromJson(p.at("options"));
+    idx.tags_.features = p.at("tags").at("features");
+    idx.tags_.global = p.at("tags").at("global");
+    idx.tags_.producer = p.at("producer_tag");
+    training_set = p.at("training_set");
+    for (const auto& im : idx.manifest_.at("images")) {
+      idx.keys_.push_back(im.at("key"));
+      idx.paths_.push_back(im.at("path"));
+      idx.feature_files_.push_back(im.at("feature_file"));
+      idx.hashes_.push_back(im.value("content_hash", uint64_t{0}));
+    }
   } catch (const nlohmann::json::exception& e) {
+    throw Error("index " + dir.string() + ": malformed index.json: " + e.what());
+  } catch (const Error& e) {
     throw Error("index " + dir.string() +
-                ": malformed producer section in index.json: " + e.what());
+                ": malformed producer options in index.json: " + e.what());
   }
-  for (const auto& im : idx.manifest_.at("images")) {
-    idx.keys_.push_back(im.at("key"));
-    idx.paths_.push_back(im.at("path"));
-    idx.feature_files_.push_back(im.at("feature_file"));
-    idx.hashes_.push_back(im.value("content_hash", uint64_t{0}));
+  auto& gopt = idx.options_.global;
+  if (!open.models_dir.empty()) {
+    idx.options_.features.model_dir = open.models_dir;
+    gopt.model.model_dir = open.models_dir;
+    if (open.global_model.empty() && !gopt.model.model_path.empty())
+      gopt.model.model_path =
+          (fs::path(open.models_dir) / fs::path(gopt.model.model_path).filename()).string();
   }
+  if (!open.global_model.empty()) gopt.model.model_path = open.global_model;
+  if (open.model_threads > 0) gopt.model.threads = open.model_threads;
+  try {
+    idx.descriptor_ = CreateGlobalDescriptor(gopt);
+  } catch (const Error& e) {
+    throw Error("index " + dir.string() + ": cannot remake its global descriptor (" + gopt.type +
+                "): " + e.what());
+  }
+  if (idx.descriptor_->Tag() != idx.tags_.global)
+    throw Error("index " + dir.string() + " was built with global descriptor [" + idx.tags_.global +
+                "], the model given now makes [" + idx.descriptor_->Tag() + "] (" +
+                TagDifference(idx.tags_.global, idx.descriptor_->Tag()) +
+                "): use the model file the index was built with, or rebuild the index");
+  const std::string global_stage_tag = idx.tags_.features + ";global=" + idx.tags_.global;
+  if (idx.descriptor_->Trainable() &&
+      !SameProducer(idx.descriptor_->Load(dir), global_stage_tag, training_set))
+    throw Error("index " + dir.string() + ": the trained state of its global descriptor " +
+                "(vocabulary.bin) is missing or does not belong to index.json (rebuild)");
   std::vector<std::string> names;
   nlohmann::json prov;
   idx.global_ = ReadMatrixFile(dir / "global.bin", &names, &prov);
-  const std::string tag = idx.manifest_.at("producer").at("producer_tag");
-  if (names != idx.keys_ || prov.value("producer_tag", "") != tag)
+  if (names != idx.keys_ || !SameProducer(prov, idx.tags_.producer, training_set))
     throw Error("index " + dir.string() + ": global.bin does not belong to index.json (rebuild)");
-  nlohmann::json vprov;
-  auto centers = ReadMatrixFile(dir / "vocabulary.bin", nullptr, &vprov);
-  if (vprov.value("producer_tag", "") != tag)
-    throw Error("index " + dir.string() +
-                ": vocabulary.bin does not belong to index.json (rebuild)");
-  idx.vocabulary_ = VladVocabulary(std::move(centers), idx.options_.vlad);
   if (idx.options_.pca.dim > 0) {
     const fs::path pp = dir / "pca.bin";
     if (!fs::exists(pp))
       throw Error("index " + dir.string() + " was built with PCA-whitening but pca.bin is missing");
     nlohmann::json pprov;
     idx.pca_ = PcaWhitening::Read(pp, &pprov);
-    if (pprov.value("producer_tag", "") != tag)
-      throw Error("index " + dir.string() + ": pca.bin does not belong to index.json (rebuild)");
-    if (idx.pca_.dim() != idx.options_.pca.dim || idx.pca_.input_dim() != idx.vocabulary_.dim() ||
-        idx.pca_.dim() != idx.global_.cols())
+    if (!SameProducer(pprov, idx.tags_.producer, training_set) ||
+        idx.pca_.dim() != idx.options_.pca.dim || idx.pca_.dim() != idx.global_.cols() ||
+        (idx.descriptor_->Dim() > 0 && idx.pca_.input_dim() != idx.descriptor_->Dim()))
       throw Error("index " + dir.string() + ": pca.bin does not belong to index.json (rebuild)");
   }
   return idx;
 }
 
-Eigen::VectorXf Index::Describe(const LocalFeatures& features) const {
-  const Eigen::VectorXf v = GlobalDescriptor(vocabulary_, features);
+Eigen::VectorXf Index::Describe(const PreparedImage& image, const LocalFeatures& features) const {
+  const Eigen::VectorXf v = descriptor_->Describe(image, features);
   return pca_.dim() > 0 ? pca_.Apply(v) : v;
+}
+
+PreprocessOptions Index::QueryPreprocess(
+    const std::optional<PinholeCalibration>& calibration) const {
+  PreprocessOptions p = options_.preprocess;
+  p.calibration = calibration;
+  return p;
 }
 
 std::shared_ptr<const LocalFeatures> Index::Features(int i) const {

@@ -2,34 +2,40 @@
 // The index: per-image local features and global descriptors of a database, on disk.
 //
 // Layout of an index folder (schema kIndexSchema):
-//   index.json        manifest: schema_version, producer (features/preprocessing/global tags and
-//                     options), images [{key, path, feature_file, content_hash}], errors
+//   index.json        manifest: schema_version, producer (the full options of every stage that
+//                     made it, including the preprocessing and calibration, and their tags),
+//                     images [{key, path, feature_file, content_hash}], errors
 //   features/*.ulf    one feature file per image (features/features.h); written atomically, so a
 //                     file that exists is complete: a killed run resumes where it stopped
-//   vocabulary.bin    VLAD centres (retrieval/vlad.h matrix file)
+//   vocabulary.bin    trained state of a trainable global descriptor (VLAD centres)
 //   global.bin        one global descriptor per indexed image, rows named by image key (after
 //                     PCA-whitening when the index has it)
 //   pca.bin           only with PCA-whitening (--pca-dim): mean and projection learned on the
-//                     database's VLAD vectors (retrieval/pca.h)
-// Every artefact records the producer tags; opening or extending an index with other features or
-// preprocessing is refused with an error that says what the index holds and what was asked.
+//                     database's global descriptors (retrieval/pca.h)
+// BuildIndex runs four stages: extract (local features) -> train (the global descriptor, then
+// PCA) -> encode (global.bin) -> manifest (index.json, last: an index is complete once it
+// exists). Each stage is skipped when its artefact exists and was made by the same producer from
+// the same images. Every artefact records its producer tag; opening or extending an index with
+// other features, preprocessing or models is refused with an error that says what differs.
 #include <filesystem>
 #include <list>
 #include <memory>
 #include <mutex>
 #include <nlohmann/json.hpp>
+#include <optional>
 #include <string>
 #include <unordered_map>
 #include <vector>
 
 #include "underloc/features/features.h"
 #include "underloc/io/image.h"
+#include "underloc/retrieval/global_descriptor.h"
 #include "underloc/retrieval/pca.h"
 #include "underloc/retrieval/vlad.h"
 
 namespace underloc {
 
-inline constexpr int kIndexSchema = 1;
+inline constexpr int kIndexSchema = 2;
 
 // One image to index or query: a key that names it in outputs, and the file.
 struct ImageItem {
@@ -41,20 +47,30 @@ std::vector<ImageItem> ImageItemsFromFolder(const std::filesystem::path& dir,
                                             std::vector<std::filesystem::path>* skipped = nullptr);
 
 struct IndexOptions {
-  PreprocessOptions preprocess;
+  PreprocessOptions preprocess;  // calibration: the database camera's (undistorted when distorted)
   FeatureOptions features;
-  VladOptions vlad;
-  PcaWhiteningOptions pca;  // dim 0 (default): global descriptors are the VLAD vectors
+  GlobalOptions global;     // the global descriptor (default VLAD)
+  PcaWhiteningOptions pca;  // dim 0 (default): global descriptors as the descriptor gives them
   int threads = 2;          // worker threads for extraction/encoding (>= 1)
   bool strict = false;      // a bad image aborts the run instead of being skipped and reported
   bool quiet = false;       // no progress output
   void Check() const;
-  // Tag of everything that must match between an index and what is added to / queried against it.
-  std::string ProducerTag() const;
-  // The part of it that local feature files depend on (features and preprocessing): feature
-  // files carry this, so a run that changes only the global descriptor options reuses them.
-  std::string FeatureTag() const;
+  // The options that make an index (not threads/strict/quiet), as stored in index.json.
+  nlohmann::json ToJson() const;
+  // Inverse of ToJson (threads/strict/quiet keep their defaults); throws Error naming the field.
+  static IndexOptions FromJson(const nlohmann::json& j);
 };
+
+// Tags of the producers of an index: what its artefacts are checked against. `features` covers
+// the local features and preprocessing (feature files carry it, so a run that changes only the
+// global descriptor reuses them), `global` the global descriptor, `producer` all of it.
+struct ProducerTags {
+  std::string features, global, producer;
+};
+// The tags of an extractor and a global descriptor made from `options` (learned ones include the
+// model file's name and sha256).
+ProducerTags MakeProducerTags(const IndexOptions& options, const FeatureExtractor& extractor,
+                              const GlobalDescriptor& global);
 
 struct ItemError {
   std::string key;
@@ -68,7 +84,8 @@ struct IndexSummary {
   int reused = 0;     // already in the index (resumed)
   int failed = 0;     // skipped with an error
   std::vector<ItemError> errors;
-  double extract_ms = 0, vocabulary_ms = 0, encode_ms = 0, total_ms = 0;
+  double extract_ms = 0, train_ms = 0, encode_ms = 0, total_ms = 0;
+  std::vector<std::string> skipped_stages;  // stages whose artefacts were reused ("train", ...)
   nlohmann::json ToJson() const;
 };
 
@@ -77,11 +94,23 @@ struct IndexSummary {
 IndexSummary BuildIndex(const std::vector<ImageItem>& images, const std::filesystem::path& dir,
                         const IndexOptions& options);
 
+// Where an index finds model files when they are no longer where it was built (another machine).
+struct IndexOpenOptions {
+  std::string models_dir;    // replaces the stored folder of learned features/matchers/models
+  std::string global_model;  // replaces the stored global model file
+  int model_threads = 0;     // > 0: ONNX Runtime intra-op threads of the global model
+};
+
 // A built index opened for querying.
 class Index {
  public:
-  // Throws Error naming the folder when it is no index, of another schema, or incomplete.
-  static Index Open(const std::filesystem::path& dir);
+  // Builds or extends (resumes) the index in `dir`; see BuildIndex.
+  static IndexSummary Build(const std::vector<ImageItem>& images, const std::filesystem::path& dir,
+                            const IndexOptions& options = {});
+  // Throws Error naming the folder when it is no index, of another schema, or incomplete, and
+  // when its global descriptor cannot be remade as it was (e.g. the model file changed: the
+  // message gives both tags).
+  static Index Open(const std::filesystem::path& dir, const IndexOpenOptions& open = {});
 
   const std::filesystem::path& dir() const { return dir_; }
   int size() const { return static_cast<int>(keys_.size()); }
@@ -89,11 +118,15 @@ class Index {
   const std::string& path(int i) const { return paths_[i]; }
   uint64_t content_hash(int i) const { return hashes_[i]; }
   const RowMatrixXf& global() const { return global_; }
-  const VladVocabulary& vocabulary() const { return vocabulary_; }
-  // The global descriptor of an image's local features made exactly as the database's were:
-  // VLAD with the index's vocabulary, then the index's PCA-whitening when it has one.
-  Eigen::VectorXf Describe(const LocalFeatures& features) const;
+  // The global descriptor of a preprocessed image and its local features made exactly as the
+  // database's were: the index's descriptor (trained state loaded), then its PCA-whitening.
+  Eigen::VectorXf Describe(const PreparedImage& image, const LocalFeatures& features) const;
+  const GlobalDescriptor& global_descriptor() const { return *descriptor_; }
   const IndexOptions& options() const { return options_; }  // as stored (threads/strict default)
+  const ProducerTags& tags() const { return tags_; }
+  // The preprocessing of a query image: the index's, undistorted with the QUERY camera's own
+  // calibration (none: not undistorted), so database and queries may come from other cameras.
+  PreprocessOptions QueryPreprocess(const std::optional<PinholeCalibration>& calibration) const;
   const nlohmann::json& manifest() const { return manifest_; }
   // Cached local features of database image i (read from disk, small LRU cache; thread-safe).
   std::shared_ptr<const LocalFeatures> Features(int i) const;
@@ -102,10 +135,11 @@ class Index {
   std::filesystem::path dir_;
   nlohmann::json manifest_;
   IndexOptions options_;
+  ProducerTags tags_;
   std::vector<std::string> keys_, paths_, feature_files_;
   std::vector<uint64_t> hashes_;
   RowMatrixXf global_;
-  VladVocabulary vocabulary_;
+  std::shared_ptr<GlobalDescriptor> descriptor_;
   PcaWhitening pca_;  // dim() == 0: none
   struct Cache {
     std::mutex mu;
@@ -117,9 +151,5 @@ class Index {
   };
   std::shared_ptr<Cache> cache_ = std::make_shared<Cache>();
 };
-
-// Global descriptor of one image's local features with the index's vocabulary (binary descriptors
-// are unpacked to 0/1 floats first).
-Eigen::VectorXf GlobalDescriptor(const VladVocabulary& vocabulary, const LocalFeatures& features);
 
 }  // namespace underloc

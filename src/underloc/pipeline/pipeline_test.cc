@@ -111,7 +111,7 @@ Survey MakeSurvey(const std::string& name) {
 
 IndexOptions SmallIndex() {
   IndexOptions o;
-  o.vlad.num_clusters = 16;
+  o.global.vlad.num_clusters = 16;
   o.quiet = true;
   return o;
 }
@@ -198,7 +198,7 @@ TEST(Pipeline, PcaWhitenedIndexStoresTheModelAndQueriesThroughIt) {
             std::string::npos);
   // The stored rows are the whitened VLAD vectors: describing a database image's own features
   // reproduces its row.
-  const Eigen::VectorXf d0 = index.Describe(*index.Features(0));
+  const Eigen::VectorXf d0 = index.Describe(PreparedImage{}, *index.Features(0));
   EXPECT_LT((d0.transpose() - index.global().row(0)).norm(), 1e-4);
   EXPECT_NEAR(d0.norm(), 1.f, 1e-5);
   QueryOptions q;

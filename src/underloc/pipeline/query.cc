@@ -1,5 +1,7 @@
 #include "underloc/pipeline/query.h"
 
+#include <omp.h>
+
 #include <atomic>
 #include <cmath>
 #include <mutex>
@@ -8,9 +10,10 @@
 
 #include "underloc/core/error.h"
 #include "underloc/core/fs.h"
+#include "underloc/core/json_fields.h"
 #include "underloc/core/progress.h"
+#include "underloc/core/thread_scope.h"
 #include "underloc/core/version.h"
-#include "underloc/pipeline/thread_scope.h"
 #include "underloc/retrieval/search.h"
 
 namespace underloc {
@@ -30,59 +33,130 @@ void QueryOptions::Check() const {
 
 nlohmann::json QueryOptions::ToJson() const {
   return {{"top_k", top_k},
+          {"retrieve_k", retrieve_k},
           {"rerank", rerank},
           {"rerank_keypoints", rerank_keypoints},
           {"matcher", matcher.ToJson()},
           {"registration", registration.ToJson()},
           {"threads", threads},
           {"parallel", parallel},
-          {"strict", strict}};
+          {"strict", strict},
+          {"calibration", calibration ? calibration->ToJson() : nlohmann::json(nullptr)}};
 }
 
-namespace {
+QueryOptions QueryOptions::FromJson(const nlohmann::json& j) {
+  QueryOptions o;
+  const JsonFields f(j, "query");
+  f.Get("top_k", o.top_k);
+  f.Get("retrieve_k", o.retrieve_k);
+  f.Get("rerank", o.rerank);
+  f.Get("rerank_keypoints", o.rerank_keypoints);
+  if (const auto* v = f.Find("matcher")) o.matcher = MatcherOptions::FromJson(*v);
+  if (const auto* v = f.Find("registration")) o.registration = RegistrationOptions::FromJson(*v);
+  f.Get("threads", o.threads);
+  f.Get("parallel", o.parallel);
+  f.Get("strict", o.strict);
+  if (const auto* v = f.Find("calibration"); v && !v->is_null())
+    o.calibration = PinholeCalibration::FromJson(*v);
+  o.Check();
+  return o;
+}
 
 // Everything one query needs that does not change between queries.
-struct QueryContext {
+struct Relocalizer::State {
   const Index& index;
-  const QueryOptions& opt;
-  const Matcher& matcher;
-  const Matcher& final_matcher;  // the winner's full-keypoint pass: `inner` threads per pair
-  RegistrationOptions coarse;    // rerank pass: inlier counts only, one robust run per candidate
-  RegistrationOptions winner;    // the winner's pass: MAGSAC++ restarts on `inner` threads
-  const std::unordered_multimap<uint64_t, int>& by_hash;
+  QueryOptions opt;
+  PreprocessOptions preprocess;  // the index's, with the query camera's calibration
   int k = 0;
+  std::unordered_multimap<uint64_t, int> by_hash;
+  std::unique_ptr<Matcher> matcher;             // rerank pass: one thread per pair
+  RegistrationOptions coarse;                   // rerank pass: inlier counts only, one robust run
+  std::unique_ptr<FeatureExtractor> extractor;  // for Query (one image at a time)
+  std::mutex query_mu;
+  std::vector<std::string> warnings;
+
+  State(const Index& i, QueryOptions o) : index(i), opt(std::move(o)) {}
+
+  // The winner's full-keypoint pass with `inner` threads per pair.
+  std::unique_ptr<Matcher> FinalMatcher(int inner) const {
+    MatcherOptions m = opt.matcher;
+    m.threads = inner;
+    return CreateMatcher(m);
+  }
+  RegistrationOptions FinalRegistration(int inner) const {
+    RegistrationOptions r = opt.registration;
+    r.homography.threads = inner;
+    return r;
+  }
+
+  // One query image end to end. `inner` > 1 matches the candidates concurrently (the final
+  // matcher and registration use the same threads; the caller sets OpenCV's for SIFT).
+  void Process(const cv::Mat& bgr, uint64_t hash, bool has_hash, FeatureExtractor& extractor,
+               const Matcher& final_matcher, const RegistrationOptions& winner, int inner,
+               QueryResult& r, Stopwatch& sw) const;
 };
 
-// One query end to end. `inner_threads` > 1 matches the candidates concurrently (the context's
-// final matcher and registration use the same threads; the caller sets OpenCV's for SIFT).
-// Throws for a bad query image.
-void ProcessQuery(const QueryContext& ctx, const ImageItem& item, FeatureExtractor& extractor,
-                  int inner_threads, QueryResult& r) {
-  const Index& index = ctx.index;
-  const QueryOptions& opt = ctx.opt;
-  const IndexOptions& iopt = index.options();
-  r.query = item;
-  Stopwatch sw;
-  uint64_t hash = 0;  // flags queries byte-identical to a database image
-  const cv::Mat bgr = LoadImageBgr(item.path, &hash);
-  const auto prepared = Preprocess(bgr, iopt.preprocess);
+namespace {
+void CheckFeatureProducer(const Index& index, const FeatureExtractor& extractor) {
+  const ProducerTags have = index.tags();
+  IndexOptions o = index.options();
+  const std::string now = MakeProducerTags(o, extractor, index.global_descriptor()).features;
+  if (now != have.features)
+    throw Error("index " + index.dir().string() + " holds local features made by [" +
+                have.features + "], this query would make [" + now +
+                "]: use the model files the index was built with (--models), or rebuild it");
+}
+}  // namespace
+
+Relocalizer::Relocalizer(const Index& index, QueryOptions options)
+    : state_(std::make_unique<State>(index, std::move(options))) {
+  State& s = *state_;
+  s.opt.Check();
+  if (s.opt.matcher.model_dir.empty()) s.opt.matcher.model_dir = index.options().features.model_dir;
+  s.preprocess = index.QueryPreprocess(s.opt.calibration);
+  s.k = std::min(s.opt.top_k, index.size());
+  if (s.opt.top_k > index.size())
+    s.warnings.push_back("--top-k " + std::to_string(s.opt.top_k) +
+                         " is larger than the database (" + std::to_string(index.size()) +
+                         " images): using " + std::to_string(s.k));
+  for (int i = 0; i < index.size(); ++i) s.by_hash.emplace(index.content_hash(i), i);
+  MatcherOptions rerank_matcher = s.opt.matcher;
+  rerank_matcher.threads = 1;  // the candidates themselves run in parallel
+  s.matcher = CreateMatcher(rerank_matcher);
+  s.coarse = s.opt.registration;
+  s.coarse.homography.restarts = 1;
+  s.extractor = CreateFeatureExtractor(index.options().features);
+  CheckFeatureProducer(index, *s.extractor);
+}
+
+Relocalizer::~Relocalizer() = default;
+const QueryOptions& Relocalizer::options() const { return state_->opt; }
+const Index& Relocalizer::index() const { return state_->index; }
+
+void Relocalizer::State::Process(const cv::Mat& bgr, uint64_t hash, bool has_hash,
+                                 FeatureExtractor& ex, const Matcher& final_matcher,
+                                 const RegistrationOptions& winner, int inner, QueryResult& r,
+                                 Stopwatch& sw) const {
+  const auto prepared = Preprocess(bgr, preprocess);
   r.times.load_ms = sw.ElapsedMs();
   sw.Reset();
-  LocalFeatures qf = extractor.Extract(prepared);
+  LocalFeatures qf = ex.Extract(prepared);
   SortByScore(&qf);
   const LocalFeatures q_coarse = Strongest(qf, opt.rerank_keypoints);
   r.times.extract_ms = sw.ElapsedMs();
   sw.Reset();
-  const Eigen::VectorXf g = index.Describe(qf);
-  if (!g.allFinite()) throw Error("non-finite global descriptor for " + item.path.string());
+  const Eigen::VectorXf g = index.Describe(prepared, qf);
+  if (!g.allFinite()) throw Error("non-finite global descriptor for " + r.query.key);
   r.times.global_ms = sw.ElapsedMs();
   sw.Reset();
   const RowMatrixXf gq = g.transpose();
-  const auto nn = ExactTopK(index.global(), gq, std::max(ctx.k, opt.retrieve_k))[0];
+  const auto nn = ExactTopK(index.global(), gq, std::max(k, opt.retrieve_k))[0];
   r.times.retrieve_ms = sw.ElapsedMs();
-  auto range = ctx.by_hash.equal_range(hash);
-  for (auto it = range.first; it != range.second; ++it)
-    r.warnings.push_back("query is byte-identical to database image " + index.key(it->second));
+  if (has_hash) {
+    auto range = by_hash.equal_range(hash);
+    for (auto it = range.first; it != range.second; ++it)
+      r.warnings.push_back("query is byte-identical to database image " + index.key(it->second));
+  }
   sw.Reset();
   r.candidates.resize(nn.size());
   for (std::size_t c = 0; c < nn.size(); ++c) {
@@ -90,20 +164,20 @@ void ProcessQuery(const QueryContext& ctx, const ImageItem& item, FeatureExtract
     cr.db = nn[c].index;
     cr.rank = static_cast<int>(c) + 1;
     cr.global_score = nn[c].similarity;
-    if (static_cast<int>(c) >= ctx.k) {
+    if (static_cast<int>(c) >= k) {
       cr.verified = false;
       cr.registration.reason = "not matched (rank > top_k)";
     }
   }
-  const int n_match = std::min<int>(ctx.k, static_cast<int>(nn.size()));
+  const int n_match = std::min<int>(k, static_cast<int>(nn.size()));
   std::exception_ptr failure;
-#pragma omp parallel for num_threads(inner_threads) schedule(dynamic, 1) if (inner_threads > 1)
+#pragma omp parallel for num_threads(inner) schedule(dynamic, 1) if (inner > 1)
   for (int c = 0; c < n_match; ++c) {
     try {
       CandidateResult& cr = r.candidates[c];
       const auto dbf = index.Features(cr.db);  // cached DB features, never recomputed
-      cr.registration = RegisterFeatures(q_coarse, Strongest(*dbf, opt.rerank_keypoints),
-                                         ctx.matcher, ctx.coarse);
+      cr.registration =
+          RegisterFeatures(q_coarse, Strongest(*dbf, opt.rerank_keypoints), *matcher, coarse);
     } catch (...) {
 #pragma omp critical(query_candidate_failure)
       if (!failure) failure = std::current_exception();
@@ -124,7 +198,7 @@ void ProcessQuery(const QueryContext& ctx, const ImageItem& item, FeatureExtract
     const auto dbf = index.Features(b.db);
     const int rk = opt.rerank_keypoints;
     if (rk > 0 && (qf.size() > rk || dbf->size() > rk)) {
-      b.registration = RegisterFeatures(qf, *dbf, ctx.final_matcher, ctx.winner);
+      b.registration = RegisterFeatures(qf, *dbf, final_matcher, winner);
       b.final_pass = true;
     }
   }
@@ -132,40 +206,37 @@ void ProcessQuery(const QueryContext& ctx, const ImageItem& item, FeatureExtract
   r.ok = true;
 }
 
-}  // namespace
+QueryResult Relocalizer::Query(const cv::Mat& bgr, const std::string& key) const {
+  const State& s = *state_;
+  if (bgr.empty() || bgr.type() != CV_8UC3)
+    throw Error("query " + key + ": expected a non-empty 8-bit BGR image (3 channels)");
+  std::lock_guard lock(state_->query_mu);
+  const int inner = s.opt.threads;  // all threads on this one query
+  const ThreadScope threads(inner, 1);
+  const auto final_matcher = s.FinalMatcher(inner);
+  QueryResult r;
+  r.query = {key, {}};
+  Stopwatch sw;
+  s.Process(bgr, 0, false, *s.extractor, *final_matcher, s.FinalRegistration(inner), inner, r, sw);
+  return r;
+}
 
-QueryRun RunQueries(const Index& index, const std::vector<ImageItem>& queries,
-                    const QueryOptions& opt) {
-  opt.Check();
+QueryRun Relocalizer::Run(const std::vector<ImageItem>& queries) const {
+  const State& s = *state_;
+  const QueryOptions& opt = s.opt;
   QueryRun run;
   run.results.resize(queries.size());
-  const int k = std::min(opt.top_k, index.size());
-  run.top_k_used = k;
-  if (opt.top_k > index.size()) {
-    run.warnings.push_back("--top-k " + std::to_string(opt.top_k) +
-                           " is larger than the database (" + std::to_string(index.size()) +
-                           " images): using " + std::to_string(k));
-  }
-  std::unordered_multimap<uint64_t, int> by_hash;
-  for (int i = 0; i < index.size(); ++i) by_hash.emplace(index.content_hash(i), i);
+  run.top_k_used = s.k;
+  run.warnings = s.warnings;
   const bool within =
       opt.parallel == "within" ||
       (opt.parallel == "auto" && queries.size() < static_cast<std::size_t>(opt.threads));
   const int outer = within ? 1 : opt.threads;
   const int inner = within ? opt.threads : 1;
-  MatcherOptions rerank_matcher_opt = opt.matcher;
-  rerank_matcher_opt.threads = 1;  // the candidates themselves run in parallel
-  const auto matcher = CreateMatcher(rerank_matcher_opt);
-  MatcherOptions final_matcher_opt = opt.matcher;
-  final_matcher_opt.threads = inner;
-  const auto final_matcher = CreateMatcher(final_matcher_opt);
-  RegistrationOptions coarse_registration = opt.registration;
-  coarse_registration.homography.restarts = 1;
-  RegistrationOptions final_registration = opt.registration;
-  final_registration.homography.threads = inner;
-  const QueryContext ctx{
-      index, opt, *matcher, *final_matcher, coarse_registration, final_registration, by_hash, k};
+  const auto final_matcher = s.FinalMatcher(inner);
+  const RegistrationOptions winner = s.FinalRegistration(inner);
   run.parallel = within ? "within" : "queries";
+  std::lock_guard lock(state_->query_mu);  // the relocalizer's extractor serves one run at a time
 
   Stopwatch wall;
   Progress progress("query", queries.size(), opt.quiet);
@@ -179,15 +250,28 @@ QueryRun RunQueries(const Index& index, const std::vector<ImageItem>& queries,
   const ThreadScope threads(inner, 1);
 #pragma omp parallel num_threads(outer) if (outer > 1)
   {
-    auto extractor = CreateFeatureExtractor(index.options().features);
+    std::unique_ptr<FeatureExtractor> own;
+    FeatureExtractor* extractor = nullptr;
 #pragma omp for schedule(dynamic, 1)
     for (std::size_t qi = 0; qi < queries.size(); ++qi) {
       if (abort) continue;
       QueryResult& r = run.results[qi];
+      r.query = queries[qi];
       try {
-        ProcessQuery(ctx, queries[qi], *extractor, inner, r);
+        if (!extractor) {
+          // One extractor per worker; the first worker uses the relocalizer's own.
+          if (omp_get_thread_num() == 0) {
+            extractor = s.extractor.get();
+          } else {
+            own = CreateFeatureExtractor(s.index.options().features);
+            extractor = own.get();
+          }
+        }
+        Stopwatch sw;
+        uint64_t hash = 0;  // flags queries byte-identical to a database image
+        const cv::Mat bgr = LoadImageBgr(queries[qi].path, &hash);
+        s.Process(bgr, hash, true, *extractor, *final_matcher, winner, inner, r, sw);
       } catch (const std::exception& e) {
-        r.query = queries[qi];
         r.ok = false;
         r.error = e.what();
         if (opt.strict) {
@@ -204,6 +288,11 @@ QueryRun RunQueries(const Index& index, const std::vector<ImageItem>& queries,
   if (abort) throw Error("strict mode: " + abort_msg);
   run.wall_ms = wall.ElapsedMs();
   return run;
+}
+
+QueryRun RunQueries(const Index& index, const std::vector<ImageItem>& queries,
+                    const QueryOptions& opt) {
+  return Relocalizer(index, opt).Run(queries);
 }
 
 namespace {

@@ -2,7 +2,9 @@
 // Hierarchical relocalisation of query images against an index (paper §IV): global top-K, rerank
 // by homography inlier count, bidirectional-reprojection gate on the best candidate.
 #include <filesystem>
+#include <memory>
 #include <nlohmann/json.hpp>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -31,8 +33,13 @@ struct QueryOptions {
   std::string parallel = "auto";
   bool strict = false;  // a bad query image aborts the run
   bool quiet = false;
+  // The query camera's calibration: query images are undistorted with it when it has
+  // distortion (the database's own calibration is the index's); none: used as they are.
+  std::optional<PinholeCalibration> calibration;
   void Check() const;
   nlohmann::json ToJson() const;
+  // Inverse of ToJson; missing keys keep defaults, wrong types throw Error naming the field.
+  static QueryOptions FromJson(const nlohmann::json& j);
 };
 
 struct CandidateResult {
@@ -73,7 +80,33 @@ struct QueryRun {
   std::vector<std::string> warnings;
 };
 
-// Runs every query. Never throws for a bad query image unless options.strict.
+// Relocalises query images against an index: the library's entry point for one image at a time
+// (Query) and for a batch (Run, what `underloc query` does). Holds the matchers and the feature
+// extractor, so it is made once per index and options. Refuses an index whose local features
+// this build would not make the same way (e.g. another model file): the Error gives both tags.
+// The index must outlive the relocalizer. Thread settings are applied per call and restored.
+class Relocalizer {
+ public:
+  explicit Relocalizer(const Index& index, QueryOptions options = {});
+  ~Relocalizer();
+  Relocalizer(const Relocalizer&) = delete;
+  Relocalizer& operator=(const Relocalizer&) = delete;
+
+  // One 8-bit BGR image in original pixels (undistorted with options.calibration when distorted).
+  // Throws Error when the image is unusable. Serialised: concurrent calls wait for each other.
+  QueryResult Query(const cv::Mat& bgr, const std::string& key = "query") const;
+  // Every query file; never throws for a bad query image unless options.strict.
+  QueryRun Run(const std::vector<ImageItem>& queries) const;
+
+  const QueryOptions& options() const;
+  const Index& index() const;
+
+ private:
+  struct State;
+  std::unique_ptr<State> state_;
+};
+
+// Runs every query: Relocalizer(index, options).Run(queries).
 QueryRun RunQueries(const Index& index, const std::vector<ImageItem>& queries,
                     const QueryOptions& options);
 

@@ -3,6 +3,9 @@
 #include <cmath>
 
 #include "underloc/core/error.h"
+#include "underloc/core/json_fields.h"
+#include "underloc/core/progress.h"
+#include "underloc/core/thread_scope.h"
 
 namespace underloc {
 
@@ -22,6 +25,82 @@ nlohmann::json RegistrationOptions::ToJson() const {
           {"max_reprojection_error_px", max_reprojection_error_px},
           {"reprojection_over", reprojection_over},
           {"min_inlier_ratio", min_inlier_ratio}};
+}
+
+RegistrationOptions RegistrationOptions::FromJson(const nlohmann::json& j) {
+  RegistrationOptions o;
+  const JsonFields f(j, "registration");
+  if (const auto* v = f.Find("homography")) o.homography = HomographyOptions::FromJson(*v);
+  f.Get("max_reprojection_error_px", o.max_reprojection_error_px);
+  f.Get("reprojection_over", o.reprojection_over);
+  f.Get("min_inlier_ratio", o.min_inlier_ratio);
+  o.Check();
+  return o;
+}
+
+void RegisterOptions::Check() const {
+  preprocess.Check();
+  features.Check();
+  matcher.Check();
+  registration.Check();
+  if (threads < 1 || threads > 1024) throw OptionError("register.threads must be in [1, 1024]");
+}
+
+nlohmann::json RegisterOptions::ToJson() const {
+  return {{"preprocess", preprocess.ToJson()},
+          {"features", features.ToJson()},
+          {"matcher", matcher.ToJson()},
+          {"registration", registration.ToJson()},
+          {"threads", threads}};
+}
+
+RegisterOptions RegisterOptions::FromJson(const nlohmann::json& j) {
+  RegisterOptions o;
+  const JsonFields f(j, "register");
+  if (const auto* v = f.Find("preprocess")) o.preprocess = PreprocessOptions::FromJson(*v);
+  if (const auto* v = f.Find("features")) o.features = FeatureOptions::FromJson(*v);
+  if (const auto* v = f.Find("matcher")) o.matcher = MatcherOptions::FromJson(*v);
+  if (const auto* v = f.Find("registration")) o.registration = RegistrationOptions::FromJson(*v);
+  f.Get("threads", o.threads);
+  o.Check();
+  return o;
+}
+
+Registration RegisterImages(const cv::Mat& first, const cv::Mat& second,
+                            const RegisterOptions& options) {
+  options.Check();
+  if (first.empty() || second.empty())
+    throw Error(std::string("RegisterImages: the ") + (first.empty() ? "first" : "second") +
+                " image is empty");
+  const ThreadScope threads(options.threads, options.threads);
+  auto extractor = CreateFeatureExtractor(options.features);
+  MatcherOptions mo = options.matcher;
+  if (mo.model_dir.empty()) mo.model_dir = options.features.model_dir;
+  mo.threads = options.threads;
+  RegistrationOptions ro = options.registration;
+  ro.homography.threads = options.threads;
+  const auto matcher = CreateMatcher(mo);
+  Registration out;
+  Stopwatch sw;
+  const auto a = extractor->Extract(Preprocess(first, options.preprocess));
+  const auto b = extractor->Extract(Preprocess(second, options.preprocess));
+  out.extract_ms = sw.ElapsedMs();
+  sw.Reset();
+  out.detail = RegisterFeatures(a, b, *matcher, ro);
+  out.match_ms = sw.ElapsedMs();
+  const auto& d = out.detail;
+  out.H = d.has_homography ? d.H : cv::Matx33d::eye();
+  out.accepted = d.accepted;
+  out.num_inliers = d.num_inliers;
+  out.num_matches = d.num_matches;
+  out.reprojection_error_px =
+      d.has_homography && d.error.count > 0 ? d.error.bidirectional_px : std::nan("");
+  out.reason = d.accepted ? "" : d.reason;
+  out.num_keypoints_first = a.size();
+  out.num_keypoints_second = b.size();
+  out.features = extractor->Name();
+  out.matcher = matcher->Name();
+  return out;
 }
 
 namespace {

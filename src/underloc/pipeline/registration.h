@@ -26,6 +26,8 @@ struct RegistrationOptions {
   double min_inlier_ratio = 0.1;
   void Check() const;
   nlohmann::json ToJson() const;
+  // Inverse of ToJson; missing keys keep defaults, wrong types throw Error naming the field.
+  static RegistrationOptions FromJson(const nlohmann::json& j);
 };
 
 struct RegistrationResult {
@@ -45,5 +47,37 @@ struct RegistrationResult {
 // Registers two images' features (any extractor; both must be of one type).
 RegistrationResult RegisterFeatures(const LocalFeatures& first, const LocalFeatures& second,
                                     const Matcher& matcher, const RegistrationOptions& options);
+
+// Everything RegisterImages needs: how both images are prepared, described and matched.
+struct RegisterOptions {
+  PreprocessOptions preprocess;
+  FeatureOptions features;
+  MatcherOptions matcher;  // model_dir empty: features.model_dir
+  RegistrationOptions registration;
+  int threads = 2;  // matching and the MAGSAC++ restarts (>= 1); the result does not depend on it
+  void Check() const;
+  nlohmann::json ToJson() const;
+  static RegisterOptions FromJson(const nlohmann::json& j);
+};
+
+// The registration of two images (convention: geometry/homography.h, H maps a pixel of the
+// FIRST image to the SECOND, original pixels, pixel centres at integer coordinates).
+struct Registration {
+  cv::Matx33d H = cv::Matx33d::eye();  // identity when no homography was found
+  bool accepted = false;
+  int num_inliers = 0;
+  int num_matches = 0;
+  double reprojection_error_px = 0;  // working pixels; NaN when no homography
+  std::string reason;                // why not accepted
+  RegistrationResult detail;         // everything (H_working, both error averages, ...)
+  int num_keypoints_first = 0, num_keypoints_second = 0;
+  std::string features, matcher;  // names of the extractor and matcher used
+  double extract_ms = 0, match_ms = 0;
+};
+
+// Registers two 8-bit BGR images. Throws Error for an empty image or bad options. Thread
+// settings are applied for the call and restored.
+Registration RegisterImages(const cv::Mat& first, const cv::Mat& second,
+                            const RegisterOptions& options = {});
 
 }  // namespace underloc

@@ -1,6 +1,6 @@
 underloc_add_library(retrieval
-  SOURCES vlad.cc search.cc pca.cc
-  PUBLIC_DEPS underloc_core Eigen3::Eigen ${OpenCV_LIBS}
+  SOURCES vlad.cc search.cc pca.cc global_descriptor.cc
+  PUBLIC_DEPS underloc_features underloc_core Eigen3::Eigen ${OpenCV_LIBS}
   PRIVATE_DEPS OpenMP::OpenMP_CXX)
 underloc_add_test(retrieval/vlad_test SOURCES vlad_test.cc DEPS underloc_retrieval)
 underloc_add_test(retrieval/pca_test SOURCES pca_test.cc DEPS underloc_retrieval)

@@ -8,6 +8,7 @@
 #include <vector>
 
 #include "underloc/core/error.h"
+#include "underloc/core/json_fields.h"
 
 namespace underloc {
 
@@ -66,6 +67,17 @@ nlohmann::json PcaWhiteningOptions::ToJson() const {
           {"whiten", whiten},
           {"max_training_rows", max_training_rows},
           {"tag", Tag()}};
+}
+
+PcaWhiteningOptions PcaWhiteningOptions::FromJson(const nlohmann::json& j) {
+  const JsonFields f(j, "pca");
+  PcaWhiteningOptions o;
+  f.Get("dim", o.dim);
+  f.Get("eps", o.eps);
+  f.Get("whiten", o.whiten);
+  f.Get("max_training_rows", o.max_training_rows);
+  o.Check();
+  return o;
 }
 
 PcaWhitening PcaWhitening::Train(const RowMatrixXf& rows, const PcaWhiteningOptions& opt,

@@ -34,7 +34,12 @@ struct PcaWhiteningOptions {
   // "pcaw256" (default eps), "pcaw256,eps0.01" (other eps), "pca256" (no whitening); "" when
   // dim == 0.
   std::string Tag() const;
-  nlohmann::json ToJson() const;
+  nlohmann::json ToJson() const;  // every field, plus the derived "tag"
+  // Inverse of ToJson, FromJson(o.ToJson()) == o: missing keys keep the in-class defaults, a key
+  // of the wrong type throws Error naming "pca.<key>", unknown keys and "tag" are ignored;
+  // OptionError when Check() refuses the values.
+  static PcaWhiteningOptions FromJson(const nlohmann::json& j);
+  bool operator==(const PcaWhiteningOptions&) const = default;
 };
 
 // Which eigen-problem Train solves. kAuto: Gram when N <= D, covariance otherwise; both give the

@@ -429,5 +429,92 @@ TEST(PcaWhitening, ImprovesNearestNeighbourUnderNuisance) {
   EXPECT_GE(white, plain + 0.2);  // it is the whitening, not the projection, that helps
 }
 
+// ---- options <-> JSON -------------------------------------------------------------------------
+
+// Runs `f`, expects an Error that is not an OptionError (a JSON field error) whose message
+// contains every needle.
+template <class F>
+void ExpectJsonError(F&& f, std::initializer_list<std::string> needles) {
+  try {
+    f();
+    ADD_FAILURE() << "expected an Error";
+  } catch (const OptionError& e) {
+    ADD_FAILURE() << "expected a JSON field error, got OptionError: " << e.what();
+  } catch (const Error& e) {
+    for (const auto& n : needles)
+      EXPECT_NE(std::string(e.what()).find(n), std::string::npos) << e.what();
+  }
+}
+
+// Runs `f`, expects an OptionError (Check() refusing a value) whose message contains `needle`.
+template <class F>
+void ExpectOptionError(F&& f, const std::string& needle) {
+  try {
+    f();
+    ADD_FAILURE() << "expected an OptionError";
+  } catch (const OptionError& e) {
+    EXPECT_NE(std::string(e.what()).find(needle), std::string::npos) << e.what();
+  }
+}
+
+PcaWhiteningOptions NonDefaultPca() {
+  PcaWhiteningOptions o;
+  o.dim = 256;
+  o.eps = 0.0125;
+  o.whiten = false;
+  o.max_training_rows = 1000;
+  return o;
+}
+
+TEST(PcaJson, RoundTripsEveryField) {
+  const PcaWhiteningOptions o = NonDefaultPca();
+  const PcaWhiteningOptions d;
+  EXPECT_NE(o.dim, d.dim);
+  EXPECT_NE(o.eps, d.eps);
+  EXPECT_NE(o.whiten, d.whiten);
+  EXPECT_NE(o.max_training_rows, d.max_training_rows);
+  const nlohmann::json j = o.ToJson();
+  for (const nlohmann::json& in : {j, nlohmann::json::parse(j.dump())}) {
+    const PcaWhiteningOptions r = PcaWhiteningOptions::FromJson(in);
+    EXPECT_EQ(r, o);
+    EXPECT_EQ(r.Tag(), o.Tag());
+  }
+  PcaWhiteningOptions w = o;  // the tag of a whitening model with a non-default eps
+  w.whiten = true;
+  EXPECT_EQ(PcaWhiteningOptions::FromJson(w.ToJson()).Tag(), "pcaw256,eps0.0125");
+}
+
+TEST(PcaJson, MissingKeysKeepDefaultsUnknownAndTagIgnored) {
+  EXPECT_EQ(PcaWhiteningOptions::FromJson(nlohmann::json::object()), PcaWhiteningOptions{});
+  PcaWhiteningOptions want;
+  want.dim = 64;
+  EXPECT_EQ(PcaWhiteningOptions::FromJson({{"dim", 64}, {"tag", "pca1"}, {"solver", "gram"}}),
+            want);
+}
+
+TEST(PcaJson, WrongTypesNameTheField) {
+  ExpectJsonError(
+      [] {
+        PcaWhiteningOptions::FromJson({{"dim", "256"}});
+      },
+      {"pca.dim", "expected an integer"});
+  ExpectJsonError(
+      [] {
+        PcaWhiteningOptions::FromJson({{"eps", nullptr}});
+      },
+      {"pca.eps", "expected a number, got null"});
+  ExpectJsonError(
+      [] {
+        PcaWhiteningOptions::FromJson({{"whiten", 0}});
+      },
+      {"pca.whiten", "expected a boolean"});
+  ExpectJsonError(
+      [] {
+        PcaWhiteningOptions::FromJson({{"max_training_rows", 2000.5}});
+      },
+      {"pca.max_training_rows", "expected an integer"});
+  ExpectOptionError([] { PcaWhiteningOptions::FromJson({{"eps", -1}}); }, "pca.eps must be");
+}
+
 }  // namespace
 }  // namespace underloc

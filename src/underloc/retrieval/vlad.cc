@@ -12,6 +12,7 @@
 
 #include "underloc/core/error.h"
 #include "underloc/core/fs.h"
+#include "underloc/core/json_fields.h"
 
 namespace underloc {
 
@@ -138,6 +139,19 @@ nlohmann::json VladOptions::ToJson() const {
           {"kmeans_iterations", kmeans_iterations},
           {"seed", seed},
           {"tag", Tag()}};
+}
+
+VladOptions VladOptions::FromJson(const nlohmann::json& j) {
+  const JsonFields f(j, "vlad");
+  VladOptions o;
+  f.Get("num_clusters", o.num_clusters);
+  f.Get("power_norm", o.power_norm);
+  f.Get("intra_norm", o.intra_norm);
+  f.Get("max_training_descriptors", o.max_training_descriptors);
+  f.Get("kmeans_iterations", o.kmeans_iterations);
+  f.Get("seed", o.seed);
+  o.Check();
+  return o;
 }
 
 VladVocabulary VladVocabulary::Train(const RowMatrixXf& desc, const VladOptions& opt) {

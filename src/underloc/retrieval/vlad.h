@@ -35,7 +35,12 @@ struct VladOptions {
   uint64_t seed = 42;
   void Check() const;
   std::string Tag() const;
-  nlohmann::json ToJson() const;
+  nlohmann::json ToJson() const;  // every field, plus the derived "tag"
+  // Inverse of ToJson, FromJson(o.ToJson()) == o: missing keys keep the in-class defaults, a key
+  // of the wrong type throws Error naming "vlad.<key>", unknown keys and "tag" are ignored;
+  // OptionError when Check() refuses the values.
+  static VladOptions FromJson(const nlohmann::json& j);
+  bool operator==(const VladOptions&) const = default;
 };
 
 class VladVocabulary {

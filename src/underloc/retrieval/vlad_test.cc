@@ -125,5 +125,112 @@ TEST(MatrixFile, RoundTrip) {
   EXPECT_EQ(prov["x"], 1);
 }
 
+// ---- options <-> JSON -------------------------------------------------------------------------
+
+// Runs `f`, expects an Error that is not an OptionError (a JSON field error) whose message
+// contains every needle.
+template <class F>
+void ExpectJsonError(F&& f, std::initializer_list<std::string> needles) {
+  try {
+    f();
+    ADD_FAILURE() << "expected an Error";
+  } catch (const OptionError& e) {
+    ADD_FAILURE() << "expected a JSON field error, got OptionError: " << e.what();
+  } catch (const Error& e) {
+    for (const auto& n : needles)
+      EXPECT_NE(std::string(e.what()).find(n), std::string::npos) << e.what();
+  }
+}
+
+// Runs `f`, expects an OptionError (Check() refusing a value) whose message contains `needle`.
+template <class F>
+void ExpectOptionError(F&& f, const std::string& needle) {
+  try {
+    f();
+    ADD_FAILURE() << "expected an OptionError";
+  } catch (const OptionError& e) {
+    EXPECT_NE(std::string(e.what()).find(needle), std::string::npos) << e.what();
+  }
+}
+
+VladOptions NonDefaultVlad() {
+  VladOptions o;
+  o.num_clusters = 128;
+  o.power_norm = false;
+  o.intra_norm = false;
+  o.max_training_descriptors = 50000;
+  o.kmeans_iterations = 10;
+  o.seed = 0xFFFFFFFFFFFFFFF0ULL;  // beyond int64: stored as an unsigned JSON integer
+  return o;
+}
+
+TEST(VladJson, RoundTripsEveryField) {
+  const VladOptions o = NonDefaultVlad();
+  const VladOptions d;
+  EXPECT_NE(o.num_clusters, d.num_clusters);
+  EXPECT_NE(o.power_norm, d.power_norm);
+  EXPECT_NE(o.intra_norm, d.intra_norm);
+  EXPECT_NE(o.max_training_descriptors, d.max_training_descriptors);
+  EXPECT_NE(o.kmeans_iterations, d.kmeans_iterations);
+  EXPECT_NE(o.seed, d.seed);
+  const nlohmann::json j = o.ToJson();
+  EXPECT_EQ(j.at("tag"), o.Tag());
+  for (const nlohmann::json& in : {j, nlohmann::json::parse(j.dump())}) {
+    const VladOptions r = VladOptions::FromJson(in);
+    EXPECT_EQ(r, o);
+    EXPECT_EQ(r.Tag(), o.Tag());
+  }
+}
+
+TEST(VladJson, MissingKeysKeepDefaultsUnknownAndTagIgnored) {
+  EXPECT_EQ(VladOptions::FromJson(nlohmann::json::object()), VladOptions{});
+  VladOptions want;
+  want.seed = 7;
+  EXPECT_EQ(VladOptions::FromJson({{"seed", 7}, {"tag", "vlad1"}, {"other", nullptr}}), want);
+}
+
+TEST(VladJson, WrongTypesNameTheField) {
+  ExpectJsonError(
+      [] {
+        VladOptions::FromJson({{"num_clusters", "64"}});
+      },
+      {"vlad.num_clusters", "expected an integer"});
+  ExpectJsonError(
+      [] {
+        VladOptions::FromJson({{"power_norm", 1}});
+      },
+      {"vlad.power_norm", "expected a boolean"});
+  ExpectJsonError(
+      [] {
+        VladOptions::FromJson({{"intra_norm", "true"}});
+      },
+      {"vlad.intra_norm", "expected a boolean"});
+  ExpectJsonError(
+      [] {
+        VladOptions::FromJson({{"max_training_descriptors", 1.5}});
+      },
+      {"vlad.max_training_descriptors", "expected an integer"});
+  ExpectJsonError(
+      [] {
+        VladOptions::FromJson({{"kmeans_iterations", nullptr}});
+      },
+      {"vlad.kmeans_iterations", "expected an integer"});
+  ExpectJsonError(
+      [] {
+        VladOptions::FromJson({{"seed", -1}});
+      },
+      {"vlad.seed", "expected an integer in [0, 18446744073709551615]"});
+  ExpectJsonError(
+      [] {
+        VladOptions::FromJson({{"seed", "42"}});
+      },
+      {"vlad.seed", "expected an integer"});
+  ExpectOptionError(
+      [] {
+        VladOptions::FromJson({{"num_clusters", 0}});
+      },
+      "vlad.num_clusters must be in [1, 4096]");
+}
+
 }  // namespace
 }  // namespace underloc

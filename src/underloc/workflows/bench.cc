@@ -8,8 +8,8 @@
 
 #include "underloc/core/error.h"
 #include "underloc/core/progress.h"
+#include "underloc/core/thread_scope.h"
 #include "underloc/core/version.h"
-#include "underloc/pipeline/thread_scope.h"
 #include "underloc/report/bench_report.h"
 
 namespace underloc::workflows {
@@ -22,10 +22,26 @@ void BenchOptions::Check() const {
     if (k < 1) throw OptionError("bench.ks: every K must be >= 1");
   static const std::vector<std::string> known = {"global", "rerank", "rerank_gate", "bruteforce",
                                                  "random"};
-  for (const auto& m : methods)
-    if (std::find(known.begin(), known.end(), m) == known.end())
+  const auto types = GlobalDescriptorTypes();
+  for (const auto& m : methods) {
+    const auto colon = m.find(':');
+    const std::string base = m.substr(0, colon);
+    if (std::find(known.begin(), known.end(), base) == known.end())
       throw OptionError("bench.methods: unknown method '" + m +
-                        "' (known: global, rerank, rerank_gate, bruteforce, random)");
+                        "' (known: global, rerank, rerank_gate, bruteforce, random; the first "
+                        "three also as METHOD:GLOBAL, e.g. global:vlad)");
+    if (colon == std::string::npos) continue;
+    const std::string g = m.substr(colon + 1);
+    if (base != "global" && base != "rerank" && base != "rerank_gate")
+      throw OptionError("bench.methods: '" + m + "': only global, rerank and rerank_gate take a " +
+                        "global descriptor");
+    if (std::find(types.begin(), types.end(), g) == types.end()) {
+      std::string list;
+      for (const auto& t : types) list += (list.empty() ? "" : ", ") + t;
+      throw OptionError("bench.methods: '" + m + "': unknown global descriptor '" + g +
+                        "' (known: " + list + ")");
+    }
+  }
   if (max_pairs < 0) throw OptionError("bench.max_pairs must be >= 0");
   if (trials < 1) throw OptionError("bench.trials must be >= 1");
   index.Check();
@@ -53,9 +69,9 @@ eval::Point2 Xy(const datasets::SequenceImage& im) { return {im.position->x_m, i
 
 // The ranked lists of the hierarchical method: the winner first, then the other matched
 // candidates by inliers (ties: better global rank), then the unmatched ones in global order.
-eval::MethodRun RerankRun(const QueryRun& run) {
+eval::MethodRun RerankRun(const QueryRun& run, const std::string& name) {
   eval::MethodRun m;
-  m.name = "rerank";
+  m.name = name;
   double t_global = 0, t_match = 0, t_final = 0;
   for (const auto& r : run.results) {
     std::vector<eval::Candidate> list;
@@ -87,9 +103,9 @@ eval::MethodRun RerankRun(const QueryRun& run) {
   return m;
 }
 
-eval::MethodRun GlobalRun(const QueryRun& run) {
+eval::MethodRun GlobalRun(const QueryRun& run, const std::string& name) {
   eval::MethodRun m;
-  m.name = "global";
+  m.name = name;
   double t = 0;
   for (const auto& r : run.results) {
     std::vector<eval::Candidate> list;
@@ -100,6 +116,19 @@ eval::MethodRun GlobalRun(const QueryRun& run) {
   }
   m.timing = {{"global", t}};
   return m;
+}
+
+// Hard links (copies where links fail) of the feature files of index `from` into `to`, so an index
+// of another global descriptor over the same images reuses them (BuildIndex checks their tags).
+void LinkFeatureFiles(const fs::path& from, const fs::path& to) {
+  fs::create_directories(to / "features");
+  for (const auto& e : fs::directory_iterator(from / "features")) {
+    const fs::path dst = to / "features" / e.path().filename();
+    if (e.path().extension() != ".ulf" || fs::exists(dst)) continue;
+    std::error_code ec;
+    fs::create_hard_link(e.path(), dst, ec);
+    if (ec) fs::copy_file(e.path(), dst);
+  }
 }
 
 // Every query against every database image (the slow baseline), ranked by inliers.
@@ -115,13 +144,13 @@ eval::MethodRun BruteForceRun(const Index& index, const std::vector<ImageItem>& 
   double t_extract = 0, t_match = 0;
   Progress progress("bench: brute force pairs", queries.size() * index.size(), quiet);
   auto extractor = CreateFeatureExtractor(index.options().features);
+  const PreprocessOptions preprocess = index.QueryPreprocess(qopt.calibration);
   const ThreadScope threads(1, 1);  // SIFT and OpenBLAS single-threaded: parallel over pairs
   for (std::size_t q = 0; q < queries.size(); ++q) {
     Stopwatch sw;
     LocalFeatures qf;
     try {
-      qf =
-          extractor->Extract(Preprocess(LoadImageBgr(queries[q].path), index.options().preprocess));
+      qf = extractor->Extract(Preprocess(LoadImageBgr(queries[q].path), preprocess));
     } catch (const std::exception&) {
       progress.Tick(index.size());
       continue;  // reported by the hierarchical run already
@@ -186,20 +215,63 @@ BenchOutcome RunBench(const datasets::Sequence& db, const datasets::Sequence& qu
   QueryOptions qo = opt.query;
   qo.quiet = opt.quiet;
   qo.retrieve_k = std::max(qo.top_k, *std::max_element(opt.ks.begin(), opt.ks.end()));
+  if (queries.calibration && queries.calibration->HasDistortion())
+    qo.calibration = queries.calibration;  // queries undistorted with their own camera's
   o.query_run = RunQueries(index, q_items, qo);
   WriteQueryOutputs(index, o.query_run, qo, out / "query");
 
   eval::EvalOptions eo;
   eo.ks = opt.ks;
   eo.chi_px = qo.registration.max_reprojection_error_px;
-  if (Has(opt.methods, "global"))
-    o.results.push_back(eval::EvaluateMethod(o.ground_truth, GlobalRun(o.query_run), eo));
-  const auto rerank = RerankRun(o.query_run);
-  if (Has(opt.methods, "rerank"))
-    o.results.push_back(eval::EvaluateMethod(o.ground_truth, rerank, eo));
-  if (Has(opt.methods, "rerank_gate"))
-    o.results.push_back(eval::EvaluateMethod(
-        o.ground_truth, eval::GateByReprojectionError(rerank, eo.chi_px, "_gate"), eo));
+  // The hierarchical methods of one global descriptor's run, in the order of opt.methods.
+  auto evaluate_run = [&](const QueryRun& run, const std::string& suffix) {
+    for (const auto& m : opt.methods) {
+      const auto colon = m.find(':');
+      const std::string base = m.substr(0, colon);
+      const std::string g = colon == std::string::npos ? "" : m.substr(colon);
+      if (g != suffix) continue;
+      if (base == "global")
+        o.results.push_back(eval::EvaluateMethod(o.ground_truth, GlobalRun(run, m), eo));
+      if (base == "rerank")
+        o.results.push_back(eval::EvaluateMethod(o.ground_truth, RerankRun(run, m), eo));
+      if (base == "rerank_gate")
+        o.results.push_back(eval::EvaluateMethod(
+            o.ground_truth,
+            eval::GateByReprojectionError(RerankRun(run, "rerank" + g), eo.chi_px, "_gate"), eo));
+    }
+  };
+  evaluate_run(o.query_run, "");
+  // Methods of other global descriptors ("global:NAME"): one index and query run each.
+  std::vector<std::string> other_globals;
+  for (const auto& m : opt.methods) {
+    const auto colon = m.find(':');
+    if (colon == std::string::npos) continue;
+    const std::string g = m.substr(colon + 1);
+    if (std::find(other_globals.begin(), other_globals.end(), g) == other_globals.end())
+      other_globals.push_back(g);
+  }
+  for (const auto& g : other_globals) {
+    if (g == io.global.type) {
+      evaluate_run(o.query_run, ":" + g);  // the primary descriptor under its own name
+      continue;
+    }
+    IndexOptions gio = io;
+    gio.global.type = g;
+    const bool learned_primary = io.global.type != "vlad";
+    if (learned_primary) gio.global.model.model_path.clear();  // the primary's own file
+    const fs::path gdir = out / ("index-" + g);
+    LinkFeatureFiles(out / "index", gdir);
+    gio.quiet = true;
+    BuildIndex(db_items, gdir, gio);
+    const Index gindex = Index::Open(gdir);
+    for (int i = 0; i < gindex.size(); ++i)
+      if (i >= index.size() || gindex.key(i) != index.key(i))
+        throw Error("bench: index of global descriptor " + g + " holds other images than " +
+                    (out / "index").string());
+    const auto grun = RunQueries(gindex, q_items, qo);
+    WriteQueryOutputs(gindex, grun, qo, out / ("query-" + g));
+    evaluate_run(grun, ":" + g);
+  }
   if (Has(opt.methods, "bruteforce")) {
     const long long pairs = static_cast<long long>(q_items.size()) * index.size();
     if (pairs <= opt.max_pairs) {

@@ -20,7 +20,12 @@ struct BenchOptions {
   std::vector<int> ks = {1, 5, 10, 20};  // Recall@K
   // Methods: global (descriptor alone), rerank (global top-K + inlier rerank), rerank_gate (same,
   // best match dropped when its reprojection error > chi), bruteforce (every query x every DB
-  // image, ranked by inliers), random (Monte Carlo + closed form).
+  // image, ranked by inliers), random (Monte Carlo + closed form). global, rerank and rerank_gate
+  // take an optional global descriptor, "global:NAME" (e.g. global:vlad,global:megaloc): without
+  // one they use index.global; with another, an index of it is built in OUT/index-NAME (the local
+  // features hard-linked from OUT/index) and its queries written to OUT/query-NAME. The learned
+  // model options of index.global.model (file, size, normalisation) serve the learned descriptor
+  // asked for; further learned ones find their file in index.global.model.model_dir.
   std::vector<std::string> methods = {"global", "rerank", "rerank_gate", "bruteforce", "random"};
   long long max_pairs = 20000;  // bruteforce is skipped (with a note) above |Q| x |D| pairs
   int trials = 1000;            // random guesser Monte Carlo trials per query

@@ -68,6 +68,7 @@ nlohmann::json RunDemo(const DemoOptions& opt) {
   bo.ks = {1, 5, 10};
   bo.methods = {"global", "rerank", "rerank_gate", "random"};
   bo.index.threads = opt.threads;
+  bo.index.global = opt.global;
   bo.query.threads = opt.threads;
   bo.quiet = opt.quiet;
   sw.Reset();

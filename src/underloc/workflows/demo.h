@@ -5,6 +5,8 @@
 #include <nlohmann/json.hpp>
 #include <string>
 
+#include "underloc/retrieval/global_descriptor.h"
+
 namespace underloc::workflows {
 
 struct DemoOptions {
@@ -15,6 +17,7 @@ struct DemoOptions {
   int images_per_visit = 40;       // images per visit
   double radius_m = 2.0;           // localisation radius of the ground truth
   int threads = 2;
+  GlobalOptions global;   // the index's global descriptor (default VLAD)
   int change_pairs = 20;  // accepted pairs compared for change (segmentation is slowest)
   int pairs_to_draw = 3;  // registered pairs drawn as images
   bool quiet = false;
