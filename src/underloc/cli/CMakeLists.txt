@@ -39,3 +39,12 @@ underloc_add_test(cli/cli_test SOURCES cli_test.cc
 if(UNDERLOC_BUILD_TESTS)
   add_dependencies(cli_cli_test underloc_cli)
 endif()
+
+# Learned global descriptors through the binary, with the onnx stage's small test models.
+if(TARGET underloc_onnx AND UNDERLOC_BUILD_TESTS)
+  underloc_add_test(cli/global_cli_test SOURCES global_cli_test.cc
+    DEPS underloc_core underloc_testsupport nlohmann_json::nlohmann_json)
+  target_compile_definitions(cli_global_cli_test PRIVATE
+    UNDERLOC_ONNX_TESTDATA="${CMAKE_BINARY_DIR}/src/underloc/onnx/testdata")
+  add_dependencies(cli_global_cli_test underloc_cli underloc_onnx_testdata)
+endif()

@@ -26,6 +26,10 @@ CommandRegistrar reg(
       app.add_option("--change-pairs", o->change_pairs, "Accepted pairs compared for change")
           ->default_val(o->change_pairs);
       app.add_flag("--quiet", o->quiet, "No progress output");
+      app.add_option("--lens-distortion", o->lens_distortion,
+                     "Simulated camera's lens distortion k1,k2,p1,p2,k3 (OpenCV model)")
+          ->delimiter(',')
+          ->expected(5);
       AddGlobalFlags(app, o->global);
       app.add_option("--models", o->global.model.model_dir,
                      "Folder with the learned global model's .onnx file");

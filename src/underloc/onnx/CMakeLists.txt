@@ -78,3 +78,4 @@ underloc_add_test(onnx/sam2_test SOURCES sam2_test.cc DEPS underloc_onnx underlo
 target_compile_definitions(onnx_sam2_test PRIVATE
   UNDERLOC_ONNX_TESTDATA="${UNDERLOC_ONNX_TESTDATA}")
 add_dependencies(onnx_sam2_test underloc_onnx_sam2_testdata)
+target_link_libraries(onnx_global_model_test PRIVATE underloc_pipeline underloc_testsupport)

@@ -163,6 +163,7 @@ IndexSummary BuildIndex(const std::vector<ImageItem>& images, const fs::path& di
 
   // Refuse to mix with an existing index made differently.
   std::map<std::string, std::string> existing_files;  // key -> feature file
+  std::map<std::string, uint64_t> existing_hashes;    // key -> content hash when indexed
   if (fs::exists(manifest_path)) {
     const auto m = ReadJsonFile(manifest_path);
     CheckSchema(m, dir);
@@ -171,7 +172,10 @@ IndexSummary BuildIndex(const std::vector<ImageItem>& images, const fs::path& di
       throw Error("index " + dir.string() + " was built with other options (" +
                   TagDifference(have, tags.producer) + " [index vs this run]); use another --out " +
                   "folder or the same options");
-    for (const auto& im : m.at("images")) existing_files[im.at("key")] = im.at("feature_file");
+    for (const auto& im : m.at("images")) {
+      existing_files[im.at("key")] = im.at("feature_file");
+      existing_hashes[im.at("key")] = im.value("content_hash", uint64_t{0});
+    }
   }
   // Unique keys, deterministic feature file names.
   std::map<std::string, int> seen;
@@ -203,6 +207,7 @@ IndexSummary BuildIndex(const std::vector<ImageItem>& images, const fs::path& di
         if (abort) continue;
         const fs::path fpath = dir / "features" / files[i];
         try {
+          bool reuse = false;
           if (fs::exists(fpath)) {
             hashes[i] = FileContentHash(images[i].path);
             nlohmann::json prov;
@@ -212,6 +217,13 @@ IndexSummary BuildIndex(const std::vector<ImageItem>& images, const fs::path& di
             if (have != tags.features && have.rfind(tags.features + ";", 0) != 0)
               throw Error("feature file " + fpath.string() + " was made by [" + have +
                           "], expected [" + tags.features + "]");
+            // An image replaced under the same key is extracted again.
+            uint64_t was = prov.value("content_hash", uint64_t{0});
+            if (auto e = existing_hashes.find(images[i].key); e != existing_hashes.end())
+              was = e->second;
+            reuse = was == 0 || was == hashes[i];
+          }
+          if (reuse) {
             reused[i] = 1;
           } else {
             if (!extractor) extractor = CreateFeatureExtractor(opt.features);
@@ -225,6 +237,7 @@ IndexSummary BuildIndex(const std::vector<ImageItem>& images, const fs::path& di
                             images[i].path.string());
             WriteFeatureFile(fpath, feats,
                              {{"producer_tag", tags.features},
+                              {"content_hash", hashes[i]},
                               {"image", images[i].path.string()},
                               {"key", images[i].key},
                               {"underloc_version", Version()}});

@@ -15,6 +15,8 @@ underloc_add_library(workflows
   PRIVATE_DEPS OpenMP::OpenMP_CXX)
 if(TARGET underloc_simulate)
   underloc_add_test(workflows/demo_test SOURCES demo_test.cc DEPS underloc_workflows)
+  underloc_add_test(workflows/distortion_test SOURCES distortion_test.cc
+    DEPS underloc_workflows underloc_simulate underloc_datasets underloc_geometry)
   if(UNDERLOC_BUILD_TESTS)
     add_dependencies(workflows_demo_test underloc_cli)
   endif()

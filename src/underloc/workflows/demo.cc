@@ -29,6 +29,9 @@ void DemoOptions::Check() const {
   if (!(radius_m > 0)) throw OptionError("demo.radius_m must be > 0");
   if (threads < 1) throw OptionError("demo.threads must be >= 1");
   if (change_pairs < 0 || pairs_to_draw < 0) throw OptionError("demo: pair counts must be >= 0");
+  if (!lens_distortion.empty() && lens_distortion.size() != 5)
+    throw OptionError("demo.lens_distortion needs 5 values (k1 k2 p1 p2 k3), got " +
+                      std::to_string(lens_distortion.size()));
 }
 
 namespace {
@@ -49,11 +52,23 @@ nlohmann::json RunDemo(const DemoOptions& opt) {
   opt.Check();
   Stopwatch total;
   const fs::path survey = opt.out / "survey";
+  // Every demo run starts from a new simulation: nothing of an earlier run's survey or index
+  // (made with other options) is reused.
+  fs::remove_all(survey);
+  fs::remove_all(opt.out / "report");
+  fs::remove_all(opt.out / "pairs");
   // 1. Simulate.
   auto so = simulate::PresetOptions(opt.preset);
   so.seed = opt.seed;
   so.site.size_m = opt.size_m;
   so.site.images_per_visit = opt.images_per_visit;
+  if (!opt.lens_distortion.empty()) {
+    so.camera.k1 = opt.lens_distortion[0];
+    so.camera.k2 = opt.lens_distortion[1];
+    so.camera.p1 = opt.lens_distortion[2];
+    so.camera.p2 = opt.lens_distortion[3];
+    so.camera.k3 = opt.lens_distortion[4];
+  }
   so.site.visits = 2;
   Stopwatch sw;
   simulate::Simulate(so, survey, opt.quiet);

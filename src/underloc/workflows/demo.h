@@ -4,6 +4,7 @@
 #include <filesystem>
 #include <nlohmann/json.hpp>
 #include <string>
+#include <vector>
 
 #include "underloc/retrieval/global_descriptor.h"
 
@@ -17,7 +18,10 @@ struct DemoOptions {
   int images_per_visit = 40;       // images per visit
   double radius_m = 2.0;           // localisation radius of the ground truth
   int threads = 2;
-  GlobalOptions global;   // the index's global descriptor (default VLAD)
+  GlobalOptions global;  // the index's global descriptor (default VLAD)
+  // Lens distortion of the simulated camera, OpenCV's k1 k2 p1 p2 k3 (all 0: ideal pinhole). The
+  // images are written distorted and undistorted by the pipeline with calibration.yaml.
+  std::vector<double> lens_distortion;
   int change_pairs = 20;  // accepted pairs compared for change (segmentation is slowest)
   int pairs_to_draw = 3;  // registered pairs drawn as images
   bool quiet = false;

@@ -148,3 +148,24 @@ save("global/global_flatten.onnx",
      [helper.make_node("Flatten", ["input"], ["features"], axis=1),
       helper.make_node("ReduceMean", ["input"], ["descriptor"], axes=[2, 3], keepdims=0)],
      [vi("input", F, [1, 3, 6, 8])], [vi("descriptor", F, [1, 3]), vi("features", F, [1, 144])])
+
+# --- global descriptors for the global-descriptor stage's end-to-end tests ----------------------
+# "Tiny image": [1,3,64,64] averaged over 8 x 8 blocks -> [1,192] (custom preset, given a size).
+save("global/tiny_image.onnx",
+     [helper.make_node("AveragePool", ["image"], ["pooled"], kernel_shape=[8, 8], strides=[8, 8]),
+      helper.make_node("Flatten", ["pooled"], ["descriptor"], axis=1)],
+     [vi("image", F, [1, 3, 64, 64])], [vi("descriptor", F, [1, 192])])
+# The mixvpr preset's contract, [1,3,320,320] -> [1,4096]: grey, 5 x 5 block means, flattened.
+save("global_models/mixvpr_tiny.onnx",
+     [helper.make_node("ReduceMean", ["image"], ["grey"], axes=[1], keepdims=1),
+      helper.make_node("AveragePool", ["grey"], ["pooled"], kernel_shape=[5, 5], strides=[5, 5]),
+      helper.make_node("Flatten", ["pooled"], ["descriptor"], axis=1)],
+     [vi("image", F, [1, 3, 320, 320])], [vi("descriptor", F, [1, 4096])])
+# The same contract as tiny_image.onnx with other weights (x 2): another file under the same name
+# must be refused by an index built with the first.
+save("global/tiny_image_x2.onnx",
+     [const("two", np.array(2, np.float32)),
+      helper.make_node("AveragePool", ["image"], ["pooled"], kernel_shape=[8, 8], strides=[8, 8]),
+      helper.make_node("Mul", ["pooled", "two"], ["scaled"]),
+      helper.make_node("Flatten", ["scaled"], ["descriptor"], axis=1)],
+     [vi("image", F, [1, 3, 64, 64])], [vi("descriptor", F, [1, 192])])
