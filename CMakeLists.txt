@@ -12,6 +12,7 @@ endif()
 option(UNDERLOC_BUILD_TESTS "Build the GoogleTest suites" ON)
 option(UNDERLOC_BUILD_BENCHMARKS "Build the Google Benchmark programs" ON)
 option(UNDERLOC_WERROR "Treat warnings as errors" OFF)
+option(UNDERLOC_BUILD_PYTHON "Build the Python module (python/) when pybind11 is found" ON)
 
 add_compile_options(-Wall -Wextra -Wpedantic)
 if(UNDERLOC_WERROR)
@@ -30,9 +31,12 @@ find_package(Threads REQUIRED)
 # picks the CPU's vector instructions at run time (Debian's Eigen build is SSE2-only otherwise).
 set(BLA_VENDOR OpenBLAS)
 find_package(BLAS REQUIRED)
-add_compile_definitions(EIGEN_USE_BLAS)
+# Compile definitions of every target this project builds, always PRIVATE (see
+# underloc_add_private_definitions), so the installed package does not impose them on consumers.
+set(UNDERLOC_PRIVATE_DEFINITIONS EIGEN_USE_BLAS)
 
 list(APPEND CMAKE_MODULE_PATH ${CMAKE_CURRENT_SOURCE_DIR}/cmake)
+include(GNUInstallDirs)
 include(UnderlocHelpers)
 
 if(UNDERLOC_BUILD_TESTS)
@@ -44,9 +48,21 @@ endif()
 set(UNDERLOC_SHARED_DATA "${CMAKE_CURRENT_SOURCE_DIR}/../shared/data" CACHE PATH "Shared real test data")
 
 add_subdirectory(src/underloc)
+# libunderloc.so, the library of the installed package (the stages above in one shared library).
+add_subdirectory(src/underloc/api)
 if(UNDERLOC_BUILD_BENCHMARKS)
   find_package(benchmark REQUIRED)
   if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/bench/CMakeLists.txt)
     add_subdirectory(bench)
   endif()
 endif()
+if(UNDERLOC_BUILD_PYTHON)
+  add_subdirectory(python)
+endif()
+
+# Targets made without the underloc_add_* helpers (the CLI, benchmarks, the Python module) get the
+# same private definitions as the libraries they link.
+underloc_add_private_definitions(${CMAKE_CURRENT_SOURCE_DIR})
+
+# Install rules, the CMake config package and the tests of the installed package.
+include(UnderlocPackage)

@@ -1,10 +1,14 @@
 # underloc_add_library(<name> SOURCES ... [PUBLIC_DEPS ...] [PRIVATE_DEPS ...])
 # Creates target underloc_<name>; headers are included as "underloc/<stage>/<file>.h".
+# Position-independent, so that the shared libunderloc.so (src/underloc/api) can be made of the
+# stage libraries' objects; UNDERLOC_PRIVATE_DEFINITIONS apply to its own sources only.
 function(underloc_add_library name)
   cmake_parse_arguments(ARG "" "" "SOURCES;PUBLIC_DEPS;PRIVATE_DEPS" ${ARGN})
   add_library(underloc_${name} STATIC ${ARG_SOURCES})
+  set_target_properties(underloc_${name} PROPERTIES POSITION_INDEPENDENT_CODE ON)
   target_include_directories(underloc_${name} PUBLIC ${PROJECT_SOURCE_DIR}/src)
   target_link_libraries(underloc_${name} PUBLIC ${ARG_PUBLIC_DEPS} PRIVATE ${ARG_PRIVATE_DEPS})
+  target_compile_definitions(underloc_${name} PRIVATE ${UNDERLOC_PRIVATE_DEFINITIONS})
 endfunction()
 
 # underloc_add_test(<stage>/<name> SOURCES ... DEPS ...)
@@ -17,10 +21,40 @@ function(underloc_add_test test_name)
   string(REPLACE "/" "_" target ${test_name})
   add_executable(${target} ${ARG_SOURCES})
   target_link_libraries(${target} PRIVATE ${ARG_DEPS} GTest::gtest GTest::gtest_main)
+  target_compile_definitions(${target} PRIVATE ${UNDERLOC_PRIVATE_DEFINITIONS})
   target_compile_definitions(${target} PRIVATE
     UNDERLOC_SHARED_DATA="${UNDERLOC_SHARED_DATA}"
     UNDERLOC_CLI_PATH="$<TARGET_FILE_DIR:underloc_cli>/underloc"
     UNDERLOC_TEST_TMP="${CMAKE_BINARY_DIR}/test_tmp")
   add_test(NAME ${test_name} COMMAND ${target})
   set_tests_properties(${test_name} PROPERTIES TIMEOUT 900)
+endfunction()
+
+# underloc_add_private_definitions(<dir>)
+# Adds UNDERLOC_PRIVATE_DEFINITIONS as PRIVATE compile definitions to every compiled target
+# defined in <dir> and its subdirectories that does not have them yet. The same definitions in
+# every translation unit of the project keep inline Eigen code identical everywhere (with
+# EIGEN_USE_BLAS, Eigen's products are other functions of the same name), without making them a
+# usage requirement that the installed package would pass on to consumers.
+function(underloc_add_private_definitions dir)
+  get_property(targets DIRECTORY ${dir} PROPERTY BUILDSYSTEM_TARGETS)
+  foreach(t ${targets})
+    get_target_property(type ${t} TYPE)
+    if(NOT type MATCHES "^(EXECUTABLE|STATIC_LIBRARY|SHARED_LIBRARY|MODULE_LIBRARY|OBJECT_LIBRARY)$")
+      continue()
+    endif()
+    get_target_property(defs ${t} COMPILE_DEFINITIONS)
+    if(NOT defs)
+      set(defs)
+    endif()
+    foreach(d ${UNDERLOC_PRIVATE_DEFINITIONS})
+      if(NOT d IN_LIST defs)
+        target_compile_definitions(${t} PRIVATE ${d})
+      endif()
+    endforeach()
+  endforeach()
+  get_property(subdirs DIRECTORY ${dir} PROPERTY SUBDIRECTORIES)
+  foreach(sub ${subdirs})
+    underloc_add_private_definitions(${sub})
+  endforeach()
 endfunction()

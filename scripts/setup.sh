@@ -19,7 +19,9 @@ PACKAGES=(
   libgeographiclib-dev     # WGS84 -> UTM for SQUIDLE+ imports
   libcurl4-openssl-dev     # `underloc import squidle --download`
   python3-onnx             # writes the small ONNX models the onnx tests use (no weights)
-  python3-opencv python3-numpy # only for the side-by-side Python baseline in bench/
+  python3-opencv python3-numpy # the Python module's tests, the Python baseline in bench/
+  pybind11-dev python3-dev # the Python module `underloc` (python/), for Debian's python3
+  python3-pytest           # the Python module's tests (ctest -R python/)
 )
 
 SUDO=""

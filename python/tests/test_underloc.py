@@ -1,0 +1,178 @@
+"""Tests of the Python module `underloc` on synthetic images (ctest -R python/underloc).
+
+Run by hand: PYTHONPATH=<build>/python /usr/bin/python3 -m pytest -q python/tests
+"""
+import gc
+
+import cv2
+import numpy as np
+import pytest
+
+import underloc
+
+SIZE = (640, 480)  # width, height
+# A moderate perspective warp (scale, rotation, shift, tilt) of a SIZE image.
+KNOWN_H = np.array([[0.92, 0.10, 25.0], [-0.08, 0.95, 30.0], [6e-5, -4e-5, 1.0]])
+
+
+def synthetic_image(seed, size=SIZE):
+    """Random ellipses and rectangles of random colours on a random background, lightly
+    blurred: many distinct blobs and corners for SIFT, a different image for every seed."""
+    rng = np.random.default_rng(seed)
+    w, h = size
+    img = np.empty((h, w, 3), np.uint8)
+    img[:] = rng.integers(40, 200, 3)
+    for i in range(400):
+        colour = tuple(int(c) for c in rng.integers(0, 256, 3))
+        cx, cy = int(rng.integers(0, w)), int(rng.integers(0, h))
+        if i % 2 == 0:
+            axes = (int(rng.integers(3, 30)), int(rng.integers(3, 30)))
+            cv2.ellipse(img, (cx, cy), axes, float(rng.uniform(0, 180)), 0, 360, colour, -1,
+                        cv2.LINE_AA)
+        else:
+            dx, dy = rng.integers(-40, 40, 2)
+            cv2.rectangle(img, (cx, cy), (cx + int(dx), cy + int(dy)), colour, -1, cv2.LINE_AA)
+    return cv2.GaussianBlur(img, (0, 0), 1.0)
+
+
+def warp(img, H=KNOWN_H):
+    return cv2.warpPerspective(img, H, (img.shape[1], img.shape[0]))
+
+
+def corner_error(H, truth, size=SIZE):
+    """Mean distance between where two homographies send the image corners, pixels."""
+    w, h = size
+    corners = np.array([[0, 0], [w - 1, 0], [w - 1, h - 1], [0, h - 1]], np.float64)
+    p = cv2.perspectiveTransform(corners[None], H)[0]
+    q = cv2.perspectiveTransform(corners[None], truth)[0]
+    return float(np.linalg.norm(p - q, axis=1).mean())
+
+
+def test_module_metadata():
+    assert underloc.__version__
+    assert isinstance(underloc.has_learned_models(), bool)
+    assert issubclass(underloc.Error, RuntimeError)
+    assert issubclass(underloc.OptionError, underloc.Error)
+    assert issubclass(underloc.OptionError, ValueError)
+
+
+def test_register_known_homography():
+    a = synthetic_image(1)
+    r = underloc.register(a, warp(a))
+    assert r.accepted, r.reason
+    assert r.reason == ""
+    assert r.H.shape == (3, 3) and r.H.dtype == np.float64
+    assert r.num_inliers >= 100 and r.num_matches >= r.num_inliers
+    assert 0 <= r.reprojection_error_px < 1.0
+    # Measured 0.04-0.09 px over five seeds; 1 px leaves margin for other OpenCV builds.
+    assert corner_error(r.H, KNOWN_H) < 1.0
+
+
+def test_register_options_and_non_contiguous_input():
+    a = synthetic_image(2)
+    b = warp(a)
+    # A BGR view with negative strides (cv2 would copy it too); the module copies it.
+    r = underloc.register(a[:, ::-1][:, ::-1], b, max_keypoints=1024, magsac_restarts=1, threads=1)
+    assert r.accepted, r.reason
+    assert max(r.num_keypoints) <= 1024
+    assert corner_error(r.H, KNOWN_H) < 1.5
+
+
+def test_register_unrelated_images_rejected():
+    rng = np.random.default_rng(7)
+    a = cv2.GaussianBlur(rng.integers(0, 256, (480, 640, 3), dtype=np.uint8), (0, 0), 2.0)
+    b = cv2.GaussianBlur(rng.integers(0, 256, (480, 640, 3), dtype=np.uint8), (0, 0), 2.0)
+    r = underloc.register(a, b)
+    assert not r.accepted
+    assert r.reason
+
+
+def test_bad_arrays_raise_value_error():
+    a = synthetic_image(3)
+    with pytest.raises(ValueError, match="uint8"):
+        underloc.register(a.astype(np.float32), a)
+    with pytest.raises(ValueError, match="H x W x 3"):
+        underloc.register(a, cv2.cvtColor(a, cv2.COLOR_BGR2GRAY))
+    with pytest.raises(ValueError, match="H x W x 3"):
+        underloc.register(a, np.zeros((480, 640, 4), np.uint8))
+
+
+def test_unknown_option_raises_type_error_naming_it():
+    a = synthetic_image(4)
+    with pytest.raises(TypeError, match="max_keypionts"):
+        underloc.register(a, a, max_keypionts=100)
+
+
+def test_bad_option_value_raises_option_error():
+    a = synthetic_image(4)
+    with pytest.raises(underloc.OptionError, match="max_keypoints"):
+        underloc.register(a, a, max_keypoints=-5)
+
+
+@pytest.fixture(scope="module")
+def database(tmp_path_factory):
+    """A folder of 5 synthetic images and its index (built once for the tests below)."""
+    root = tmp_path_factory.mktemp("db")
+    images = root / "images"
+    images.mkdir()
+    for i in range(5):
+        assert cv2.imwrite(str(images / f"img_{i}.png"), synthetic_image(10 + i))
+    index = underloc.Index.build(images, root / "index", max_keypoints=1024, vlad_clusters=16,
+                                 quiet=True)
+    return root, index
+
+
+def test_index_build(database):
+    root, index = database
+    assert index.size == 5 and len(index) == 5
+    assert sorted(index.keys()) == [f"img_{i}.png" for i in range(5)]
+    assert index.build_summary["total"] == 5 and index.build_summary["failed"] == 0
+    assert index.options["features"]["max_keypoints"] == 1024
+    assert index.options["global"]["vlad"]["num_clusters"] == 16
+    opened = underloc.Index.open(root / "index")
+    assert opened.keys() == index.keys()
+    assert opened.build_summary is None
+
+
+def test_query_finds_the_right_image(database):
+    root, index = database
+    relocalizer = underloc.Relocalizer(index, top_k=3, quiet=True)
+    result = relocalizer.query(warp(synthetic_image(12)), "q")
+    assert result.query == "q"
+    assert result.best is not None
+    assert result.best.db == "img_2.png"
+    assert index.keys()[result.best.db_index] == "img_2.png"
+    assert result.accepted and result.best.accepted
+    assert [c.rank for c in result.candidates] == [1, 2, 3]
+    assert all(-1.0 <= c.global_score <= 1.0 for c in result.candidates)
+    # The query is img_2 warped by KNOWN_H: H (query -> database) is the inverse warp (measured
+    # 0.04-0.11 px over the five database images).
+    assert corner_error(result.best.H, np.linalg.inv(KNOWN_H)) < 1.5
+    assert result.best.num_inliers > 50
+    assert result.best.reprojection_error_px < 1.0
+
+
+def test_relocalizer_keeps_its_index_alive(database):
+    root, _ = database
+    relocalizer = underloc.Relocalizer(underloc.Index.open(root / "index"), top_k=2, quiet=True)
+    gc.collect()  # the Index above has no other reference
+    result = relocalizer.query(synthetic_image(13))
+    assert result.best is not None and result.best.db == "img_3.png"
+
+
+def test_relocalizer_run_over_a_folder(database, tmp_path):
+    root, index = database
+    cv2.imwrite(str(tmp_path / "q1.png"), warp(synthetic_image(11)))
+    (tmp_path / "broken.png").write_bytes(b"not a png")
+    results = underloc.Relocalizer(index, top_k=2, quiet=True).run(tmp_path)
+    by_key = {r.query: r for r in results}
+    assert by_key["q1.png"].ok and by_key["q1.png"].best.db == "img_1.png"
+    assert not by_key["broken.png"].ok and by_key["broken.png"].error
+
+
+def test_errors_carry_the_cpp_message(tmp_path):
+    with pytest.raises(underloc.Error, match="no_index") as info:
+        underloc.Index.open(tmp_path / "no_index")
+    assert isinstance(info.value, RuntimeError)
+    with pytest.raises(underloc.Error):
+        underloc.register(np.zeros((0, 0, 3), np.uint8), synthetic_image(5))

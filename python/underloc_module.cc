@@ -1,0 +1,544 @@
+// The Python module `underloc` (pybind11) over libunderloc.so: pairwise registration, building and
+// opening an index, and relocalising query images, on numpy images (uint8, H x W x 3, BGR as
+// cv2 reads them). Keyword options carry the CLI flags' names with '_' for '-' (max_keypoints for
+// --max-keypoints); they fill the options structs through their JSON form (ToJson / FromJson), so
+// values are checked by the library with its own messages. C++ underloc::Error becomes
+// underloc.Error (a RuntimeError; underloc.OptionError for bad option values, also a ValueError);
+// malformed arrays raise ValueError. The GIL is released while the library computes.
+#include <pybind11/numpy.h>
+#include <pybind11/pybind11.h>
+#include <pybind11/stl.h>
+#include <pybind11/stl/filesystem.h>
+
+#include <algorithm>
+#include <cmath>
+#include <filesystem>
+#include <limits>
+#include <memory>
+#include <optional>
+#include <string>
+#include <type_traits>
+#include <utility>
+#include <vector>
+
+#include "underloc/underloc.h"
+
+namespace py = pybind11;
+namespace fs = std::filesystem;
+
+namespace {
+
+// ---- images ------------------------------------------------------------------------------------
+
+// A view of a uint8 H x W x 3 array as an 8-bit BGR cv::Mat; `keep` holds the (C-contiguous)
+// array the view points into, a copy when the input was not contiguous.
+cv::Mat ImageFromArray(const py::array& array, const char* name, py::object& keep) {
+  if (array.dtype().kind() != 'u' || array.itemsize() != 1)
+    throw py::value_error(std::string(name) + ": expected a uint8 array (BGR image), got dtype " +
+                          py::str(array.dtype()).cast<std::string>());
+  if (array.ndim() != 3 || array.shape(2) != 3)
+    throw py::value_error(std::string(name) +
+                          ": expected an H x W x 3 array (BGR image), got shape " +
+                          py::str(py::getattr(array, "shape")).cast<std::string>());
+  auto contiguous = py::array_t<uint8_t, py::array::c_style>::ensure(array);
+  if (!contiguous) throw py::error_already_set();
+  keep = contiguous;
+  return cv::Mat(static_cast<int>(contiguous.shape(0)), static_cast<int>(contiguous.shape(1)),
+                 CV_8UC3, const_cast<uint8_t*>(contiguous.data()));
+}
+
+py::array_t<double> MatxToArray(const cv::Matx33d& m) {
+  py::array_t<double> a({3, 3});
+  auto v = a.mutable_unchecked<2>();
+  for (int r = 0; r < 3; ++r)
+    for (int c = 0; c < 3; ++c) v(r, c) = m(r, c);
+  return a;
+}
+
+// ---- options -----------------------------------------------------------------------------------
+
+// Where a keyword option goes in an options struct's JSON form.
+struct OptionKey {
+  const char* kwarg;
+  const char* pointer;  // JSON pointer into the struct's ToJson()
+  bool path = false;    // a file or folder: made absolute (the library stores paths as given)
+};
+
+const std::vector<OptionKey> kPreprocessKeys = {
+    {"max_long_side", "/preprocess/max_long_side"},
+    {"max_short_side", "/preprocess/max_short_side"},
+    {"clahe", "/preprocess/clahe"},
+};
+const std::vector<OptionKey> kFeatureKeys = {
+    {"features", "/features/type"},
+    {"max_keypoints", "/features/max_keypoints"},
+    {"models", "/features/model_dir", true},
+};
+const std::vector<OptionKey> kMatcherKeys = {
+    {"matcher", "/matcher/type"},
+    {"ratio", "/matcher/ratio"},
+    {"match_backend", "/matcher/backend"},
+    {"matcher_models", "/matcher/model_dir", true},
+};
+const std::vector<OptionKey> kRegistrationKeys = {
+    {"homography", "/registration/homography/method"},
+    {"ransac_threshold", "/registration/homography/threshold_px"},
+    {"magsac_restarts", "/registration/homography/restarts"},
+    {"min_inliers", "/registration/homography/min_inliers"},
+    {"chi", "/registration/max_reprojection_error_px"},
+    {"min_inlier_ratio", "/registration/min_inlier_ratio"},
+    {"reprojection_over", "/registration/reprojection_over"},
+};
+const std::vector<OptionKey> kGlobalKeys = {
+    {"global", "/global/type"},
+    {"global_", "/global/type"},
+    {"global_descriptor", "/global/type"},
+    {"vlad_clusters", "/global/vlad/num_clusters"},
+    {"vlad_seed", "/global/vlad/seed"},
+    {"global_model", "/global/model/model_path", true},
+    {"global_width", "/global/model/width"},
+    {"global_height", "/global/model/height"},
+    {"global_multiple", "/global/model/multiple"},
+    {"global_mean", "/global/model/mean"},
+    {"global_std", "/global/model/std"},
+    {"global_channel_order", "/global/model/channel_order"},
+    {"global_output", "/global/model/output_name"},
+    {"global_threads", "/global/model/threads"},
+    {"pca_dim", "/pca/dim"},
+    {"pca_eps", "/pca/eps"},
+};
+const std::vector<OptionKey> kThreadsKey = {{"threads", "/threads"}};
+const std::vector<OptionKey> kQueryKeys = {
+    {"top_k", "/top_k"},     {"retrieve_k", "/retrieve_k"},
+    {"rerank", "/rerank"},   {"rerank_keypoints", "/rerank_keypoints"},
+    {"threads", "/threads"}, {"parallel", "/parallel"},
+    {"strict", "/strict"},
+};
+
+std::vector<OptionKey> Concat(std::initializer_list<const std::vector<OptionKey>*> parts) {
+  std::vector<OptionKey> all;
+  for (const auto* p : parts) all.insert(all.end(), p->begin(), p->end());
+  return all;
+}
+
+// A Python option value as JSON: bool, int, float, str, os.PathLike, or a list/tuple of those.
+nlohmann::json ValueToJson(const py::handle& v, const std::string& name) {
+  if (py::isinstance<py::bool_>(v)) return v.cast<bool>();
+  if (py::isinstance<py::str>(v)) return v.cast<std::string>();
+  if (py::hasattr(v, "__fspath__"))
+    return py::module_::import("os").attr("fspath")(v).cast<std::string>();
+  if (PyIndex_Check(v.ptr())) return v.cast<long long>();  // int, numpy integers
+  if (PyFloat_Check(v.ptr()) || py::hasattr(v, "__float__")) return v.cast<double>();
+  if (py::isinstance<py::list>(v) || py::isinstance<py::tuple>(v)) {
+    nlohmann::json a = nlohmann::json::array();
+    for (const auto& item : v) a.push_back(ValueToJson(item, name));
+    return a;
+  }
+  throw py::type_error("option '" + name + "': unsupported value of type " +
+                       py::str(py::type::of(v).attr("__name__")).cast<std::string>());
+}
+
+std::string KnownNames(const std::vector<OptionKey>& keys, const std::vector<std::string>& extra) {
+  std::string s;
+  for (const auto& k : keys) s += (s.empty() ? "" : ", ") + std::string(k.kwarg);
+  for (const auto& e : extra) s += ", " + e;
+  return s;
+}
+
+// Writes the keyword options named in `keys` into `j`; returns the ones left over (those the
+// caller handles itself, e.g. threads of an index), or throws TypeError for unknown names.
+py::dict ApplyOptions(const char* function, const py::kwargs& kwargs,
+                      const std::vector<OptionKey>& keys, const std::vector<std::string>& extra,
+                      nlohmann::json& j) {
+  py::dict rest;
+  std::string unknown;
+  for (const auto& [k, v] : kwargs) {
+    const std::string name = k.cast<std::string>();
+    const OptionKey* key = nullptr;
+    for (const auto& candidate : keys)
+      if (name == candidate.kwarg) key = &candidate;
+    if (key) {
+      nlohmann::json value = ValueToJson(v, name);
+      if (key->path && value.is_string() && !value.get<std::string>().empty())
+        value = fs::absolute(value.get<std::string>()).string();
+      j[nlohmann::json::json_pointer(key->pointer)] = std::move(value);
+    } else if (std::find(extra.begin(), extra.end(), name) != extra.end()) {
+      rest[k] = v;
+    } else {
+      unknown += (unknown.empty() ? "" : ", ") + name;
+    }
+  }
+  if (!unknown.empty())
+    throw py::type_error(std::string(function) + "() got unexpected keyword argument(s): " +
+                         unknown + " (known: " + KnownNames(keys, extra) + ")");
+  return rest;
+}
+
+// A keyword option the JSON form does not carry (threads / strict / quiet of some structs).
+template <typename T>
+T Cast(const py::dict& options, const char* name) {
+  try {
+    return options[name].cast<T>();
+  } catch (const py::cast_error&) {
+    throw py::type_error(std::string("option '") + name + "': expected " +
+                         (std::is_same_v<T, bool> ? "a bool" : "an int") + ", got " +
+                         py::str(py::type::of(options[name]).attr("__name__")).cast<std::string>());
+  }
+}
+
+underloc::RegisterOptions RegisterOptionsFrom(const py::kwargs& kwargs) {
+  static const auto keys =
+      Concat({&kPreprocessKeys, &kFeatureKeys, &kMatcherKeys, &kRegistrationKeys, &kThreadsKey});
+  const underloc::RegisterOptions defaults;
+  nlohmann::json j = defaults.ToJson();
+  ApplyOptions("register", kwargs, keys, {}, j);
+  return underloc::RegisterOptions::FromJson(j);
+}
+
+underloc::IndexOptions IndexOptionsFrom(const py::kwargs& kwargs) {
+  static const auto keys = Concat({&kPreprocessKeys, &kFeatureKeys, &kGlobalKeys});
+  const underloc::IndexOptions defaults;
+  nlohmann::json j = defaults.ToJson();
+  const py::dict rest =
+      ApplyOptions("Index.build", kwargs, keys, {"threads", "strict", "quiet"}, j);
+  underloc::IndexOptions o = underloc::IndexOptions::FromJson(j);
+  // As `underloc index`: a learned global model is looked for in the features' model folder.
+  if (o.global.model.model_dir.empty()) o.global.model.model_dir = o.features.model_dir;
+  if (rest.contains("threads")) o.threads = Cast<int>(rest, "threads");
+  if (rest.contains("strict")) o.strict = Cast<bool>(rest, "strict");
+  if (rest.contains("quiet")) o.quiet = Cast<bool>(rest, "quiet");
+  o.Check();
+  return o;
+}
+
+underloc::QueryOptions QueryOptionsFrom(const py::kwargs& kwargs) {
+  static const auto keys = Concat({&kQueryKeys, &kMatcherKeys, &kRegistrationKeys});
+  const underloc::QueryOptions defaults;
+  nlohmann::json j = defaults.ToJson();
+  const py::dict rest = ApplyOptions("Relocalizer", kwargs, keys, {"quiet"}, j);
+  underloc::QueryOptions o = underloc::QueryOptions::FromJson(j);
+  if (rest.contains("quiet")) o.quiet = Cast<bool>(rest, "quiet");
+  o.Check();
+  return o;
+}
+
+py::object JsonToPython(const nlohmann::json& j) {
+  return py::module_::import("json").attr("loads")(j.dump());
+}
+
+// ---- results -----------------------------------------------------------------------------------
+
+double ErrorOrNan(const underloc::RegistrationResult& r) {
+  return r.has_homography && r.error.count > 0 ? r.error.bidirectional_px
+                                               : std::numeric_limits<double>::quiet_NaN();
+}
+
+// One database candidate of a query, with the database image's key.
+struct Candidate {
+  std::string db;
+  int db_index = -1;
+  int rank = 0;
+  float global_score = 0;
+  underloc::RegistrationResult registration;
+  bool final_pass = false;
+  bool verified = true;
+};
+
+struct QueryResult {
+  std::string query;
+  bool ok = false;
+  std::string error;
+  std::vector<Candidate> candidates;
+  int best_index = -1;
+  std::vector<std::string> warnings;
+  underloc::StageTimes times;
+};
+
+struct Index {
+  underloc::Index index;
+  std::optional<nlohmann::json> build_summary;  // set by Index.build
+};
+
+struct Relocalizer {
+  const Index* index = nullptr;  // kept alive by py::keep_alive
+  std::unique_ptr<underloc::Relocalizer> relocalizer;
+};
+
+QueryResult Convert(const underloc::QueryResult& r, const underloc::Index& index) {
+  QueryResult out;
+  out.query = r.query.key;
+  out.ok = r.ok;
+  out.error = r.error;
+  out.best_index = r.best;
+  out.warnings = r.warnings;
+  out.times = r.times;
+  for (const auto& c : r.candidates) {
+    Candidate k;
+    k.db = c.db >= 0 && c.db < index.size() ? index.key(c.db) : std::string();
+    k.db_index = c.db;
+    k.rank = c.rank;
+    k.global_score = c.global_score;
+    k.registration = c.registration;
+    k.final_pass = c.final_pass;
+    k.verified = c.verified;
+    out.candidates.push_back(std::move(k));
+  }
+  return out;
+}
+
+}  // namespace
+
+PYBIND11_MODULE(underloc, m) {
+  m.doc() =
+      "UnderLoc: underwater image relocalisation and registration.\n\n"
+      "Images are numpy uint8 arrays of shape (H, W, 3) in BGR order (as cv2.imread gives them).\n"
+      "H maps a pixel (x, y, 1) of the first image (the query) to the second (the database\n"
+      "image), original pixels, pixel centres at integer coordinates.";
+  m.attr("__version__") = underloc::Version();
+  m.def("has_learned_models", &underloc::HasLearnedModels,
+        "Whether this build has the learned models (ONNX Runtime): features xfeat/superpoint, "
+        "matchers lighterglue/lightglue, learned global descriptors.");
+
+  // Translators are tried newest first: OptionError before its base class Error.
+  const auto& error = py::register_exception<underloc::Error>(m, "Error", PyExc_RuntimeError);
+  py::register_exception<underloc::OptionError>(
+      m, "OptionError", py::make_tuple(error, py::handle(PyExc_ValueError)));
+
+  py::class_<underloc::Registration>(m, "Registration",
+                                     "The registration of two images (underloc.register).")
+      .def_property_readonly(
+          "H", [](const underloc::Registration& r) { return MatxToArray(r.H); },
+          "3x3 float64 homography, first -> second image, original pixels (identity when none)")
+      .def_property_readonly(
+          "H_working",
+          [](const underloc::Registration& r) { return MatxToArray(r.detail.H_working); },
+          "The same homography in working-resolution pixels")
+      .def_readonly("accepted", &underloc::Registration::accepted)
+      .def_readonly("num_inliers", &underloc::Registration::num_inliers)
+      .def_readonly("num_matches", &underloc::Registration::num_matches)
+      .def_readonly("reprojection_error_px", &underloc::Registration::reprojection_error_px,
+                    "Bidirectional reprojection error, working pixels (NaN when no homography)")
+      .def_readonly("reason", &underloc::Registration::reason,
+                    "Why not accepted ('' when accepted)")
+      .def_property_readonly(
+          "has_homography", [](const underloc::Registration& r) { return r.detail.has_homography; })
+      .def_property_readonly("num_keypoints",
+                             [](const underloc::Registration& r) {
+                               return py::make_tuple(r.num_keypoints_first, r.num_keypoints_second);
+                             })
+      .def_readonly("features", &underloc::Registration::features)
+      .def_readonly("matcher", &underloc::Registration::matcher)
+      .def_readonly("extract_ms", &underloc::Registration::extract_ms)
+      .def_readonly("match_ms", &underloc::Registration::match_ms)
+      .def("__repr__", [](const underloc::Registration& r) {
+        return std::string("<underloc.Registration ") + (r.accepted ? "accepted" : "rejected") +
+               ", " + std::to_string(r.num_inliers) + "/" + std::to_string(r.num_matches) +
+               " inliers" + (r.accepted ? "" : ": " + r.reason) + ">";
+      });
+
+  m.def(
+      "register",
+      [](const py::array& first, const py::array& second, const py::kwargs& kwargs) {
+        const underloc::RegisterOptions options = RegisterOptionsFrom(kwargs);
+        py::object keep_first, keep_second;
+        const cv::Mat a = ImageFromArray(first, "first", keep_first);
+        const cv::Mat b = ImageFromArray(second, "second", keep_second);
+        py::gil_scoped_release release;
+        return underloc::RegisterImages(a, b, options);
+      },
+      py::arg("first"), py::arg("second"),
+      "register(first, second, **options) -> Registration\n\n"
+      "Registers two BGR images; H maps a pixel of `first` to `second`. Options (CLI flag names):\n"
+      "max_long_side, max_short_side, clahe, features, max_keypoints, models, matcher, ratio,\n"
+      "match_backend, matcher_models, homography, ransac_threshold, magsac_restarts, min_inliers,\n"
+      "chi, min_inlier_ratio, reprojection_over, threads.");
+
+  py::class_<Candidate>(m, "Candidate", "One database candidate of a query.")
+      .def_readonly("db", &Candidate::db, "Key of the database image (its file name)")
+      .def_readonly("db_index", &Candidate::db_index, "Row of the database image in the index")
+      .def_readonly("rank", &Candidate::rank, "1-based global retrieval rank")
+      .def_readonly("global_score", &Candidate::global_score, "Cosine similarity")
+      .def_property_readonly(
+          "H", [](const Candidate& c) { return MatxToArray(c.registration.H); },
+          "3x3 float64 homography, query -> database image, original pixels")
+      .def_property_readonly(
+          "H_working", [](const Candidate& c) { return MatxToArray(c.registration.H_working); })
+      .def_property_readonly("accepted", [](const Candidate& c) { return c.registration.accepted; })
+      .def_property_readonly("num_inliers",
+                             [](const Candidate& c) { return c.registration.num_inliers; })
+      .def_property_readonly("num_matches",
+                             [](const Candidate& c) { return c.registration.num_matches; })
+      .def_property_readonly(
+          "reprojection_error_px", [](const Candidate& c) { return ErrorOrNan(c.registration); },
+          "Bidirectional reprojection error, working pixels (NaN when no homography)")
+      .def_property_readonly("reason", [](const Candidate& c) { return c.registration.reason; })
+      .def_property_readonly("has_homography",
+                             [](const Candidate& c) { return c.registration.has_homography; })
+      .def_readonly("final_pass", &Candidate::final_pass,
+                    "The registration is the full-keypoint pass (the best candidate)")
+      .def_readonly("verified", &Candidate::verified, "False: listed by retrieval only")
+      .def("__repr__", [](const Candidate& c) {
+        return "<underloc.Candidate " + c.db + " rank " + std::to_string(c.rank) + ", " +
+               std::to_string(c.registration.num_inliers) + " inliers" +
+               (c.registration.accepted ? ", accepted" : "") + ">";
+      });
+
+  py::class_<QueryResult>(m, "QueryResult", "The result of one query.")
+      .def_readonly("query", &QueryResult::query, "The query's key")
+      .def_readonly("ok", &QueryResult::ok, "False: the query image itself failed (see error)")
+      .def_readonly("error", &QueryResult::error)
+      .def_readonly("candidates", &QueryResult::candidates, "In global rank order")
+      .def_property_readonly(
+          "best",
+          [](const QueryResult& r) -> py::object {
+            if (r.best_index < 0) return py::none();
+            return py::cast(r.candidates[r.best_index]);
+          },
+          "The rerank winner (most inliers), or None")
+      .def_property_readonly(
+          "accepted",
+          [](const QueryResult& r) {
+            return r.best_index >= 0 && r.candidates[r.best_index].registration.accepted;
+          },
+          "Whether the best candidate is accepted")
+      .def_readonly("warnings", &QueryResult::warnings)
+      .def_property_readonly("timing_ms",
+                             [](const QueryResult& r) {
+                               py::dict d;
+                               d["load"] = r.times.load_ms;
+                               d["extract"] = r.times.extract_ms;
+                               d["global"] = r.times.global_ms;
+                               d["retrieve"] = r.times.retrieve_ms;
+                               d["match"] = r.times.match_ms;
+                               d["verify"] = r.times.verify_ms;
+                               d["total"] = r.times.total_ms();
+                               return d;
+                             })
+      .def("__repr__", [](const QueryResult& r) {
+        std::string s = "<underloc.QueryResult " + r.query + ": ";
+        if (r.best_index < 0) return s + "no match>";
+        const auto& b = r.candidates[r.best_index];
+        return s + "best " + b.db + (b.registration.accepted ? " (accepted)>" : " (rejected)>");
+      });
+
+  py::class_<Index>(m, "Index", "An index of database images on disk (underloc index).")
+      .def_static(
+          "build",
+          [](const fs::path& images_dir, const fs::path& index_dir, const py::kwargs& kwargs) {
+            const underloc::IndexOptions options = IndexOptionsFrom(kwargs);
+            auto out = std::make_unique<Index>();
+            {
+              py::gil_scoped_release release;
+              const auto items = underloc::ImageItemsFromFolder(images_dir);
+              const auto summary = underloc::Index::Build(items, index_dir, options);
+              out->index = underloc::Index::Open(index_dir);
+              out->build_summary = summary.ToJson();
+            }
+            return out;
+          },
+          py::arg("images_dir"), py::arg("index_dir"),
+          "build(images_dir, index_dir, **options) -> Index\n\n"
+          "Builds (or resumes) the index of every image in images_dir and opens it. Options (CLI\n"
+          "flag names): max_long_side, max_short_side, clahe, features, max_keypoints, models,\n"
+          "global_ (or global_descriptor), vlad_clusters, vlad_seed, global_model, global_width,\n"
+          "global_height, global_multiple, global_mean, global_std, global_channel_order,\n"
+          "global_output, global_threads, pca_dim, pca_eps, threads, strict, quiet.")
+      .def_static(
+          "open",
+          [](const fs::path& index_dir, std::optional<fs::path> models,
+             std::optional<fs::path> global_model, int model_threads) {
+            underloc::IndexOpenOptions open;
+            if (models) open.models_dir = fs::absolute(*models).string();
+            if (global_model) open.global_model = fs::absolute(*global_model).string();
+            open.model_threads = model_threads;
+            auto out = std::make_unique<Index>();
+            py::gil_scoped_release release;
+            out->index = underloc::Index::Open(index_dir, open);
+            return out;
+          },
+          py::arg("index_dir"), py::arg("models") = py::none(),
+          py::arg("global_model") = py::none(), py::arg("model_threads") = 0,
+          "open(index_dir, models=None, global_model=None, model_threads=0) -> Index\n\n"
+          "Opens a built index; models / global_model replace the stored model locations.")
+      .def_property_readonly("size", [](const Index& i) { return i.index.size(); })
+      .def("__len__", [](const Index& i) { return i.index.size(); })
+      .def(
+          "keys",
+          [](const Index& i) {
+            std::vector<std::string> keys;
+            for (int k = 0; k < i.index.size(); ++k) keys.push_back(i.index.key(k));
+            return keys;
+          },
+          "Keys (file names) of the database images, in index order")
+      .def(
+          "path",
+          [](const Index& i, int k) {
+            if (k < 0 || k >= i.index.size()) throw py::index_error("index row out of range");
+            return i.index.path(k);
+          },
+          py::arg("db_index"), "File the database image was read from")
+      .def_property_readonly("dir", [](const Index& i) { return i.index.dir(); })
+      .def_property_readonly(
+          "options", [](const Index& i) { return JsonToPython(i.index.options().ToJson()); },
+          "The options that made the index (as stored in index.json)")
+      .def_property_readonly(
+          "build_summary",
+          [](const Index& i) -> py::object {
+            if (!i.build_summary) return py::none();
+            return JsonToPython(*i.build_summary);
+          },
+          "What Index.build did (counts, errors, timings); None for an opened index")
+      .def("__repr__", [](const Index& i) {
+        return "<underloc.Index " + i.index.dir().string() + ", " + std::to_string(i.index.size()) +
+               " images>";
+      });
+
+  py::class_<Relocalizer>(m, "Relocalizer",
+                          "Relocalises query images against an Index (which it keeps alive).")
+      .def(py::init([](const Index& index, const py::kwargs& kwargs) {
+             underloc::QueryOptions options = QueryOptionsFrom(kwargs);
+             // As `underloc query`: learned matchers are looked for in the index's model folder.
+             if (options.matcher.model_dir.empty())
+               options.matcher.model_dir = index.index.options().features.model_dir;
+             auto out = std::make_unique<Relocalizer>();
+             out->index = &index;
+             py::gil_scoped_release release;
+             out->relocalizer = std::make_unique<underloc::Relocalizer>(index.index, options);
+             return out;
+           }),
+           py::arg("index"), py::keep_alive<1, 2>(),
+           "Relocalizer(index, **options)\n\n"
+           "Options (CLI flag names): top_k, retrieve_k, rerank, rerank_keypoints, threads,\n"
+           "parallel, strict, quiet, matcher, ratio, match_backend, matcher_models, homography,\n"
+           "ransac_threshold, magsac_restarts, min_inliers, chi, min_inlier_ratio,\n"
+           "reprojection_over.")
+      .def(
+          "query",
+          [](const Relocalizer& r, const py::array& image, const std::string& key) {
+            py::object keep;
+            const cv::Mat bgr = ImageFromArray(image, "image", keep);
+            underloc::QueryResult result;
+            {
+              py::gil_scoped_release release;
+              result = r.relocalizer->Query(bgr, key);
+            }
+            return Convert(result, r.index->index);
+          },
+          py::arg("image"), py::arg("key") = "query",
+          "query(image, key='query') -> QueryResult: one BGR image, original pixels")
+      .def(
+          "run",
+          [](const Relocalizer& r, const fs::path& images_dir) {
+            underloc::QueryRun run;
+            {
+              py::gil_scoped_release release;
+              run = r.relocalizer->Run(underloc::ImageItemsFromFolder(images_dir));
+            }
+            std::vector<QueryResult> out;
+            for (const auto& q : run.results) out.push_back(Convert(q, r.index->index));
+            return out;
+          },
+          py::arg("images_dir"),
+          "run(images_dir) -> list of QueryResult: every image of a folder (key = file name); a "
+          "bad image gives a result with ok False unless strict");
+}
