@@ -10,6 +10,7 @@
 #include "underloc/core/error.h"
 #include "underloc/core/fs.h"
 #include "underloc/core/progress.h"
+#include "underloc/geometry/homography.h"
 
 namespace underloc::change {
 namespace fs = std::filesystem;
@@ -254,16 +255,6 @@ SsimResult Ssim(const cv::Mat& a, const cv::Mat& b, const cv::Mat& region,
   return r;
 }
 
-void CheckHomography(const cv::Matx33d& H, const std::string& what) {
-  for (int i = 0; i < 9; ++i) {
-    if (!std::isfinite(H.val[i])) throw Error(what + ": homography has a non-finite entry");
-  }
-  const double scale = cv::norm(H, cv::NORM_INF);
-  if (scale == 0.0 || std::abs(cv::determinant(H)) <= 1e-12 * scale * scale * scale) {
-    throw Error(what + ": homography is singular");
-  }
-}
-
 cv::Mat WarpNearest(const cv::Mat& src, const cv::Matx33d& H_src_to_dst, cv::Size dst_size) {
   cv::Mat dst;
   cv::warpPerspective(src, dst, cv::Mat(H_src_to_dst), dst_size, cv::INTER_NEAREST,
@@ -395,50 +386,6 @@ ChangeResult CompareRegisteredPair(const cv::Mat& query_bgr, const cv::Mat& db_b
   r.diff_changed_px = cv::countNonZero(r.diff_changed_mask);
   r.time_ms = sw.ElapsedMs();
   return r;
-}
-
-cv::Matx33d ReadHomographyFile(const fs::path& path) {
-  const std::string text = ReadFileToString(path);
-  std::vector<double> v;
-  const auto first = text.find_first_not_of(" \t\r\n");
-  if (first != std::string::npos && text[first] == '{') {
-    const nlohmann::json j = ReadJsonFile(path);
-    if (!j.contains("H")) throw Error(path.string() + ": JSON homography needs key \"H\"");
-    try {
-      for (const auto& e : j.at("H")) {
-        if (e.is_array()) {
-          if (e.size() != 3) throw Error(path.string() + ": \"H\" rows must have 3 numbers");
-          for (const auto& x : e) v.push_back(x.get<double>());
-        } else {
-          v.push_back(e.get<double>());
-        }
-      }
-    } catch (const nlohmann::json::exception& e) {
-      throw Error(path.string() + ": \"H\" must hold 9 numbers: " + e.what());
-    }
-  } else {
-    std::string t = text;
-    std::replace(t.begin(), t.end(), ',', ' ');
-    std::replace(t.begin(), t.end(), ';', ' ');
-    std::istringstream in(t);
-    std::string tok;
-    while (in >> tok) {
-      try {
-        std::size_t pos = 0;
-        v.push_back(std::stod(tok, &pos));
-        if (pos != tok.size()) throw std::invalid_argument(tok);
-      } catch (const std::exception&) {
-        throw Error(path.string() + ": not a number in the homography: '" + tok + "'");
-      }
-    }
-  }
-  if (v.size() != 9) {
-    throw Error(path.string() + ": homography needs 9 numbers, found " + std::to_string(v.size()));
-  }
-  cv::Matx33d H;
-  for (int i = 0; i < 9; ++i) H.val[i] = v[i];
-  CheckHomography(H, path.string());
-  return H;
 }
 
 namespace {

@@ -120,8 +120,6 @@ cv::Mat WarpedFrameMask(cv::Size src_size, const cv::Matx33d& H_src_to_dst, cv::
 cv::Mat WarpLinear(const cv::Mat& src, const cv::Matx33d& H_src_to_dst, cv::Size dst_size);
 // Corners of the src frame's outer edge ((-0.5, -0.5) ... (w - 0.5, h - 0.5)) mapped by H.
 std::vector<cv::Point2d> WarpedFrameOutline(cv::Size src_size, const cv::Matx33d& H_src_to_dst);
-// Throws underloc::Error unless H is finite and invertible.
-void CheckHomography(const cv::Matx33d& H, const std::string& what);
 
 struct ChangeResult {
   cv::Size query_size, db_size;
@@ -168,10 +166,6 @@ struct ChangeResult {
 ChangeResult CompareRegisteredPair(const cv::Mat& query_bgr, const cv::Mat& db_bgr,
                                    const cv::Matx33d& H_query_to_db, const MaskPair& masks,
                                    const ChangeOptions& options);
-
-// Reads H from JSON {"H": [9 numbers, row-major]} (or {"H": [[3], [3], [3]]}) or a plain-text
-// file of 9 numbers (3 lines of 3; commas allowed). Throws underloc::Error naming the file.
-cv::Matx33d ReadHomographyFile(const std::filesystem::path& path);
 
 // change.json content (schema "underloc.change/1"); images are not embedded.
 nlohmann::json ChangeResultToJson(const ChangeResult& r, const ChangeOptions& options);

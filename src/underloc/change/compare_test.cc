@@ -2,15 +2,12 @@
 
 #include <gtest/gtest.h>
 
-#include <filesystem>
 #include <opencv2/imgproc.hpp>
 
 #include "underloc/core/error.h"
-#include "underloc/core/fs.h"
 
 namespace underloc::change {
 namespace {
-namespace fs = std::filesystem;
 
 cv::Mat Mask(cv::Size size, std::initializer_list<cv::Rect> rects) {
   cv::Mat m = cv::Mat::zeros(size, CV_8U);
@@ -51,13 +48,11 @@ TEST(Warp, QuarterTurnFollowsThePixelCentreConvention) {
   EXPECT_EQ(cv::countNonZero(WarpedFrameMask(src.size(), H, rot.size())), 1200);
 }
 
-TEST(Warp, OutlineAndDegenerateH) {
+TEST(Warp, Outline) {
   const auto o = WarpedFrameOutline({4, 3}, cv::Matx33d(1, 0, 10, 0, 1, 20, 0, 0, 1));
   ASSERT_EQ(o.size(), 4u);
   EXPECT_EQ(o[0], cv::Point2d(9.5, 19.5));
   EXPECT_EQ(o[2], cv::Point2d(13.5, 22.5));
-  EXPECT_THROW(CheckHomography(cv::Matx33d(1, 0, 0, 1, 0, 0, 0, 0, 1), "H"), Error);
-  EXPECT_THROW(CheckHomography(cv::Matx33d(NAN, 0, 0, 0, 1, 0, 0, 0, 1), "H"), Error);
 }
 
 TEST(Iou, GoldenCasesByHand) {
@@ -275,30 +270,6 @@ TEST(Compare, SizeMismatchAndBadHThrow) {
   ChangeOptions bad;
   bad.scale_m_per_px = -1;
   EXPECT_THROW(CompareRegisteredPair(p.query, p.db, p.H, masks, bad), OptionError);
-}
-
-TEST(HomographyFile, JsonAndTextForms) {
-  const fs::path dir = fs::path(UNDERLOC_TEST_TMP) / "change_compare_test";
-  fs::remove_all(dir);
-  WriteFileAtomic(dir / "flat.json", R"({"H": [1, 0, 3, 0, 1, -2, 0, 0, 1]})");
-  WriteFileAtomic(dir / "nested.json", R"({"H": [[1, 0, 3], [0, 1, -2], [0, 0, 1]], "x": 1})");
-  WriteFileAtomic(dir / "h.txt", "1 0 3\n0, 1, -2\n0 0 1\n");
-  const cv::Matx33d expect(1, 0, 3, 0, 1, -2, 0, 0, 1);
-  for (const char* f : {"flat.json", "nested.json", "h.txt"}) {
-    EXPECT_EQ(cv::norm(ReadHomographyFile(dir / f) - expect), 0.0) << f;
-  }
-  WriteFileAtomic(dir / "short.txt", "1 0 3 0 1 -2 0 0\n");
-  WriteFileAtomic(dir / "nokey.json", R"({"h": [1]})");
-  WriteFileAtomic(dir / "word.txt", "1 0 3 0 one -2 0 0 1\n");
-  WriteFileAtomic(dir / "singular.txt", "1 2 0 2 4 0 0 0 1\n");
-  for (const char* f : {"short.txt", "nokey.json", "word.txt", "singular.txt", "missing.txt"}) {
-    try {
-      ReadHomographyFile(dir / f);
-      ADD_FAILURE() << f;
-    } catch (const Error& e) {
-      EXPECT_NE(std::string(e.what()).find(f), std::string::npos) << e.what();
-    }
-  }
 }
 
 TEST(ChangeCsv, HeaderAndRow) {

@@ -69,9 +69,8 @@ double GrafCornerError(int n, const std::string& flags = "") {
   EXPECT_TRUE(j["accepted"].get<bool>()) << j.dump();
   EXPECT_EQ(j["features"], "rootsift");
   EXPECT_EQ(j["matcher"], "mnn");
-  cv::Matx33d H;
-  for (int i = 0; i < 9; ++i) H.val[i] = j["H"][i];
-  const auto T = ReadHomographyText((g / ("H1to" + std::to_string(n) + "p")).string());
+  const cv::Matx33d H = ReadHomographyFile(out);
+  const cv::Matx33d T = ReadHomographyFile(g / ("H1to" + std::to_string(n) + "p"));
   return MeanCornerError(H, T, 800, 640);
 }
 

@@ -14,9 +14,10 @@
 #include "underloc/cli/command.h"
 #include "underloc/core/error.h"
 #include "underloc/core/fs.h"
+#include "underloc/geometry/homography.h"
 #include "underloc/pipeline/registration.h"
-#ifdef UNDERLOC_HAVE_ONNX
-#include "underloc/onnx/sam2.h"
+#ifdef UNDERLOC_CHANGE_SAM2
+#include "underloc/change/sam2_masks.h"
 #endif
 
 namespace underloc::cli {
@@ -30,9 +31,10 @@ struct ChangeArgs {
   std::string masks_query, masks_db, masks_dir;
   std::string segmenter;                   // "" = files when any mask flag is given, else classical
   std::string sam2_encoder, sam2_decoder;  // ONNX files for --segmenter sam2
-  std::string mask_kind = "binary";
+  // Text forms of enum options, defaulting to the option structs' defaults.
+  std::string mask_kind = MaskKindName(MaskSourceOptions{}.kind);
   std::string classes;
-  std::string colour_norm = "mean_std";
+  std::string colour_norm = ColourNormName(ChangeOptions{}.colour_norm);
   bool json = false;
   ChangeOptions change;
   ClassicalOptions classical;
@@ -59,7 +61,7 @@ int Run(ChangeArgs a) {
       throw OptionError("--segmenter files needs --masks DIR or both --masks-query and --masks-db");
     }
   } else if (segmenter == "sam2") {
-#ifndef UNDERLOC_HAVE_ONNX
+#ifndef UNDERLOC_CHANGE_SAM2
     throw OptionError(
         "--segmenter sam2 needs a build with ONNX Runtime (scripts/setup-onnxruntime.sh)");
 #endif
@@ -94,9 +96,9 @@ int Run(ChangeArgs a) {
   so.kind = ParseMaskKind(a.mask_kind);
   so.class_table = a.classes;
   so.classical = a.classical;
-#ifdef UNDERLOC_HAVE_ONNX
+#ifdef UNDERLOC_CHANGE_SAM2
   if (segmenter == "sam2") {
-    const auto sam = onnx::LoadSam2(a.sam2_encoder, a.sam2_decoder);
+    const Sam2Models sam = LoadSam2(a.sam2_encoder, a.sam2_decoder);
     so.sam2_encoder = sam.encoder;
     so.sam2_decoder = sam.decoder;
   }
@@ -153,9 +155,10 @@ CommandRegistrar reg(
           ->check(CLI::ExistingFile);
       app.add_option("--masks", a->masks_dir, "Folder of masks named by image file stem")
           ->check(CLI::ExistingDirectory);
-      app.add_option("--segmenter", a->segmenter,
-                     "Mask source: classical (SLIC, no model), files or sam2 (default: files when mask "
-                     "flags are given, else classical)");
+      app.add_option(
+          "--segmenter", a->segmenter,
+          "Mask source: classical (SLIC, no model), files or sam2 (default: files when mask "
+          "flags are given, else classical)");
       app.add_option("--sam2-encoder", a->sam2_encoder,
                      "SAM2 image encoder ONNX (samexporter split) for --segmenter sam2");
       app.add_option("--sam2-decoder", a->sam2_decoder,

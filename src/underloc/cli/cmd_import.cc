@@ -18,6 +18,7 @@ namespace {
 using namespace underloc;
 using namespace underloc::datasets;
 
+// Flags bind to the option structs' fields, so their defaults are the structs' defaults.
 struct ImportArgs {
   std::string input;
   std::string out;
@@ -25,33 +26,20 @@ struct ImportArgs {
   std::string utm_zone;
   std::string origin;  // "E,N"
   bool strict = false;
-  bool overwrite = false;
-  std::string place = "copy";  // copy | symlink | hardlink
+  WriteSequenceOptions write;
+  std::string place = ImageCopyModeName(WriteSequenceOptions{}.copy_mode);  // text of copy_mode
   bool download = false;
-  int parallel = 4;
-  int retries = 3;
-  long timeout_s = 300;
-  bool undistort = false;
-  int crop_px = 0;
-  int max_long_side_px = 0;
+  DownloadOptions download_options;  // dir = --images
   std::string format;
   std::string include_prefix, exclude_prefix;
 };
 
 WriteSequenceOptions WriteOptions(const ImportArgs& a) {
-  WriteSequenceOptions w;
-  w.overwrite = a.overwrite;
-  w.undistort = a.undistort;
-  w.crop_px = a.crop_px;
-  w.max_long_side_px = a.max_long_side_px;
-  if (a.place == "copy") {
-    w.copy_mode = ImageCopyMode::kCopy;
-  } else if (a.place == "symlink") {
-    w.copy_mode = ImageCopyMode::kSymlink;
-  } else if (a.place == "hardlink") {
-    w.copy_mode = ImageCopyMode::kHardlink;
-  } else {
-    throw OptionError("--place must be copy, symlink or hardlink, got '" + a.place + "'");
+  WriteSequenceOptions w = a.write;
+  try {
+    w.copy_mode = ParseImageCopyMode(a.place);
+  } catch (const OptionError& e) {
+    throw OptionError(std::string("--place: ") + e.what());
   }
   w.Check();
   return w;
@@ -59,23 +47,26 @@ WriteSequenceOptions WriteOptions(const ImportArgs& a) {
 
 void CheckOutput(const ImportArgs& a) {
   namespace fs = std::filesystem;
-  if (fs::exists(a.out) && !fs::is_empty(a.out) && !a.overwrite) {
+  if (fs::exists(a.out) && !fs::is_empty(a.out) && !a.write.overwrite) {
     throw Error("output folder is not empty: " + a.out + " (use --overwrite)");
   }
 }
 
 void AddWriteFlags(CLI::App* sub, ImportArgs& a) {
   sub->add_option("--out", a.out, "Output sequence folder (current VSLAM-LAB layout)")->required();
-  sub->add_flag("--overwrite", a.overwrite, "Write into a non-empty output folder");
+  sub->add_flag("--overwrite", a.write.overwrite, "Write into a non-empty output folder");
   sub->add_option("--place", a.place, "How images reach rgb_0/: copy, symlink or hardlink")
       ->capture_default_str();
-  sub->add_flag("--undistort", a.undistort,
+  sub->add_flag("--undistort", a.write.undistort,
                 "Remove lens distortion with the calibration (re-encodes the images)");
-  sub->add_option("--crop", a.crop_px, "Pixels cut from every side (re-encodes the images)")
-      ->check(CLI::NonNegativeNumber);
-  sub->add_option("--max-long-side", a.max_long_side_px,
-                  "Downscale so the long side is at most this many pixels (0 = keep)")
-      ->check(CLI::NonNegativeNumber);
+  sub->add_option("--crop", a.write.crop_px, "Pixels cut from every side (re-encodes the images)")
+      ->check(CLI::NonNegativeNumber)
+      ->capture_default_str();
+  sub->add_option("--resize-long-side", a.write.max_long_side_px,
+                  "Downscale the imported images so the long side is at most this many pixels "
+                  "(re-encodes them; 0 = keep)")
+      ->check(CLI::NonNegativeNumber)
+      ->capture_default_str();
 }
 
 int RunSquidle(const ImportArgs& a) {
@@ -96,11 +87,8 @@ int RunSquidle(const ImportArgs& a) {
   std::string download_failures;
   if (a.download) {
     if (a.images.empty()) throw OptionError("--download needs --images DIR (the destination)");
-    DownloadOptions d;
+    DownloadOptions d = a.download_options;
     d.dir = a.images;
-    d.parallel = a.parallel;
-    d.retries = a.retries;
-    d.timeout_s = a.timeout_s;
     const auto items = SquidleDownloadItems(a.input);
     const DownloadReport r = DownloadFiles(items, d);
     download_failures = "row,url,reason\n";
@@ -177,10 +165,12 @@ underloc::cli::CommandRegistrar reg(
       sq->add_flag("--download", a->download,
                    "Fetch http(s) path_best URLs into --images first (libcurl; resumable, skips "
                    "files already there)");
-      sq->add_option("--parallel", a->parallel, "Concurrent downloads")->capture_default_str();
-      sq->add_option("--retries", a->retries, "Extra attempts per failed download")
+      sq->add_option("--downloads", a->download_options.parallel,
+                     "Concurrent downloads with --download")
           ->capture_default_str();
-      sq->add_option("--timeout", a->timeout_s, "Seconds per download attempt")
+      sq->add_option("--retries", a->download_options.retries, "Extra attempts per failed download")
+          ->capture_default_str();
+      sq->add_option("--timeout", a->download_options.timeout_s, "Seconds per download attempt")
           ->capture_default_str();
       AddWriteFlags(sq, *a);
       sq->callback([mode] { *mode = "squidle"; });

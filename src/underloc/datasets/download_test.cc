@@ -243,7 +243,7 @@ TEST(Download, ImportSquidleDownloadEndToEnd) {
                       srv.Url("/media/gone.jpg") + ",2018-07-18 03:00:02,26.6363,127.8655,37\n");
   const std::string cmd = "'" + cli.string() + "' import squidle '" + (d / "export.csv").string() +
                           "' --images '" + (d / "imgs").string() + "' --out '" +
-                          (d / "seq").string() + "' --download --retries 1 --parallel 2";
+                          (d / "seq").string() + "' --download --retries 1 --downloads 2";
   ASSERT_EQ(RunCli(cmd), 0);
   srv.Stop();
   EXPECT_EQ(ReadFileToString(d / "imgs" / "a.jpg"), srv.files["/media/a.jpg"]);

@@ -1,34 +1,22 @@
 #include "underloc/datasets/folders.h"
 
-#include <algorithm>
-#include <cctype>
-
 #include "underloc/core/error.h"
 #include "underloc/datasets/csv.h"
 #include "underloc/datasets/utm.h"
+#include "underloc/io/image.h"
 
 namespace underloc::datasets {
 namespace fs = std::filesystem;
 
-bool IsImageFile(const fs::path& p) {
-  std::string e = p.extension().string();
-  std::transform(e.begin(), e.end(), e.begin(), [](unsigned char c) { return std::tolower(c); });
-  return e == ".jpg" || e == ".jpeg" || e == ".png" || e == ".tif" || e == ".tiff" || e == ".bmp" ||
-         e == ".webp";
-}
-
-std::vector<fs::path> ListImages(const fs::path& dir) {
-  std::vector<fs::path> out;
-  if (!fs::is_directory(dir)) return out;
-  for (const auto& e :
-       fs::recursive_directory_iterator(dir, fs::directory_options::follow_directory_symlink)) {
-    if (e.is_regular_file() && IsImageFile(e.path())) out.push_back(e.path());
-  }
-  std::sort(out.begin(), out.end());
-  return out;
-}
-
 namespace {
+// Every image below `dir` (sorted by path); empty when there is none.
+std::vector<fs::path> ImagesBelow(const fs::path& dir) {
+  ListImagesOptions o;
+  o.recursive = true;
+  o.allow_empty = true;
+  return ListImages(dir, o).images;
+}
+
 std::vector<std::string> AtFields(const std::string& name) {
   std::vector<std::string> f;
   std::size_t start = 0;
@@ -43,7 +31,8 @@ std::vector<std::string> AtFields(const std::string& name) {
 }  // namespace
 
 bool IsVprFolder(const fs::path& dir) {
-  for (const auto& p : ListImages(dir)) {
+  if (!fs::is_directory(dir)) return false;
+  for (const auto& p : ImagesBelow(dir)) {
     const auto f = AtFields(p.filename().string());
     if (f.size() >= 3 && ParseFiniteDouble(f[1]) && ParseFiniteDouble(f[2])) return true;
   }
@@ -56,7 +45,8 @@ Sequence ReadVprFolder(const fs::path& dir_in) {
   seq.format = "vpr-folder";
   seq.root = dir;
   seq.name = dir.filename().string();
-  const auto images = ListImages(dir);
+  if (!fs::is_directory(dir)) throw Error(dir.string() + ": no images found (not a folder)");
+  const auto images = ImagesBelow(dir);
   if (images.empty()) throw Error(dir.string() + ": no images found");
   for (const auto& p : images) {
     const auto f = AtFields(p.filename().string());

@@ -1,8 +1,8 @@
 #pragma once
 // Image-folder datasets:
-//  - gmberton/VPR-methods-evaluation folders: images (recursively) whose file names carry UTM as
-//    `@<east>@<north>@<zone number>@<zone letter>@<lat>@<lon>@…@.jpg` (only east and north are
-//    required; the zone is kept when present).
+//  - gmberton/VPR-methods-evaluation folders: images (listed recursively by io's ListImages) whose
+//    file names carry UTM as `@<east>@<north>@<zone number>@<zone letter>@<lat>@<lon>@…@.jpg`
+//    (only east and north are required; the zone is kept when present).
 //  - a generic folder of images plus a CSV with a header `image,x,y` (metres) or `image,lat,lon`
 //    (WGS84, converted to UTM with one zone per dataset). `image` is relative to the images folder.
 #include <filesystem>
@@ -13,12 +13,7 @@
 
 namespace underloc::datasets {
 
-// Image file extensions the readers list (lower-case, with dot).
-bool IsImageFile(const std::filesystem::path& p);
-// Image files under dir, recursively, sorted by relative path.
-std::vector<std::filesystem::path> ListImages(const std::filesystem::path& dir);
-
-// True when at least one image under dir has an `@east@north@` name.
+// True when at least one image under dir has an `@east@north@` name (false for a non-folder).
 bool IsVprFolder(const std::filesystem::path& dir);
 // Reads a VPR-methods-evaluation folder. Throws naming the file whose name does not parse
 // (a name without '@' fields is an error: the folder mixes conventions).

@@ -261,6 +261,33 @@ TEST(VprFolder, ReadsUtmFromNames) {
   ExpectErrorWith([&] { ReadVprFolder(d); }, {"plain.jpg", "@<east>@<north>@"});
 }
 
+TEST(VprFolder, ListsSubFoldersAndLeavesHiddenFilesOut) {
+  const fs::path d = Fresh("vpr_nested");
+  fs::create_directories(d / "queries" / "day1");
+  Touch(d / "queries" / "day1" / "@0543256.96@4178906.70@10@S@@@.jpg");
+  Touch(d / "queries" / "@0543260.00@4178910.00@10@S@@@.png");
+  Touch(d / "queries" / "._@0543260.00@4178910.00@10@S@@@.png");  // hidden: not an image row
+  Touch(d / "queries" / "notes.txt");
+  const Sequence s = ReadVprFolder(d);
+  ASSERT_EQ(s.images.size(), 2u);
+  EXPECT_EQ(s.images[0].name,
+            (fs::path("queries") / "@0543260.00@4178910.00@10@S@@@.png").string());
+  EXPECT_EQ(s.images[1].name,
+            (fs::path("queries") / "day1" / "@0543256.96@4178906.70@10@S@@@.jpg").string());
+  EXPECT_FALSE(IsVprFolder(d / "missing"));
+  EXPECT_FALSE(IsVprFolder(d / "queries" / "notes.txt"));
+  EXPECT_FALSE(IsVprFolder(Fresh("vpr_empty")));
+  ExpectErrorWith([&] { ReadVprFolder(Fresh("vpr_empty")); }, {"vpr_empty", "no images"});
+}
+
+TEST(WriteSequence, ImageCopyModeNamesRoundTrip) {
+  for (const ImageCopyMode m :
+       {ImageCopyMode::kCopy, ImageCopyMode::kSymlink, ImageCopyMode::kHardlink})
+    EXPECT_EQ(ParseImageCopyMode(ImageCopyModeName(m)), m);
+  EXPECT_EQ(ImageCopyModeName(WriteSequenceOptions{}.copy_mode), "copy");
+  EXPECT_THROW(ParseImageCopyMode("move"), OptionError);
+}
+
 TEST(PositionsCsv, MetricAndLatLonAndErrors) {
   const fs::path d = Fresh("generic");
   Touch(d / "a.jpg");

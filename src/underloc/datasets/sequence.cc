@@ -69,6 +69,25 @@ std::vector<int> AssociateByTimestamp(const std::vector<std::int64_t>& image_ns,
   return out;
 }
 
+ImageCopyMode ParseImageCopyMode(const std::string& name) {
+  if (name == "copy") return ImageCopyMode::kCopy;
+  if (name == "symlink") return ImageCopyMode::kSymlink;
+  if (name == "hardlink") return ImageCopyMode::kHardlink;
+  throw OptionError("image placement must be copy, symlink or hardlink, got '" + name + "'");
+}
+
+std::string ImageCopyModeName(ImageCopyMode mode) {
+  switch (mode) {
+    case ImageCopyMode::kSymlink:
+      return "symlink";
+    case ImageCopyMode::kHardlink:
+      return "hardlink";
+    case ImageCopyMode::kCopy:
+      break;
+  }
+  return "copy";
+}
+
 void WriteSequenceOptions::Check() const {
   if (crop_px < 0) throw OptionError("write sequence: crop_px must be >= 0");
   if (max_long_side_px < 0) throw OptionError("write sequence: max_long_side_px must be >= 0");

@@ -62,6 +62,9 @@ std::vector<int> AssociateByTimestamp(const std::vector<std::int64_t>& image_ns,
 
 // How WriteSequence places image files into rgb_0/.
 enum class ImageCopyMode { kCopy, kSymlink, kHardlink };
+// "copy" | "symlink" | "hardlink"; Parse throws OptionError for any other name.
+ImageCopyMode ParseImageCopyMode(const std::string& name);
+std::string ImageCopyModeName(ImageCopyMode mode);
 
 struct WriteSequenceOptions {
   ImageCopyMode copy_mode = ImageCopyMode::kCopy;  // how images reach rgb_0/

@@ -1,12 +1,15 @@
 #include "underloc/geometry/homography.h"
 
+#include <algorithm>
 #include <cmath>
 #include <exception>
-#include <fstream>
 #include <limits>
 #include <opencv2/calib3d.hpp>
+#include <sstream>
+#include <stdexcept>
 
 #include "underloc/core/error.h"
+#include "underloc/core/fs.h"
 #include "underloc/core/json_fields.h"
 
 namespace underloc {
@@ -214,12 +217,87 @@ double MeanCornerError(const cv::Matx33d& He, const cv::Matx33d& Ht, int width, 
   return s / 4;
 }
 
-cv::Matx33d ReadHomographyText(const std::string& path) {
-  std::ifstream in(path);
-  if (!in) throw Error("cannot read homography file: " + path);
+void CheckHomography(const cv::Matx33d& H, const std::string& what) {
+  for (int i = 0; i < 9; ++i) {
+    if (!std::isfinite(H.val[i])) throw Error(what + ": homography has a non-finite entry");
+  }
+  const double scale = cv::norm(H, cv::NORM_INF);
+  if (scale == 0.0 || std::abs(cv::determinant(H)) <= 1e-12 * scale * scale * scale) {
+    throw Error(what + ": homography is singular");
+  }
+}
+
+namespace {
+// The 9 numbers of a JSON "H": flat or 3 rows of 3.
+std::vector<double> JsonHomographyNumbers(const nlohmann::json& h, const std::string& where) {
+  std::vector<double> v;
+  try {
+    for (const auto& e : h) {
+      if (e.is_array()) {
+        if (e.size() != 3) throw Error(where + ": \"H\" rows must have 3 numbers");
+        for (const auto& x : e) v.push_back(x.get<double>());
+      } else {
+        v.push_back(e.get<double>());
+      }
+    }
+  } catch (const nlohmann::json::exception& e) {
+    throw Error(where + ": \"H\" must hold 9 numbers: " + e.what());
+  }
+  return v;
+}
+
+std::vector<double> TextHomographyNumbers(std::string text, const std::string& where) {
+  std::replace(text.begin(), text.end(), ',', ' ');
+  std::replace(text.begin(), text.end(), ';', ' ');
+  std::istringstream in(text);
+  std::vector<double> v;
+  std::string tok;
+  while (in >> tok) {
+    try {
+      std::size_t pos = 0;
+      v.push_back(std::stod(tok, &pos));
+      if (pos != tok.size()) throw std::invalid_argument(tok);
+    } catch (const std::exception&) {
+      throw Error(where + ": not a number in the homography: '" + tok + "'");
+    }
+  }
+  return v;
+}
+}  // namespace
+
+cv::Matx33d ReadHomographyFile(const std::filesystem::path& path) {
+  const std::string where = path.string();
+  const std::string text = ReadFileToString(path);
+  std::vector<double> v;
+  const auto first = text.find_first_not_of(" \t\r\n");
+  if (first != std::string::npos && text[first] == '{') {
+    nlohmann::json j;
+    try {
+      j = nlohmann::json::parse(text);
+    } catch (const nlohmann::json::exception& e) {
+      throw Error("invalid JSON in " + where + ": " + e.what());
+    }
+    if (j.is_object() && j.contains("H")) {
+      v = JsonHomographyNumbers(j.at("H"), where);
+    } else if (j.is_object() && j.contains("pairs") && j.at("pairs").is_array()) {
+      const auto& pairs = j.at("pairs");
+      if (pairs.size() != 1)
+        throw Error(where + ": holds " + std::to_string(pairs.size()) +
+                    " pairs; a homography file needs exactly one");
+      if (!pairs[0].is_object() || !pairs[0].contains("H"))
+        throw Error(where + ": pairs[0] has no key \"H\"");
+      v = JsonHomographyNumbers(pairs[0].at("H"), where);
+    } else {
+      throw Error(where + ": JSON homography needs key \"H\" (or \"pairs\" with one pair)");
+    }
+  } else {
+    v = TextHomographyNumbers(text, where);
+  }
+  if (v.size() != 9)
+    throw Error(where + ": homography needs 9 numbers, found " + std::to_string(v.size()));
   cv::Matx33d H;
-  for (int i = 0; i < 9; ++i)
-    if (!(in >> H.val[i])) throw Error("homography file needs 9 numbers: " + path);
+  for (int i = 0; i < 9; ++i) H.val[i] = v[i];
+  CheckHomography(H, where);
   return H;
 }
 

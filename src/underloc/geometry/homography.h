@@ -8,6 +8,7 @@
 //   spans [-0.5, W-0.5] x [-0.5, H-0.5]. In a query run, "first" is the query and "second" the
 //   database image, so H maps query pixels into the database image (the direction the warping and
 //   change stages use). H is normalised so that H(2,2) = 1 when possible.
+#include <filesystem>
 #include <nlohmann/json.hpp>
 #include <opencv2/core.hpp>
 #include <string>
@@ -81,8 +82,17 @@ std::string HomographyDegeneracy(const cv::Matx33d& H, int width, int height,
 // second image): the usual registration accuracy measure (e.g. for the Oxford graf pairs).
 double MeanCornerError(const cv::Matx33d& H_est, const cv::Matx33d& H_true, int width, int height);
 
-// Reads a 3x3 matrix from a plain-text file of nine numbers (the Oxford H1toNp format).
-cv::Matx33d ReadHomographyText(const std::string& path);
+// Throws Error ("<what>: homography ...") unless H is finite and invertible
+// (|det H| > 1e-12 ||H||_inf^3).
+void CheckHomography(const cv::Matx33d& H, const std::string& what);
+
+// Reads one homography from a file, in every form the project reads or writes:
+//   plain text: 9 numbers, row-major, separated by white space, commas or semicolons (the
+//       Oxford H1toNp files, e.g. graf's H1to3p);
+//   JSON {"H": [9 numbers, row-major]} or {"H": [[3], [3], [3]]} (`underloc register --out`);
+//   JSON {"pairs": [{"H": ...}]} with exactly one pair (`underloc query`'s homographies.json).
+// The matrix must be finite and invertible (CheckHomography). Throws Error naming the file.
+cv::Matx33d ReadHomographyFile(const std::filesystem::path& path);
 nlohmann::json HomographyToJson(const cv::Matx33d& H);  // 9 numbers, row-major
 
 }  // namespace underloc

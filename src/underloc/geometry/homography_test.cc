@@ -2,9 +2,12 @@
 
 #include <gtest/gtest.h>
 
+#include <cmath>
+#include <filesystem>
 #include <random>
 
 #include "underloc/core/error.h"
+#include "underloc/core/fs.h"
 
 namespace underloc {
 namespace {
@@ -131,6 +134,51 @@ TEST(Homography, Degeneracy) {
             "");  // mirror
   EXPECT_NE(HomographyDegeneracy(cv::Matx33d(20, 0, 0, 0, 20, 0, 0, 0, 1), 640, 480), "");  // scale
   EXPECT_NE(HomographyDegeneracy(cv::Matx33d(1, 0, 0, 0, 1, 0, -0.01, 0, 1), 640, 480), "");
+}
+
+TEST(Homography, CheckRejectsSingularAndNonFinite) {
+  CheckHomography(kH, "H");
+  EXPECT_THROW(CheckHomography(cv::Matx33d(1, 0, 0, 1, 0, 0, 0, 0, 1), "H"), Error);
+  EXPECT_THROW(CheckHomography(cv::Matx33d(NAN, 0, 0, 0, 1, 0, 0, 0, 1), "H"), Error);
+  EXPECT_THROW(CheckHomography(cv::Matx33d::zeros(), "H"), Error);
+}
+
+TEST(HomographyFile, TextAndEveryJsonForm) {
+  namespace fs = std::filesystem;
+  const fs::path dir = fs::path(UNDERLOC_TEST_TMP) / "geometry_homography_file_test";
+  fs::remove_all(dir);
+  WriteFileAtomic(dir / "flat.json", R"({"H": [1, 0, 3, 0, 1, -2, 0, 0, 1]})");
+  WriteFileAtomic(dir / "nested.json", R"({"H": [[1, 0, 3], [0, 1, -2], [0, 0, 1]], "x": 1})");
+  WriteFileAtomic(dir / "h.txt", "1 0 3\n0, 1, -2\n0 0 1\n");
+  // The Oxford H1toNp layout: three lines of three, extra blanks, no trailing newline.
+  WriteFileAtomic(dir / "H1to3p", "   1.0   0.0   3.0\n  0 1 -2\r\n0.0e0 0 1");
+  // `underloc query`'s homographies.json with one accepted pair.
+  WriteFileAtomic(dir / "homographies.json",
+                  R"({"schema_version": 1, "pairs": [{"query": "q.png", "db": "d.png",
+                      "H": [1, 0, 3, 0, 1, -2, 0, 0, 1], "H_working": [2, 0, 0, 0, 2, 0, 0, 0, 1]}]})");
+  const cv::Matx33d expect(1, 0, 3, 0, 1, -2, 0, 0, 1);
+  for (const char* f : {"flat.json", "nested.json", "h.txt", "H1to3p", "homographies.json"}) {
+    EXPECT_EQ(cv::norm(ReadHomographyFile(dir / f) - expect), 0.0) << f;
+  }
+  EXPECT_EQ(cv::norm(ReadHomographyFile(dir / "H1to3p") - expect), 0.0);
+  WriteFileAtomic(dir / "short.txt", "1 0 3 0 1 -2 0 0\n");
+  WriteFileAtomic(dir / "nokey.json", R"({"h": [1]})");
+  WriteFileAtomic(dir / "word.txt", "1 0 3 0 one -2 0 0 1\n");
+  WriteFileAtomic(dir / "singular.txt", "1 2 0 2 4 0 0 0 1\n");
+  WriteFileAtomic(dir / "row.json", R"({"H": [[1, 0], [0, 1, -2], [0, 0, 1]]})");
+  WriteFileAtomic(
+      dir / "two_pairs.json",
+      R"({"pairs": [{"H": [1, 0, 0, 0, 1, 0, 0, 0, 1]}, {"H": [1, 0, 0, 0, 1, 0, 0, 0, 1]}]})");
+  WriteFileAtomic(dir / "no_pairs.json", R"({"pairs": []})");
+  for (const char* f : {"short.txt", "nokey.json", "word.txt", "singular.txt", "row.json",
+                        "two_pairs.json", "no_pairs.json", "missing.txt"}) {
+    try {
+      ReadHomographyFile(dir / f);
+      ADD_FAILURE() << f;
+    } catch (const Error& e) {
+      EXPECT_NE(std::string(e.what()).find(f), std::string::npos) << e.what();
+    }
+  }
 }
 
 TEST(Homography, CornerErrorGolden) {

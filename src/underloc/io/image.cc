@@ -23,18 +23,33 @@ bool HasImageExtension(const fs::path& p) {
          ext == ".bmp" || ext == ".webp";
 }
 
-ImageListing ListImages(const fs::path& dir) {
+ImageListing ListImages(const fs::path& dir, const ListImagesOptions& options) {
   if (!fs::is_directory(dir)) throw Error("not a folder: " + dir.string());
   ImageListing out;
-  for (const auto& e : fs::directory_iterator(dir)) {
-    if (!e.is_regular_file()) continue;
-    const auto name = e.path().filename().string();
-    if (!name.empty() && name[0] == '.') continue;
+  const auto hidden = [](const fs::path& p) {
+    const std::string name = p.filename().string();
+    return !name.empty() && name[0] == '.';
+  };
+  const auto add = [&](const fs::directory_entry& e) {
+    if (!e.is_regular_file() || hidden(e.path())) return;
     (HasImageExtension(e.path()) ? out.images : out.skipped).push_back(e.path());
+  };
+  if (options.recursive) {
+    for (auto it =
+             fs::recursive_directory_iterator(dir, fs::directory_options::follow_directory_symlink);
+         it != fs::recursive_directory_iterator(); ++it) {
+      if (it->is_directory() && hidden(it->path())) {
+        it.disable_recursion_pending();
+        continue;
+      }
+      add(*it);
+    }
+  } else {
+    for (const auto& e : fs::directory_iterator(dir)) add(e);
   }
   std::sort(out.images.begin(), out.images.end());
   std::sort(out.skipped.begin(), out.skipped.end());
-  if (out.images.empty())
+  if (out.images.empty() && !options.allow_empty)
     throw Error("no images (jpg/png/tif/bmp/webp) in folder: " + dir.string());
   return out;
 }

@@ -24,9 +24,14 @@ struct ImageListing {
   std::vector<std::filesystem::path> images;   // sorted by path
   std::vector<std::filesystem::path> skipped;  // non-image files found (reported, not fatal)
 };
-// Lists images directly inside `dir` (not recursive). Throws Error when `dir` is not a folder or
-// holds no image at all.
-ImageListing ListImages(const std::filesystem::path& dir);
+struct ListImagesOptions {
+  bool recursive = false;    // also every sub-folder (symlinked folders followed)
+  bool allow_empty = false;  // a folder without images gives an empty listing instead of Error
+};
+// Lists the image files (HasImageExtension) inside `dir`, the one project-wide image lister.
+// Names starting with '.' (hidden files and, when recursive, hidden folders) are left out.
+// Throws Error when `dir` is not a folder or, unless allow_empty, holds no image at all.
+ImageListing ListImages(const std::filesystem::path& dir, const ListImagesOptions& options = {});
 
 // 64-bit FNV-1a of bytes: content hashes (identical-image detection) and stable file names.
 uint64_t Fnv1a64(std::string_view bytes);

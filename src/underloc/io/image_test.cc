@@ -93,6 +93,38 @@ TEST(Image, ListingSkipsNonImagesAndRejectsEmptyFolders) {
   EXPECT_THROW(ListImages(e), Error);
 }
 
+TEST(Image, ListingRecursiveSkipsHiddenAndMayBeEmpty) {
+  const auto d = TmpDir("list_recursive");
+  fs::create_directories(d / "sub" / "deeper");
+  fs::create_directories(d / ".cache");
+  std::ofstream(d / "top.jpg") << "x";
+  std::ofstream(d / "sub" / "b.png") << "x";
+  std::ofstream(d / "sub" / "deeper" / "a.tif") << "x";
+  std::ofstream(d / "sub" / "readme.md") << "x";
+  std::ofstream(d / "sub" / "._b.png") << "x";   // hidden file
+  std::ofstream(d / ".cache" / "c.jpg") << "x";  // inside a hidden folder
+  // Not recursive: the top level only.
+  auto flat = ListImages(d);
+  ASSERT_EQ(flat.images.size(), 1u);
+  EXPECT_EQ(flat.images[0], d / "top.jpg");
+  ListImagesOptions o;
+  o.recursive = true;
+  const auto all = ListImages(d, o);
+  ASSERT_EQ(all.images.size(), 3u);
+  EXPECT_EQ(all.images[0], d / "sub" / "b.png");  // sorted by path
+  EXPECT_EQ(all.images[1], d / "sub" / "deeper" / "a.tif");
+  EXPECT_EQ(all.images[2], d / "top.jpg");
+  ASSERT_EQ(all.skipped.size(), 1u);
+  EXPECT_EQ(all.skipped[0].filename(), "readme.md");
+  // An image-less folder: Error, or an empty listing with allow_empty; never a non-folder.
+  const auto e = TmpDir("list_empty_ok");
+  EXPECT_THROW(ListImages(e, o), Error);
+  o.allow_empty = true;
+  EXPECT_TRUE(ListImages(e, o).images.empty());
+  EXPECT_THROW(ListImages(d / "top.jpg", o), Error);
+  EXPECT_THROW(ListImages(d / "missing", o), Error);
+}
+
 // ---- options <-> JSON ---------------------------------------------------------------------------
 
 // Runs `f`, expects an Error (not an OptionError) whose message contains every needle.

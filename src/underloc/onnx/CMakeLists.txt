@@ -1,4 +1,4 @@
-# Learned models through ONNX Runtime (issue 5). Optional: without ONNX Runtime (see
+# Learned models through ONNX Runtime. Optional: without ONNX Runtime (see
 # scripts/setup-onnxruntime.sh or -DONNXRUNTIME_ROOT=...) the target is simply not defined and
 # the rest of the project builds without it.
 find_package(ONNXRuntime)
@@ -13,11 +13,13 @@ message(STATUS "ONNX Runtime: ${ONNXRuntime_LIBRARY} (headers API ${ONNXRuntime_
 option(UNDERLOC_ONNX_CUDA "Offer ONNX Runtime's CUDA execution provider (needs a CUDA build of it)"
        OFF)
 
+# Model wrappers only: the change stage's SAM2 glue (change/sam2_masks.*) depends on this target,
+# never the reverse.
 underloc_add_library(onnx
-  SOURCES onnx_model.cc xfeat.cc superpoint.cc global_model.cc model_registry.cc register.cc
-          sam2.cc
-  PUBLIC_DEPS underloc_features underloc_matching underloc_retrieval underloc_io underloc_core ${OpenCV_LIBS}
-              Eigen3::Eigen nlohmann_json::nlohmann_json underloc_change
+  SOURCES onnx_model.cc glue_matcher.cc xfeat.cc superpoint.cc global_model.cc model_registry.cc
+          register.cc sam2.cc
+  PUBLIC_DEPS underloc_features underloc_matching underloc_retrieval underloc_io underloc_core
+              ${OpenCV_LIBS} Eigen3::Eigen nlohmann_json::nlohmann_json
   PRIVATE_DEPS ONNXRuntime::ONNXRuntime)
 if(UNDERLOC_ONNX_CUDA)
   target_compile_definitions(underloc_onnx PRIVATE UNDERLOC_ONNX_WITH_CUDA=1)
@@ -60,8 +62,10 @@ foreach(t onnx_model xfeatlg superpoint global_model model_registry)
   add_dependencies(onnx_${t}_test underloc_onnx_testdata)
 endforeach()
 target_link_libraries(onnx_xfeatlg_test PRIVATE underloc_pipeline underloc_geometry)
+# The learned global descriptor end to end through an index (synthetic survey).
+target_link_libraries(onnx_global_model_test PRIVATE underloc_pipeline underloc_testsupport)
 
-# SAM2 encoder/decoder (issue 6): small models of the samexporter contract, own generator script.
+# SAM2 encoder/decoder: small models of the samexporter contract, own generator script.
 set(_sam2_gen ${CMAKE_CURRENT_SOURCE_DIR}/testdata_gen/make_sam2_models.py)
 set(_sam2_stamp ${UNDERLOC_ONNX_TESTDATA}/.stamp_sam2)
 if(UNDERLOC_DEBIAN_PYTHON AND _onnx_py_rc EQUAL 0)
@@ -74,8 +78,10 @@ if(UNDERLOC_DEBIAN_PYTHON AND _onnx_py_rc EQUAL 0)
 else()
   add_custom_target(underloc_onnx_sam2_testdata)
 endif()
-underloc_add_test(onnx/sam2_test SOURCES sam2_test.cc DEPS underloc_onnx underloc_change)
+# The change stage's SAM2 tests read the same models: they find the folder on this target.
+set_property(TARGET underloc_onnx_sam2_testdata PROPERTY UNDERLOC_TESTDATA_DIR
+             ${UNDERLOC_ONNX_TESTDATA})
+underloc_add_test(onnx/sam2_test SOURCES sam2_test.cc DEPS underloc_onnx)
 target_compile_definitions(onnx_sam2_test PRIVATE
   UNDERLOC_ONNX_TESTDATA="${UNDERLOC_ONNX_TESTDATA}")
 add_dependencies(onnx_sam2_test underloc_onnx_sam2_testdata)
-target_link_libraries(onnx_global_model_test PRIVATE underloc_pipeline underloc_testsupport)

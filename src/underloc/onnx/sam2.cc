@@ -78,17 +78,17 @@ ModelContract Sam2OnnxEncoder::Contract() {
 Sam2OnnxEncoder::Sam2OnnxEncoder(const fs::path& path, const SessionOptions& session)
     : model_(std::make_unique<OnnxModel>(path, Contract(), session)) {}
 
-std::shared_ptr<const change::ImageEmbedding> Sam2OnnxEncoder::Encode(const cv::Mat& bgr) {
+Sam2Embedding Sam2OnnxEncoder::Encode(const cv::Mat& bgr) const {
   std::vector<Tensor> in;
   in.push_back(
       Tensor::Float({1, 3, kSam2InputSize, kSam2InputSize}, Sam2Preprocess(bgr, kSam2InputSize)));
   std::vector<Tensor> out = model_->Run(in);
-  auto e = std::make_shared<Sam2Embedding>();
-  e->high_res_feats_0 = std::move(out[0]);
-  e->high_res_feats_1 = std::move(out[1]);
-  e->image_embed = std::move(out[2]);
-  e->image_size = bgr.size();
-  e->resized_size = Sam2ResizedSize(bgr.size(), kSam2InputSize);
+  Sam2Embedding e;
+  e.high_res_feats_0 = std::move(out[0]);
+  e.high_res_feats_1 = std::move(out[1]);
+  e.image_embed = std::move(out[2]);
+  e.image_size = bgr.size();
+  e.resized_size = Sam2ResizedSize(bgr.size(), kSam2InputSize);
   return e;
 }
 
@@ -110,18 +110,15 @@ ModelContract Sam2OnnxDecoder::Contract() {
 Sam2OnnxDecoder::Sam2OnnxDecoder(const fs::path& path, const SessionOptions& session)
     : model_(std::make_unique<OnnxModel>(path, Contract(), session)) {}
 
-change::DecodedMasks Sam2OnnxDecoder::Decode(const change::ImageEmbedding& embedding,
-                                             cv::Size image_size,
-                                             std::span<const cv::Point2f> points) {
-  const auto* e = dynamic_cast<const Sam2Embedding*>(&embedding);
-  if (!e) throw Error("sam2 decoder: the embedding does not come from Sam2OnnxEncoder");
-  if (e->image_size != image_size)
-    throw Error("sam2 decoder: embedding made for a " + SizeText(e->image_size) +
+Sam2DecodedMasks Sam2OnnxDecoder::Decode(const Sam2Embedding& embedding, cv::Size image_size,
+                                         std::span<const cv::Point2f> points) const {
+  if (embedding.image_size != image_size)
+    throw Error("sam2 decoder: embedding made for a " + SizeText(embedding.image_size) +
                 " image, decoding for " + SizeText(image_size));
-  change::DecodedMasks result;
+  Sam2DecodedMasks result;
   const int64_t n = static_cast<int64_t>(points.size());
   if (n == 0) return result;
-  const cv::Size rs = e->resized_size;
+  const cv::Size rs = embedding.resized_size;
   const double sx = static_cast<double>(rs.width) / image_size.width;
   const double sy = static_cast<double>(rs.height) / image_size.height;
   std::vector<float> coords(static_cast<size_t>(2 * n));
@@ -130,9 +127,9 @@ change::DecodedMasks Sam2OnnxDecoder::Decode(const change::ImageEmbedding& embed
     coords[2 * i + 1] = static_cast<float>(points[i].y * sy);
   }
   std::vector<Tensor> in;
-  in.push_back(e->image_embed);
-  in.push_back(e->high_res_feats_0);
-  in.push_back(e->high_res_feats_1);
+  in.push_back(embedding.image_embed);
+  in.push_back(embedding.high_res_feats_0);
+  in.push_back(embedding.high_res_feats_1);
   in.push_back(Tensor::Float({n, 1, 2}, std::move(coords)));
   in.push_back(Tensor::Float({n, 1}, std::vector<float>(static_cast<size_t>(n), 1.0f)));
   in.push_back(Tensor::Float({n, 1, 256, 256}, std::vector<float>(static_cast<size_t>(n) * 65536)));
@@ -161,14 +158,6 @@ change::DecodedMasks Sam2OnnxDecoder::Decode(const change::ImageEmbedding& embed
     result.iou_predictions.push_back(iou.f[static_cast<size_t>(k)]);
   }
   return result;
-}
-
-Sam2Models LoadSam2(const fs::path& encoder_path, const fs::path& decoder_path,
-                    const SessionOptions& session) {
-  Sam2Models m;
-  m.encoder = std::make_shared<Sam2OnnxEncoder>(encoder_path, session);
-  m.decoder = std::make_shared<Sam2OnnxDecoder>(decoder_path, session);
-  return m;
 }
 
 }  // namespace underloc::onnx

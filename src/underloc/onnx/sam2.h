@@ -1,6 +1,7 @@
 #pragma once
-// SAM2 through ONNX Runtime, in the common samexporter encoder/decoder split (reference.md §3),
-// plugged into the automatic mask generator loop of change/amg.h.
+// SAM2 through ONNX Runtime, in the common samexporter encoder/decoder split (reference.md §3).
+// Only the models live here; change/sam2_masks.h plugs them into the change stage's automatic
+// mask generator loop (change/amg.h).
 //
 // Encoder  image [1,3,1024,1024] float32 -> high_res_feats_0, high_res_feats_1, image_embed.
 //   Preprocessing: BGR -> RGB / 255, ImageNet mean/std, longest side resized to 1024 (aspect kept,
@@ -18,7 +19,6 @@
 #include <span>
 #include <vector>
 
-#include "underloc/change/amg.h"
 #include "underloc/onnx/onnx_model.h"
 
 namespace underloc::onnx {
@@ -37,44 +37,44 @@ cv::Mat Sam2UpsampleLogits(const cv::Mat& low_res, cv::Size image_size,
                            int target = kSam2InputSize);
 
 // The encoder's outputs for one image plus the sizes the decoder needs.
-class Sam2Embedding : public change::ImageEmbedding {
- public:
+struct Sam2Embedding {
   Tensor image_embed, high_res_feats_0, high_res_feats_1;
   cv::Size image_size;    // original image (width x height)
   cv::Size resized_size;  // valid region inside the 1024x1024 input
 };
 
-class Sam2OnnxEncoder : public change::ImageEncoder {
+// The decoder's masks for a batch of n single-point prompts.
+struct Sam2DecodedMasks {
+  int masks_per_point = 3;             // m, as the model returns it (SAM2 multimask output: 3)
+  std::vector<cv::Mat> logits;         // n * m CV_32F logits at the image size, point-major
+  std::vector<float> iou_predictions;  // same length as logits
+};
+
+class Sam2OnnxEncoder {
  public:
   // Loads the encoder and checks its contract (throws Error naming the file).
   explicit Sam2OnnxEncoder(const std::filesystem::path& path, const SessionOptions& session = {});
-  std::shared_ptr<const change::ImageEmbedding> Encode(const cv::Mat& bgr) override;
+  // `bgr` is CV_8UC3 of any size. Thread-safe.
+  Sam2Embedding Encode(const cv::Mat& bgr) const;
   static ModelContract Contract();
 
  private:
   std::unique_ptr<OnnxModel> model_;
 };
 
-class Sam2OnnxDecoder : public change::PromptDecoder {
+class Sam2OnnxDecoder {
  public:
   // Loads the decoder and checks its contract (throws Error naming the file).
   explicit Sam2OnnxDecoder(const std::filesystem::path& path, const SessionOptions& session = {});
   // `embedding` must come from Sam2OnnxEncoder on an image of `image_size`; points are SAM's
-  // continuous pixel coordinates of the original image, one positive point per prompt.
-  change::DecodedMasks Decode(const change::ImageEmbedding& embedding, cv::Size image_size,
-                              std::span<const cv::Point2f> points) override;
+  // continuous pixel coordinates of the original image, one positive point per prompt. Logits
+  // are upsampled to `image_size` (Sam2UpsampleLogits). Thread-safe.
+  Sam2DecodedMasks Decode(const Sam2Embedding& embedding, cv::Size image_size,
+                          std::span<const cv::Point2f> points) const;
   static ModelContract Contract();
 
  private:
   std::unique_ptr<OnnxModel> model_;
 };
-
-// Both models from files, ready for change::MaskSourceOptions::sam2_encoder / sam2_decoder.
-struct Sam2Models {
-  std::shared_ptr<Sam2OnnxEncoder> encoder;
-  std::shared_ptr<Sam2OnnxDecoder> decoder;
-};
-Sam2Models LoadSam2(const std::filesystem::path& encoder_path,
-                    const std::filesystem::path& decoder_path, const SessionOptions& session = {});
 
 }  // namespace underloc::onnx

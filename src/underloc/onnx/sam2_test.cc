@@ -4,11 +4,8 @@
 
 #include <cmath>
 #include <filesystem>
-#include <numbers>
 #include <opencv2/imgproc.hpp>
 
-#include "underloc/change/amg.h"
-#include "underloc/change/mask_source.h"
 #include "underloc/core/error.h"
 
 namespace fs = std::filesystem;
@@ -89,19 +86,17 @@ TEST(Sam2Geometry, UpsampleCropsTheValidRegion) {
 TEST(Sam2Encoder, RunsTheContractWithKnownOutputs) {
   NEED_TESTDATA();
   Sam2OnnxEncoder enc(kEncoder);
-  const auto emb = enc.Encode(Uniform({200, 100}));
-  const auto* e = dynamic_cast<const Sam2Embedding*>(emb.get());
-  ASSERT_NE(e, nullptr);
-  EXPECT_EQ(e->image_size, cv::Size(200, 100));
-  EXPECT_EQ(e->resized_size, cv::Size(1024, 512));
-  ASSERT_EQ(e->image_embed.shape, (std::vector<int64_t>{1, 3, 64, 64}));
-  ASSERT_EQ(e->high_res_feats_0.shape, (std::vector<int64_t>{1, 3, 256, 256}));
-  ASSERT_EQ(e->high_res_feats_1.shape, (std::vector<int64_t>{1, 3, 128, 128}));
+  const Sam2Embedding emb = enc.Encode(Uniform({200, 100}));
+  EXPECT_EQ(emb.image_size, cv::Size(200, 100));
+  EXPECT_EQ(emb.resized_size, cv::Size(1024, 512));
+  ASSERT_EQ(emb.image_embed.shape, (std::vector<int64_t>{1, 3, 64, 64}));
+  ASSERT_EQ(emb.high_res_feats_0.shape, (std::vector<int64_t>{1, 3, 256, 256}));
+  ASSERT_EQ(emb.high_res_feats_1.shape, (std::vector<int64_t>{1, 3, 128, 128}));
   // image_embed = 16x16 average of the input: valid rows 0..31, padding rows 32..63.
   const float r = (1.0f - 0.485f) / 0.229f;
-  EXPECT_NEAR(e->image_embed.f[10 * 64 + 10], r, 1e-4);
-  EXPECT_NEAR(e->image_embed.f[31 * 64 + 63], r, 1e-4);
-  EXPECT_NEAR(e->image_embed.f[32 * 64 + 0], 0.0f, 1e-6);
+  EXPECT_NEAR(emb.image_embed.f[10 * 64 + 10], r, 1e-4);
+  EXPECT_NEAR(emb.image_embed.f[31 * 64 + 63], r, 1e-4);
+  EXPECT_NEAR(emb.image_embed.f[32 * 64 + 0], 0.0f, 1e-6);
   EXPECT_THROW(enc.Encode(cv::Mat()), Error);
 }
 
@@ -110,10 +105,10 @@ TEST(Sam2Decoder, DiscAroundThePromptOnANonSquareImage) {
   Sam2OnnxEncoder enc(kEncoder);
   Sam2OnnxDecoder dec(kDecoder);
   const cv::Size size(200, 100);
-  const auto emb = enc.Encode(Uniform(size));
+  const Sam2Embedding emb = enc.Encode(Uniform(size));
   // SAM continuous coordinates: pixel (50, 30) has its centre at (50.5, 30.5).
   const std::vector<cv::Point2f> pts = {{50.5f, 30.5f}, {150.5f, 80.5f}};
-  const change::DecodedMasks d = dec.Decode(*emb, size, pts);
+  const Sam2DecodedMasks d = dec.Decode(emb, size, pts);
   ASSERT_EQ(d.masks_per_point, 3);
   ASSERT_EQ(d.logits.size(), 6u);
   ASSERT_EQ(d.iou_predictions.size(), 6u);
@@ -152,18 +147,16 @@ TEST(Sam2Decoder, DiscAroundThePromptOnANonSquareImage) {
       EXPECT_LT(l.at<float>(static_cast<int>(c.y - r - 1.5), static_cast<int>(c.x)), 0.0f);
     }
   }
-  EXPECT_TRUE(dec.Decode(*emb, size, {}).logits.empty());
+  EXPECT_TRUE(dec.Decode(emb, size, {}).logits.empty());
 }
 
-TEST(Sam2Decoder, RejectsForeignEmbeddingsAndSizeMismatch) {
+TEST(Sam2Decoder, RejectsASizeMismatch) {
   NEED_TESTDATA();
   Sam2OnnxEncoder enc(kEncoder);
   Sam2OnnxDecoder dec(kDecoder);
-  const auto emb = enc.Encode(Uniform({200, 100}));
+  const Sam2Embedding emb = enc.Encode(Uniform({200, 100}));
   const std::vector<cv::Point2f> pts = {{10.f, 10.f}};
-  EXPECT_THROW(dec.Decode(*emb, {100, 200}, pts), Error);
-  change::ImageEmbedding other;
-  EXPECT_THROW(dec.Decode(other, {200, 100}, pts), Error);
+  EXPECT_THROW(dec.Decode(emb, {100, 200}, pts), Error);
 }
 
 TEST(Sam2Contract, WrongInputNameOrSizeIsAClearError) {
@@ -189,57 +182,4 @@ TEST(Sam2Contract, WrongInputNameOrSizeIsAClearError) {
   EXPECT_THROW(Sam2OnnxEncoder{kDecoder}, Error);
   EXPECT_THROW(Sam2OnnxDecoder{kEncoder}, Error);
   EXPECT_THROW(Sam2OnnxEncoder{kData / "sam2" / "missing.onnx"}, Error);
-}
-
-TEST(Sam2Amg, GenerateMasksThroughTheOnnxModels) {
-  NEED_TESTDATA();
-  Sam2OnnxEncoder enc(kEncoder);
-  Sam2OnnxDecoder dec(kDecoder);
-  change::AmgOptions o;
-  o.points_per_side = 2;  // prompts (50, 25), (150, 25), (50, 75), (150, 75)
-  o.points_per_batch = 3;
-  const cv::Size size(200, 100);
-  const change::AmgResult r = change::GenerateMasks(enc, dec, Uniform(size), o);
-  EXPECT_EQ(r.stats.prompts, 4);
-  EXPECT_EQ(r.stats.decoder_calls, 2);
-  EXPECT_EQ(r.stats.candidates, 12);
-  EXPECT_EQ(r.stats.removed_pred_iou, 4);  // mask 2 (IoU 0.5)
-  EXPECT_EQ(r.stats.removed_stability, 0);
-  EXPECT_EQ(r.stats.removed_nms, 0);  // concentric discs: box IoU 0.25
-  ASSERT_EQ(r.stats.kept, 8);
-  ASSERT_EQ(r.instances.size(), 8u);
-  for (const auto& inst : r.instances) {
-    const cv::Point px(static_cast<int>(inst.point.x), static_cast<int>(inst.point.y));
-    EXPECT_EQ(inst.mask.at<uint8_t>(px), 255) << inst.point;
-    const double radius = inst.predicted_iou > 0.92f ? 12.5 : 6.25;
-    const double area = std::numbers::pi * radius * radius;
-    EXPECT_NEAR(static_cast<double>(inst.area_px), area, 0.1 * area) << inst.point;
-    // Box centred on the prompt, as wide as high (no aspect distortion).
-    EXPECT_NEAR(inst.box.x + inst.box.width / 2.0, inst.point.x - 0.5, 1.0);
-    EXPECT_NEAR(inst.box.y + inst.box.height / 2.0, inst.point.y - 0.5, 1.0);
-    EXPECT_NEAR(inst.box.width, inst.box.height, 1.0);
-  }
-}
-
-TEST(Sam2Amg, Sam2MaskSourceMergesInstances) {
-  NEED_TESTDATA();
-  const Sam2Models m = LoadSam2(kEncoder, kDecoder);
-  change::MaskSourceOptions o;
-  o.name = "sam2";
-  o.amg.points_per_side = 2;
-  o.sam2_encoder = m.encoder;
-  o.sam2_decoder = m.decoder;
-  auto src = change::MaskSource::Create(o);
-  EXPECT_EQ(src->Name(), "sam2:amg");
-  const change::ImageMasks masks = src->Masks(Uniform({200, 100}), "frame.png");
-  ASSERT_EQ(masks.size(), cv::Size(200, 100));
-  const double area = 4 * std::numbers::pi * 12.5 * 12.5;  // union: the four larger discs
-  EXPECT_NEAR(cv::countNonZero(masks.merged), area, 0.1 * area);
-  ASSERT_TRUE(masks.HasInstances());
-  double mx = 0;
-  cv::minMaxLoc(masks.instances, nullptr, &mx);
-  EXPECT_EQ(mx, 8.0);
-  EXPECT_EQ(masks.instance_scores.size(), 8u);
-  EXPECT_EQ(masks.merged.at<uint8_t>(25, 50), 255);
-  EXPECT_EQ(masks.merged.at<uint8_t>(50, 100), 0);
 }

@@ -11,12 +11,8 @@
 // NMS (radius 4, suppression iterated twice), border removal (4 px), threshold 0.0005, top-k,
 // then bilinear descriptor sampling (grid_sample, align_corners=True, zero padding) and L2 norm.
 //
-// LightGlue matcher, one of two layouts:
-//   LightGlue-ONNX legacy: `kpts0` [1, N0, 2], `kpts1`, `desc0` [1, N0, D], `desc1` (float32;
-//       keypoints normalised by the caller, keypoint_norm) -> `matches0` [M, 2] int64,
-//       `mscores0` [M]
-//   COLMAP: the same plus `image_size0`, `image_size1` ([w, h]; raw pixel keypoints, normalised
-//       inside) -> `matches0` [N0] or [1, N0] (-1 = unmatched), `mscores0` same shape.
+// LightGlue matcher: the LightGlue-family matcher of onnx/glue_matcher.h under the name
+// "lightglue" (model_dir/lightglue*.onnx), LightGlue-ONNX legacy or COLMAP layout (see there).
 // The end-to-end LightGlue-ONNX model (`images` [B, 1, H, W], B even, pairs (2k, 2k+1)) runs
 // through LightGlueEndToEnd.
 #include <filesystem>
@@ -26,7 +22,7 @@
 #include <vector>
 
 #include "underloc/features/features.h"
-#include "underloc/matching/matcher.h"
+#include "underloc/onnx/glue_matcher.h"
 #include "underloc/onnx/onnx_model.h"
 
 namespace underloc::onnx {
@@ -90,33 +86,11 @@ class SuperPointExtractor : public FeatureExtractor {
   std::string model_id_;
 };
 
-struct LightGlueOptions {
-  std::string model_path;                   // .onnx file; empty: model_dir/lightglue*.onnx
-  std::string model_dir;                    // folder searched when model_path is empty
-  std::string keypoint_norm = "lightglue";  // legacy layout: lightglue | corners | none
-  float min_score = 0.f;                    // drop matches below (the graph filters at 0.1)
-  SessionOptions session;                   // threads, provider
-
-  void Check() const;
-};
-
-class LightGlueMatcher : public Matcher {
+// The LightGlue matcher: GlueMatcher named "lightglue" (the layout comes from the file).
+using LightGlueOptions = GlueOptions;
+class LightGlueMatcher : public GlueMatcher {
  public:
-  enum class Layout { kLegacy, kColmap };
-  explicit LightGlueMatcher(const LightGlueOptions& options);
-  std::vector<FeatureMatch> Match(const LocalFeatures& a, const LocalFeatures& b) const override;
-  std::string Name() const override { return "lightglue"; }
-  std::string ModelId() const override { return model_id_; }  // ModelFileId of the file used
-  Layout layout() const { return layout_; }
-
- private:
-  LightGlueOptions options_;
-  Layout layout_ = Layout::kLegacy;
-  bool size_is_float_ = false;
-  int size_rank_ = 2;
-  bool matches_per_keypoint_ = false;
-  std::unique_ptr<OnnxModel> model_;
-  std::string model_id_;
+  explicit LightGlueMatcher(const LightGlueOptions& options) : GlueMatcher(options, "lightglue") {}
 };
 
 // The end-to-end LightGlue-ONNX model (SuperPoint + LightGlue in one graph): images 2k and 2k+1

@@ -7,6 +7,7 @@
 
 #include "underloc/core/error.h"
 #include "underloc/onnx/model_registry.h"
+#include "underloc/onnx/xfeat.h"
 
 namespace fs = std::filesystem;
 using namespace underloc;
@@ -26,6 +27,18 @@ PreparedImage Gray(const cv::Mat& g) {
   p.frame.orig_width = p.frame.work_width = g.cols;
   p.frame.orig_height = p.frame.work_height = g.rows;
   return p;
+}
+
+// The message of the Error `f` throws; empty (and a test failure) when it throws none.
+template <class F>
+std::string ErrorOf(F f) {
+  try {
+    f();
+  } catch (const Error& e) {
+    return e.what();
+  }
+  ADD_FAILURE() << "expected an Error";
+  return {};
 }
 
 // LightGlue features with a frame, for the matcher tests.
@@ -184,15 +197,10 @@ TEST(SuperPointFake, WrongModelFitsNoContract) {
   NEED_TESTDATA();
   SuperPointOptions o;
   o.model_path = (kData / "glue" / "lighterglue_fake.onnx").string();
-  try {
-    SuperPointExtractor sp(o);
-    FAIL() << "expected an error";
-  } catch (const Error& e) {
-    const std::string m = e.what();
-    EXPECT_NE(m.find("fits no SuperPoint contract"), std::string::npos) << m;
-    EXPECT_NE(m.find("lighterglue_fake.onnx"), std::string::npos) << m;
-    EXPECT_NE(m.find("no input named 'image'"), std::string::npos) << m;
-  }
+  const std::string m = ErrorOf([&] { SuperPointExtractor sp(o); });
+  EXPECT_NE(m.find("fits no SuperPoint contract"), std::string::npos) << m;
+  EXPECT_NE(m.find("lighterglue_fake.onnx"), std::string::npos) << m;
+  EXPECT_NE(m.find("no input named 'image'"), std::string::npos) << m;
 }
 
 TEST(LightGlueFake, LegacyLayout) {
@@ -200,7 +208,7 @@ TEST(LightGlueFake, LegacyLayout) {
   LightGlueOptions o;
   o.model_path = (kData / "glue" / "lightglue_legacy.onnx").string();
   LightGlueMatcher m(o);
-  EXPECT_EQ(m.layout(), LightGlueMatcher::Layout::kLegacy);
+  EXPECT_EQ(m.layout(), LightGlueMatcher::Layout::kLightGlueOnnx);
   const auto r = m.Match(Feats({{0, 0}, {64, 48}}, 64, 48), Feats({{1, 1}, {2, 2}}, 64, 48));
   // matches0 rows [[1, 0], [0, 1]], mscores0 row k = x + y of normalised kpts0[k] + 10; the
   // result is sorted by i0, so row 1 comes first.
@@ -284,6 +292,40 @@ TEST(LightGlueFake, TagNamesTheModelFile) {
   MatcherOptions mo;
   mo.type = "lightglue";
   EXPECT_EQ(MatcherTag(b, mo), mo.Tag() + ";model=" + b.ModelId());
+}
+
+TEST(GlueMatcher, LayoutComesFromTheFileNotTheMatcherName) {
+  NEED_TESTDATA();
+  LightGlueOptions o;
+  o.model_path = (kData / "glue" / "lighterglue_fake.onnx").string();
+  const LightGlueMatcher lg(o);
+  const LighterGlueMatcher lighter(o);
+  EXPECT_EQ(lg.layout(), GlueMatcher::Layout::kLighterGlue);
+  EXPECT_EQ(lighter.layout(), GlueMatcher::Layout::kLighterGlue);
+  EXPECT_EQ(lg.Name(), "lightglue");
+  EXPECT_EQ(lighter.Name(), "lighterglue");
+  const LocalFeatures a = Feats({{0, 0}, {64, 48}}, 64, 48), b = Feats({{1, 1}, {2, 2}}, 64, 48);
+  const auto r = lg.Match(a, b), r2 = lighter.Match(a, b);
+  ASSERT_EQ(r.size(), 2u);
+  ASSERT_EQ(r2.size(), 2u);
+  for (size_t k = 0; k < r.size(); ++k) {
+    EXPECT_EQ(r[k].i0, r2[k].i0);
+    EXPECT_EQ(r[k].i1, r2[k].i1);
+    EXPECT_EQ(r[k].score, r2[k].score);
+  }
+  o.model_path = (kData / "glue" / "lightglue_legacy.onnx").string();
+  EXPECT_EQ(LighterGlueMatcher(o).layout(), GlueMatcher::Layout::kLightGlueOnnx);
+  o.model_path = (kData / "glue" / "lightglue_colmap.onnx").string();
+  EXPECT_EQ(LighterGlueMatcher(o).layout(), GlueMatcher::Layout::kColmap);
+  // Descriptor widths must agree with each other and with the model (4 here).
+  EXPECT_THROW(lg.Match(Feats({{0, 0}}, 64, 48, 8), Feats({{1, 1}}, 64, 48, 8)), Error);
+  EXPECT_THROW(lg.Match(Feats({{0, 0}}, 64, 48, 4), Feats({{1, 1}}, 64, 48, 8)), Error);
+  // A graph with neither matches nor matches0 names the file and both layouts.
+  o.model_path = (kData / "superpoint" / "superpoint_dense.onnx").string();
+  const std::string m = ErrorOf([&] { LightGlueMatcher lgm(o); });
+  EXPECT_NE(m.find("superpoint_dense.onnx"), std::string::npos) << m;
+  EXPECT_NE(m.find("matches0"), std::string::npos) << m;
+  EXPECT_NE(m.find("LighterGlue"), std::string::npos) << m;
 }
 
 TEST(SuperPointOptions, Check) {

@@ -15,11 +15,8 @@
 // The XFeat graph itself resizes to multiples of 32 and scales back without the half-pixel term;
 // `resize_correction` adds the missing 0.5 * (W / W32 - 1) so the mapping is exact.
 //
-// LighterGlue contract: `kpts0` [1, N0, 2], `kpts1` [1, N1, 2], `desc0` [1, N0, 64], `desc1`
-// [1, N1, 64] (float32) -> `matches` [M, 2] (int64 index pairs), `scores` [M]. The graph applies
-// its positional encoding directly to kpts (no normalisation inside): the caller normalises as
-// LightGlue does, (k - size/2) / (max(size)/2) (keypoint_norm "lightglue", the default: measured
-// best on graf, see docs/models.md), with size = the working image (frame.work_width/height).
+// LighterGlue: the LightGlue-family matcher of onnx/glue_matcher.h under the name "lighterglue"
+// (model_dir/lighterglue*.onnx); its contract and keypoint normalisation are described there.
 #include <filesystem>
 #include <memory>
 #include <opencv2/core.hpp>
@@ -27,7 +24,7 @@
 #include <vector>
 
 #include "underloc/features/features.h"
-#include "underloc/matching/matcher.h"
+#include "underloc/onnx/glue_matcher.h"
 #include "underloc/onnx/onnx_model.h"
 
 namespace underloc::onnx {
@@ -84,36 +81,12 @@ class XFeatExtractor : public FeatureExtractor {
   int in_w_ = 0, in_h_ = 0;
 };
 
-// Keypoint normalisation for LightGlue-style matchers, row-major (x, y) pairs.
-//   lightglue: (k - [w, h] / 2) / (max(w, h) / 2)   (LightGlue's normalize_keypoints)
-//   corners:   2 k / [w, h] - 1                      (LightGlue-ONNX SuperPoint export)
-//   none:      k unchanged
-std::vector<float> NormalizeKeypoints(const std::vector<cv::Point2f>& kpts, int width, int height,
-                                      const std::string& mode);
-
-struct LighterGlueOptions {
-  std::string model_path;                   // .onnx file; empty: model_dir/lighterglue*.onnx
-  std::string model_dir;                    // folder searched when model_path is empty
-  std::string keypoint_norm = "lightglue";  // lightglue | corners | none
-  float min_score = 0.f;                    // drop matches scoring below (the graph filters at 0.1)
-  SessionOptions session;                   // threads, provider
-
-  void Check() const;
-};
-
-class LighterGlueMatcher : public Matcher {
+// The LighterGlue matcher: GlueMatcher named "lighterglue" (the layout comes from the file).
+using LighterGlueOptions = GlueOptions;
+class LighterGlueMatcher : public GlueMatcher {
  public:
-  explicit LighterGlueMatcher(const LighterGlueOptions& options);
-  // Both feature sets need float descriptors of the model's width and a frame (for the size).
-  std::vector<FeatureMatch> Match(const LocalFeatures& a, const LocalFeatures& b) const override;
-  std::string Name() const override { return "lighterglue"; }
-  std::string ModelId() const override { return model_id_; }  // ModelFileId of the file used
-
- private:
-  LighterGlueOptions options_;
-  std::unique_ptr<OnnxModel> model_;
-  std::string model_id_;
-  int dim_ = 64;
+  explicit LighterGlueMatcher(const LighterGlueOptions& options)
+      : GlueMatcher(options, "lighterglue") {}
 };
 
 // Picks the first file in `dir` (sorted) whose name starts with `prefix` and ends in .onnx.

@@ -64,7 +64,7 @@ GrafResult RunGraf(int n, const std::string& norm, const std::string& orientatio
   g.inliers = r.num_inliers;
   if (r.has_homography) {
     const cv::Matx33d Ht =
-        ReadHomographyText((kShared / "graf" / ("H1to" + std::to_string(n) + "p")).string());
+        ReadHomographyFile(kShared / "graf" / ("H1to" + std::to_string(n) + "p"));
     g.corner_error_px = MeanCornerError(r.H, Ht, a.frame.orig_width, a.frame.orig_height);
   }
   return g;
