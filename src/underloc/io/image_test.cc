@@ -6,6 +6,10 @@
 #include <opencv2/imgcodecs.hpp>
 
 #include "underloc/core/error.h"
+#include "underloc/core/expect_error.h"
+
+using underloc::testing::ExpectJsonError;
+using underloc::testing::ExpectOptionError;
 
 namespace underloc {
 namespace {
@@ -126,20 +130,6 @@ TEST(Image, ListingRecursiveSkipsHiddenAndMayBeEmpty) {
 }
 
 // ---- options <-> JSON ---------------------------------------------------------------------------
-
-// Runs `f`, expects an Error (not an OptionError) whose message contains every needle.
-template <class F>
-void ExpectJsonError(F&& f, std::initializer_list<std::string> needles) {
-  try {
-    f();
-    ADD_FAILURE() << "expected an Error";
-  } catch (const OptionError& e) {
-    ADD_FAILURE() << "expected a JSON field error, got OptionError: " << e.what();
-  } catch (const Error& e) {
-    for (const auto& n : needles)
-      EXPECT_NE(std::string(e.what()).find(n), std::string::npos) << e.what();
-  }
-}
 
 PinholeCalibration SomeCalibration() {
   PinholeCalibration c;

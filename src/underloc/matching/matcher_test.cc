@@ -6,6 +6,10 @@
 #include <random>
 
 #include "underloc/core/error.h"
+#include "underloc/core/expect_error.h"
+
+using underloc::testing::ExpectJsonError;
+using underloc::testing::ExpectOptionError;
 
 namespace underloc {
 namespace {
@@ -149,32 +153,6 @@ TEST(Matcher, FactoryRejectsUnknown) {
 }
 
 // ---- options <-> JSON -------------------------------------------------------------------------
-
-// Runs `f`, expects an Error that is not an OptionError (a JSON field error) whose message
-// contains every needle.
-template <class F>
-void ExpectJsonError(F&& f, std::initializer_list<std::string> needles) {
-  try {
-    f();
-    ADD_FAILURE() << "expected an Error";
-  } catch (const OptionError& e) {
-    ADD_FAILURE() << "expected a JSON field error, got OptionError: " << e.what();
-  } catch (const Error& e) {
-    for (const auto& n : needles)
-      EXPECT_NE(std::string(e.what()).find(n), std::string::npos) << e.what();
-  }
-}
-
-// Runs `f`, expects an OptionError (Check() refusing a value) whose message contains `needle`.
-template <class F>
-void ExpectOptionError(F&& f, const std::string& needle) {
-  try {
-    f();
-    ADD_FAILURE() << "expected an OptionError";
-  } catch (const OptionError& e) {
-    EXPECT_NE(std::string(e.what()).find(needle), std::string::npos) << e.what();
-  }
-}
 
 MatcherOptions NonDefaultMatcher() {
   MatcherOptions o;

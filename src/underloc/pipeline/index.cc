@@ -156,8 +156,10 @@ IndexSummary BuildIndex(const std::vector<ImageItem>& images, const fs::path& di
                 std::to_string(opt.pca.dim) + " database images, " + std::to_string(images.size()) +
                 " given: lower --pca-dim or leave it at 0");
   const auto descriptor = CreateGlobalDescriptor(opt.global);
-  const ProducerTags tags =
-      MakeProducerTags(opt, *CreateFeatureExtractor(opt.features), *descriptor);
+  // The first extractor gives the producer tag and then serves worker 0, so a learned model is
+  // not loaded once more just for its tag.
+  std::unique_ptr<FeatureExtractor> first_extractor = CreateFeatureExtractor(opt.features);
+  const ProducerTags tags = MakeProducerTags(opt, *first_extractor, *descriptor);
   fs::create_directories(dir / "features");
   const fs::path manifest_path = dir / "index.json";
 
@@ -226,7 +228,9 @@ IndexSummary BuildIndex(const std::vector<ImageItem>& images, const fs::path& di
           if (reuse) {
             reused[i] = 1;
           } else {
-            if (!extractor) extractor = CreateFeatureExtractor(opt.features);
+            if (!extractor)
+              extractor = omp_get_thread_num() == 0 ? std::move(first_extractor)
+                                                    : CreateFeatureExtractor(opt.features);
             const cv::Mat bgr = LoadImageBgr(images[i].path, &hashes[i]);
             const auto prepared = Preprocess(bgr, opt.preprocess);
             auto feats = extractor->Extract(prepared);
