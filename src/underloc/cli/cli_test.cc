@@ -257,5 +257,54 @@ TEST(Cli, BadInputsGiveClearErrors) {
   EXPECT_NE(r.out.find("schema version 0"), std::string::npos) << r.out;
 }
 
+// The named protocols through the binary on a small simulated survey: the preset's settings reach
+// results.json, explicit flags win over it, and a protocol without a radius asks for one.
+TEST(Cli, BenchProtocolsSetTheirSettings) {
+  const fs::path root = Tmp("bench_protocols");
+  auto r = Cli("simulate --quiet --out " + (root / "sim").string() +
+               " --seed 5 --preset easy --visits 2 --size-m 3 --images-per-visit 8");
+  ASSERT_EQ(r.code, 0) << r.out;
+  const std::string base = "bench --quiet --db " + (root / "sim" / "visit_1").string() +
+                           " --queries " + (root / "sim" / "visit_2").string() +
+                           " --vlad-clusters 16 --methods global,rerank,random";
+  r = Cli(base + " --radius-m 1 --protocol underloc-code --out " + (root / "code").string());
+  ASSERT_EQ(r.code, 0) << r.out;
+  auto j = ReadJsonFile(root / "code" / "results.json");
+  EXPECT_EQ(j["protocol"]["name"], "underloc-code");
+  EXPECT_EQ(j["protocol"]["ks"].size(), 7u);
+  EXPECT_EQ(j["protocol"]["rerank_score"], "matches");
+  EXPECT_EQ(j["protocol"]["similarity"], "inverse_squared_l2");
+  EXPECT_EQ(j["protocol"]["distance"], "euclidean-3d");  // a local frame has no lat/lon
+  const auto& reg = j["configuration"]["query"]["registration"];
+  EXPECT_EQ(reg["homography"]["method"], "ransac");
+  EXPECT_EQ(reg["homography"]["threshold_px"], 5.0);
+  EXPECT_EQ(reg["min_matches"], 10);
+  EXPECT_EQ(reg["reprojection_average"], "mean");
+  EXPECT_EQ(j["configuration"]["index_producer"]["options"]["preprocess"]["resize"], "area");
+  for (const auto& m : j["methods"]) {
+    EXPECT_EQ(m["recall_denominator"], "with_positive") << m["name"];
+    if (m["name"] == "global") {
+      // 100 evenly spaced thresholds over the whole 1/L2² matrix, those accepting nothing
+      // dropped: at most 100 points (few when one near-identical pair stretches the range).
+      EXPECT_LE(m["pr"].size(), 100u);
+      EXPECT_GE(m["pr"].size(), 1u);
+    }
+  }
+  // An explicit flag wins over the preset.
+  r = Cli(base + " --radius-m 1 --protocol underloc-code --k 1,5 --rerank-score inliers --out " +
+          (root / "code_k").string());
+  ASSERT_EQ(r.code, 0) << r.out;
+  j = ReadJsonFile(root / "code_k" / "results.json");
+  EXPECT_EQ(j["protocol"]["ks"].size(), 2u);
+  EXPECT_EQ(j["protocol"]["rerank_score"], "inliers");
+  // vpr-eval has its own radius; underloc-code needs the dataset's.
+  r = Cli(base + " --protocol vpr-eval --out " + (root / "vpr").string());
+  ASSERT_EQ(r.code, 0) << r.out;
+  EXPECT_EQ(ReadJsonFile(root / "vpr" / "results.json")["protocol"]["radius_m"], 25.0);
+  r = Cli(base + " --protocol underloc-code --out " + (root / "noradius").string());
+  EXPECT_EQ(r.code, 2) << r.out;
+  EXPECT_NE(r.out.find("--radius-m is required"), std::string::npos) << r.out;
+}
+
 }  // namespace
 }  // namespace underloc

@@ -4,6 +4,7 @@
 
 #include "underloc/cli/command.h"
 #include "underloc/cli/flags.h"
+#include "underloc/core/error.h"
 #include "underloc/datasets/open_dataset.h"
 #include "underloc/workflows/bench.h"
 
@@ -12,24 +13,79 @@ namespace {
 
 struct BenchArgs {
   std::string db, queries, out, title;
+  std::string protocol = "underloc";
   workflows::BenchOptions options;
 };
+
+// The protocol's settings for every option whose flag was not given on the command line (flags
+// given explicitly win over the preset).
+void ApplyProtocol(const CLI::App& app, BenchArgs& a) {
+  const workflows::BenchOptions p = workflows::BenchProtocol(a.protocol);
+  workflows::BenchOptions& o = a.options;
+  o.protocol = p.protocol;
+  auto unset = [&](const char* flag) { return app.count(flag) == 0; };
+  if (unset("--radius-m")) {
+    const double r = workflows::BenchProtocolRadius(a.protocol);
+    if (r <= 0)
+      throw OptionError("--radius-m is required: protocol " + a.protocol +
+                        " has no default radius (Okinawa 5, Tasman Fracture 10, St Helens 3, "
+                        "Eiffel Tower 0.5)");
+    o.radius_m = r;
+  }
+  if (unset("--k")) o.ks = p.ks;
+  if (unset("--trials")) o.trials = p.trials;
+  if (unset("--distance")) o.distance = p.distance;
+  if (unset("--similarity")) o.similarity = p.similarity;
+  if (unset("--recall-denominator")) o.recall_denominator = p.recall_denominator;
+  if (unset("--pr-thresholds")) o.pr_thresholds = p.pr_thresholds;
+  o.pr_num_thresholds = p.pr_num_thresholds;
+  if (unset("--pr-area")) o.pr_area = p.pr_area;
+  o.top1 = p.top1;
+  auto& ip = o.index.preprocess;
+  if (unset("--resize")) ip.resize = p.index.preprocess.resize;
+  if (unset("--max-long-side")) ip.max_long_side = p.index.preprocess.max_long_side;
+  if (unset("--max-short-side")) ip.max_short_side = p.index.preprocess.max_short_side;
+  ip.allow_upscale = p.index.preprocess.allow_upscale;
+  if (unset("--max-keypoints")) o.index.features.max_keypoints = p.index.features.max_keypoints;
+  auto& q = o.query;
+  if (unset("--top-k")) q.top_k = p.query.top_k;
+  if (unset("--rerank-score")) q.rerank_score = p.query.rerank_score;
+  if (unset("--rerank-keypoints")) q.rerank_keypoints = p.query.rerank_keypoints;
+  q.global_score_range = p.query.global_score_range;
+  auto& r = q.registration;
+  const auto& pr = p.query.registration;
+  if (unset("--homography")) r.homography.method = pr.homography.method;
+  if (unset("--ransac-threshold")) r.homography.threshold_px = pr.homography.threshold_px;
+  if (unset("--min-inliers")) r.homography.min_inliers = pr.homography.min_inliers;
+  if (unset("--magsac-restarts")) r.homography.restarts = pr.homography.restarts;
+  if (unset("--min-matches")) r.min_matches = pr.min_matches;
+  if (unset("--reprojection-over")) r.reprojection_over = pr.reprojection_over;
+  if (unset("--reprojection-average")) r.reprojection_average = pr.reprojection_average;
+  if (unset("--min-inlier-ratio")) r.min_inlier_ratio = pr.min_inlier_ratio;
+  if (unset("--chi")) r.max_reprojection_error_px = pr.max_reprojection_error_px;
+}
 
 int Run(BenchArgs& a) {
   datasets::DatasetOptions dopt;
   const auto db = datasets::OpenDataset(a.db, dopt);
   const auto q = datasets::OpenDataset(a.queries, dopt);
   const auto o = workflows::RunBench(db, q, a.out, a.options, a.title);
-  std::cout << "bench: " << o.ground_truth.num_queries() << " queries ("
-            << o.ground_truth.NumQueriesWithPositive() << " with a positive within "
-            << a.options.radius_m << " m) against " << o.ground_truth.num_db()
-            << " database images\n";
+  std::cout << "bench (protocol " << a.options.protocol << "): " << o.ground_truth.num_queries()
+            << " queries (" << o.ground_truth.NumQueriesWithPositive() << " with a positive within "
+            << a.options.radius_m << " m, "
+            << static_cast<double>(o.ground_truth.NumPositivePairs()) /
+                   std::max<std::size_t>(1, o.ground_truth.num_queries())
+            << " positives per query) against " << o.ground_truth.num_db()
+            << " database images; recall over "
+            << (a.options.recall_denominator == "all" ? "all queries"
+                                                      : "the queries with a positive")
+            << "\n";
   std::cout << "method              ";
   for (int k : a.options.ks) std::cout << "  R@" << k << "  ";
   std::cout << "  AP     ms/query\n";
   for (const auto& r : o.results) {
     std::printf("%-20s", r.name.c_str());
-    for (double v : r.recall_at_k) std::printf("  %5.1f ", 100 * v);
+    for (double v : r.headline_recall()) std::printf("  %5.1f ", 100 * v);
     std::printf("  %5.3f  %8.1f\n", r.average_precision, r.total_ms_per_query);
   }
   for (const auto& n : o.notes) std::cout << "note: " << n << "\n";
@@ -47,8 +103,33 @@ CommandRegistrar reg(
       app.add_option("--db", a->db, "Database: a sequence or dataset folder (positions needed)")
           ->required();
       app.add_option("--queries", a->queries, "Queries: a sequence or dataset folder")->required();
-      app.add_option("--radius-m", o.radius_m, "Localisation radius in metres (real number)")
-          ->required();
+      app.add_option("--radius-m", o.radius_m,
+                     "Localisation radius in metres (real number; required unless the protocol "
+                     "has one)");
+      app.add_option("--protocol", a->protocol,
+                     "Preset of the evaluation settings: underloc | underloc-code (the authors' "
+                     "code) | underloc-paper | vpr-eval (docs/benchmark.md); explicit flags win")
+          ->check(CLI::IsMember(workflows::BenchProtocolNames()))
+          ->capture_default_str();
+      app.add_option("--distance", o.distance,
+                     "Ground-truth distance: planar | haversine (lat/lon from UTM)")
+          ->check(CLI::IsMember({"planar", "haversine"}))
+          ->capture_default_str();
+      app.add_option("--similarity", o.similarity,
+                     "Global methods' confidence: cosine | inverse_squared_l2")
+          ->check(CLI::IsMember({"cosine", "inverse_squared_l2"}))
+          ->capture_default_str();
+      app.add_option("--recall-denominator", o.recall_denominator,
+                     "Recall@K over: all (queries) | with_positive")
+          ->check(CLI::IsMember({"all", "with_positive"}))
+          ->capture_default_str();
+      app.add_option("--pr-thresholds", o.pr_thresholds,
+                     "PR thresholds: distinct (top-1 scores) | linspace (100 over the score range)")
+          ->check(CLI::IsMember({"distinct", "linspace"}))
+          ->capture_default_str();
+      app.add_option("--pr-area", o.pr_area, "Area under PR: step (AP) | trapezoid")
+          ->check(CLI::IsMember({"step", "trapezoid"}))
+          ->capture_default_str();
       app.add_option("--out", a->out, "Report folder")->required();
       app.add_option("--title", a->title, "Report title");
       app.add_option("--methods", o.methods,
@@ -73,6 +154,7 @@ CommandRegistrar reg(
       AddGlobalFlags(app, o.index.global);
       AddPcaFlags(app, o.index.pca);
       AddMatcherFlags(app, o.query.matcher);
+      AddRerankFlags(app, o.query);
       AddRegistrationFlags(app, o.query.registration);
       app.callback([a]() {
         a->options.index.threads = a->options.query.threads;
@@ -81,7 +163,11 @@ CommandRegistrar reg(
         if (a->options.query.matcher.model_dir.empty())
           a->options.query.matcher.model_dir = a->options.index.features.model_dir;
       });
-      return [a]() { return Run(*a); };
+      // The preset is applied when the command runs, so its errors are reported like any other.
+      return [a, &app]() {
+        ApplyProtocol(app, *a);
+        return Run(*a);
+      };
     });
 
 }  // namespace

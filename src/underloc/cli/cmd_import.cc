@@ -3,6 +3,7 @@
 // (rgb_0/, rgb.csv, groundtruth.csv, calibration.yaml) that every other command reads.
 #include <spdlog/spdlog.h>
 
+#include <ctime>
 #include <memory>
 #include <sstream>
 
@@ -18,6 +19,16 @@ namespace {
 using namespace underloc;
 using namespace underloc::datasets;
 
+// "2017-08-17 03:54:57" (UTC) for messages.
+std::string FormatUtc(std::int64_t ns) {
+  const std::time_t t = static_cast<std::time_t>(ns / 1000000000);
+  std::tm tm{};
+  gmtime_r(&t, &tm);
+  char buf[32];
+  std::strftime(buf, sizeof buf, "%Y-%m-%d %H:%M:%S", &tm);
+  return buf;
+}
+
 // Flags bind to the option structs' fields, so their defaults are the structs' defaults.
 struct ImportArgs {
   std::string input;
@@ -32,6 +43,8 @@ struct ImportArgs {
   DownloadOptions download_options;  // dir = --images
   std::string format;
   std::string include_prefix, exclude_prefix;
+  bool positions_only = false;
+  std::string split_by = "none";
 };
 
 WriteSequenceOptions WriteOptions(const ImportArgs& a) {
@@ -74,6 +87,8 @@ int RunSquidle(const ImportArgs& a) {
   o.images_dir = a.images;
   o.utm_zone = a.utm_zone;
   o.strict = a.strict;
+  o.positions_only = a.positions_only;
+  const SplitBy split = ParseSplitBy(a.split_by);
   if (!a.origin.empty()) {
     const auto f = SplitWhitespace(a.origin);
     const auto e = f.size() == 2 ? ParseFiniteDouble(f[0]) : std::nullopt;
@@ -101,29 +116,48 @@ int RunSquidle(const ImportArgs& a) {
                  r.resumed, r.already_present, r.failures.size());
   }
   const SquidleImport imp = ReadSquidleExport(a.input, o);
-  std::string issues = "row,reason\n";
+  const std::filesystem::path out(a.out);
+  std::string issues = "row,kind,reason\n";
   for (const auto& is : imp.issues) {
-    spdlog::warn("{}:{}: {} (skipped)", a.input, is.row, is.reason);
-    issues += std::to_string(is.row) + "," + CsvEscape(is.reason) + "\n";
+    issues += std::to_string(is.row) + "," + CsvEscape(is.kind) + "," + CsvEscape(is.reason) + "\n";
   }
-  if (imp.sequence.images.empty()) throw Error(a.input + ": no valid row to import");
-  const Sequence written = WriteSequence(imp.sequence, a.out, w);
-  // Provenance: which export row (and media) every image came from.
-  std::string map = "path_rgb_0,source_row,source_path\n";
-  for (std::size_t i = 0; i < written.images.size(); ++i) {
-    map += CsvEscape(written.images[i].name) + "," +
-           std::to_string(imp.sequence.images[i].source_row) + "," +
-           CsvEscape(imp.sequence.images[i].path.string()) + "\n";
+  if (!imp.issues.empty()) {
+    spdlog::warn("{}: {} of {} rows skipped (every row in {}):", a.input, imp.issues.size(),
+                 imp.rows_read, (out / "import_issues.csv").string());
+    for (const auto& line : SummarizeIssues(imp.issues)) spdlog::warn("  {}", line);
   }
-  WriteFileAtomic(std::filesystem::path(a.out) / "import_map.csv", map);
-  if (a.download) {
-    WriteFileAtomic(std::filesystem::path(a.out) / "download_failures.csv", download_failures);
+  if (imp.sequence.images.empty()) {
+    std::filesystem::create_directories(out);
+    WriteFileAtomic(out / "import_issues.csv", issues);
+    throw Error(a.input + ": no valid row to import (reasons above and in " +
+                (out / "import_issues.csv").string() + ")");
   }
-  WriteFileAtomic(std::filesystem::path(a.out) / "import_issues.csv", issues);
-  spdlog::info(
-      "imported {} of {} rows into {} (UTM zone {}; {} rows skipped, listed in "
-      "import_issues.csv)",
-      imp.sequence.images.size(), imp.rows_read, a.out, imp.sequence.utm_zone, imp.issues.size());
+  const auto parts = SplitImport(imp, split);
+  for (const auto& part : parts) {
+    const std::filesystem::path dir = split == SplitBy::kNone ? out : out / part.key;
+    const Sequence written = WriteSequence(part.sequence, dir, w);
+    // Provenance: which export row (and media) every image came from.
+    std::string map = "path_rgb_0,source_row,source_path\n";
+    for (std::size_t i = 0; i < written.images.size(); ++i) {
+      const auto& src = part.sequence.images[i];
+      map += CsvEscape(written.images[i].name) + "," + std::to_string(src.source_row) + "," +
+             CsvEscape(src.source.empty() ? src.path.string() : src.source) + "\n";
+    }
+    WriteFileAtomic(dir / "import_map.csv", map);
+    spdlog::info("{}: {} images{} ({} to {})", dir.string(), written.images.size(),
+                 written.positions_only ? ", positions only" : "",
+                 part.sequence.images.front().timestamp_ns
+                     ? FormatUtc(*part.sequence.images.front().timestamp_ns)
+                     : std::string("?"),
+                 part.sequence.images.back().timestamp_ns
+                     ? FormatUtc(*part.sequence.images.back().timestamp_ns)
+                     : std::string("?"));
+  }
+  if (a.download) WriteFileAtomic(out / "download_failures.csv", download_failures);
+  WriteFileAtomic(out / "import_issues.csv", issues);
+  spdlog::info("imported {} of {} rows into {} sequence{} under {} (UTM zone {}; {} rows skipped)",
+               imp.sequence.images.size(), imp.rows_read, parts.size(),
+               parts.size() == 1 ? "" : "s", a.out, imp.sequence.utm_zone, imp.issues.size());
   return 0;
 }
 
@@ -162,6 +196,14 @@ underloc::cli::CommandRegistrar reg(
                      "Force one UTM zone, e.g. 52R (default: zone of the first valid row)");
       sq->add_option("--origin", a->origin, "EAST,NORTH in metres subtracted from UTM");
       sq->add_flag("--strict", a->strict, "Fail on the first rejected row");
+      sq->add_flag("--positions-only", a->positions_only,
+                   "Import positions and navigation without images (for ground truth, the random "
+                   "guesser and `underloc plan` before a download)");
+      sq->add_option("--split-by", a->split_by,
+                     "One sequence per deployment (deployment.key or the folder of path_best), "
+                     "per year, or none; parts go to OUT/<name>/ in time order")
+          ->check(CLI::IsMember({"none", "deployment", "year"}))
+          ->capture_default_str();
       sq->add_flag("--download", a->download,
                    "Fetch http(s) path_best URLs into --images first (libcurl; resumable, skips "
                    "files already there)");

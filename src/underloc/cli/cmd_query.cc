@@ -86,10 +86,7 @@ CommandRegistrar reg(
           ->default_val(a->options.top_k);
       app.add_flag("--rerank,!--no-rerank", a->options.rerank, "Rerank candidates by inlier count")
           ->default_val(true);
-      app.add_option("--rerank-keypoints", a->options.rerank_keypoints,
-                     "Rerank with the strongest N keypoints, then register the winner with all "
-                     "(0: all keypoints for every candidate)")
-          ->default_val(a->options.rerank_keypoints);
+      AddRerankFlags(app, a->options);
       app.add_option("--features", a->features,
                      "Expected local features (must match the index; default: the index's)");
       app.add_option("--models", a->open.models_dir,

@@ -7,8 +7,24 @@ void AddPreprocessFlags(CLI::App& app, PreprocessOptions& o) {
       ->default_val(o.max_long_side);
   app.add_option("--max-short-side", o.max_short_side, "Working image short side, pixels")
       ->default_val(o.max_short_side);
+  app.add_option("--resize", o.resize,
+                 "Working size: fit (inside max-long-side x max-short-side) | area (that pixel "
+                 "area at the image's aspect, Lanczos)")
+      ->check(CLI::IsMember({"fit", "area"}))
+      ->default_val(o.resize);
   app.add_flag("--clahe,!--no-clahe", o.clahe,
                "Contrast-limited histogram equalisation (underwater)");
+}
+
+void AddRerankFlags(CLI::App& app, QueryOptions& o) {
+  app.add_option("--rerank-keypoints", o.rerank_keypoints,
+                 "Rerank with the strongest N keypoints, then register the winner with all "
+                 "(0: all keypoints for every candidate)")
+      ->default_val(o.rerank_keypoints);
+  app.add_option("--rerank-score", o.rerank_score,
+                 "Rerank by: inliers (homography inliers) | matches (matcher correspondences)")
+      ->check(CLI::IsMember({"inliers", "matches"}))
+      ->default_val(o.rerank_score);
 }
 
 void AddFeatureFlags(CLI::App& app, FeatureOptions& o) {
@@ -51,6 +67,14 @@ void AddRegistrationFlags(CLI::App& app, RegistrationOptions& o) {
   app.add_option("--reprojection-over", o.reprojection_over,
                  "Reprojection error over: inliers | matches")
       ->default_val(o.reprojection_over);
+  app.add_option("--reprojection-average", o.reprojection_average,
+                 "Per-direction average of the reprojection error: rmse | mean")
+      ->check(CLI::IsMember({"rmse", "mean"}))
+      ->default_val(o.reprojection_average);
+  app.add_option("--min-matches", o.min_matches,
+                 "No homography from fewer matches than this (0 = no gate)")
+      ->check(CLI::NonNegativeNumber)
+      ->default_val(o.min_matches);
 }
 
 void AddVladFlags(CLI::App& app, VladOptions& o) {

@@ -11,6 +11,8 @@ void AddPreprocessFlags(CLI::App& app, PreprocessOptions& o);
 void AddFeatureFlags(CLI::App& app, FeatureOptions& o);
 void AddMatcherFlags(CLI::App& app, MatcherOptions& o);
 void AddRegistrationFlags(CLI::App& app, RegistrationOptions& o);
+// --rerank-keypoints, --rerank-score (query and bench).
+void AddRerankFlags(CLI::App& app, QueryOptions& o);
 void AddVladFlags(CLI::App& app, VladOptions& o);
 // --global NAME and the options of learned global models (--global-model, --global-width, ...).
 void AddGlobalFlags(CLI::App& app, GlobalOptions& o);

@@ -170,9 +170,20 @@ TEST(WriteSequence, RoundTripCurrentLayoutWithCropAndResize) {
   Sequence s;
   s.name = "trip";
   s.utm_zone = "52N";
+  s.images.push_back({src / "x.png",
+                      "x.png",
+                      5000000000,
+                      Position{1, 2, -3},
+                      std::nullopt,
+                      30.0,
+                      2.0,
+                      2,
+                      0.5,
+                      {},
+                      {},
+                      ""});
   s.images.push_back(
-      {src / "x.png", "x.png", 5000000000, Position{1, 2, -3}, std::nullopt, 30.0, 2.0, 2});
-  s.images.push_back({src / "y.png", "y.png", 7000000000, std::nullopt, std::nullopt, {}, {}, 3});
+      {src / "y.png", "y.png", 7000000000, std::nullopt, std::nullopt, {}, {}, 3, {}, {}, {}, ""});
   PinholeCalibration k;
   k.fx = k.fy = 100;
   k.cx = 99.5;
@@ -198,6 +209,9 @@ TEST(WriteSequence, RoundTripCurrentLayoutWithCropAndResize) {
   EXPECT_DOUBLE_EQ(*r.images[0].altitude_m, 2.0);
   EXPECT_DOUBLE_EQ(*r.images[0].position->z_m, -3.0);
   EXPECT_FALSE(r.images[1].position);
+  ASSERT_TRUE(r.images[0].heading_rad);  // navigation columns round-trip, empty stays empty
+  EXPECT_DOUBLE_EQ(*r.images[0].heading_rad, 0.5);
+  EXPECT_FALSE(r.images[0].pitch_rad);
   EXPECT_EQ(r.utm_zone, "52N");
   EXPECT_EQ(r.name, "trip");
   ASSERT_TRUE(r.calibration);
@@ -218,7 +232,8 @@ TEST(WriteSequence, UndistortKeepsKAndZeroesDistortion) {
   img.col(150).setTo(255);
   cv::imwrite((src / "u.png").string(), img);
   Sequence s;
-  s.images.push_back({src / "u.png", "u.png", 1, Position{0, 0, {}}, std::nullopt, {}, {}, 0});
+  s.images.push_back(
+      {src / "u.png", "u.png", 1, Position{0, 0, {}}, std::nullopt, {}, {}, 0, {}, {}, {}, ""});
   PinholeCalibration k;
   k.fx = k.fy = 100;
   k.cx = 80;

@@ -108,7 +108,9 @@ Sequence WriteSequence(const Sequence& seq, const fs::path& out_dir,
   if (options.undistort && !seq.calibration) {
     throw Error("write sequence: undistort requested but the sequence has no calibration");
   }
-  const bool reencode = undistort || options.crop_px > 0 || options.max_long_side_px > 0;
+  const bool positions_only = options.positions_only || seq.positions_only;
+  const bool reencode =
+      !positions_only && (undistort || options.crop_px > 0 || options.max_long_side_px > 0);
   cv::Mat K, dist;
   if (undistort) {
     const PinholeCalibration& c = *seq.calibration;
@@ -118,12 +120,23 @@ Sequence WriteSequence(const Sequence& seq, const fs::path& out_dir,
   std::optional<double> scale_used;
   std::set<std::string> used;
   bool any_depth = false;
-  for (const auto& im : seq.images)
+  bool any_attitude = false;
+  for (const auto& im : seq.images) {
     any_depth |= im.depth_m.has_value() || im.altitude_m.has_value();
+    any_attitude |=
+        im.heading_rad.has_value() || im.pitch_rad.has_value() || im.roll_rad.has_value();
+  }
 
   std::string rgb = "ts_rgb_0 (ns),path_rgb_0\n";
   std::string gt = "ts (ns),tx (m),ty (m),tz (m),qx,qy,qz,qw";
-  gt += any_depth ? ",depth (m),altitude (m)\n" : "\n";
+  if (any_depth) gt += ",depth (m),altitude (m)";
+  if (any_attitude) gt += ",heading (rad),pitch (rad),roll (rad)";
+  gt += "\n";
+  auto optional_field = [](const std::optional<double>& v) {
+    std::string f(1, ',');
+    if (v) f.append(Num(*v));
+    return f;
+  };
   for (std::size_t i = 0; i < seq.images.size(); ++i) {
     const SequenceImage& im = seq.images[i];
     std::string file = im.path.filename().string();
@@ -131,7 +144,9 @@ Sequence WriteSequence(const Sequence& seq, const fs::path& out_dir,
     if (used.count(file)) file = std::to_string(i) + "_" + file;
     used.insert(file);
     const fs::path dst = rgb_dir / file;
-    if (reencode) {
+    if (positions_only) {
+      // Nothing to place: the file arrives with a later download.
+    } else if (reencode) {
       cv::Mat img = cv::imread(im.path.string(), cv::IMREAD_UNCHANGED);
       if (img.empty()) throw Error("cannot read image " + im.path.string());
       if (undistort) {
@@ -189,11 +204,10 @@ Sequence WriteSequence(const Sequence& seq, const fs::path& out_dir,
       gt += std::to_string(ts) + "," + Num(im.position->x_m) + "," + Num(im.position->y_m) + "," +
             Num(im.position->z_m.value_or(0.0)) + "," + Num(q[0]) + "," + Num(q[1]) + "," +
             Num(q[2]) + "," + Num(q[3]);
-      if (any_depth) {
-        gt += ',';
-        if (im.depth_m) gt += Num(*im.depth_m);
-        gt += ',';
-        if (im.altitude_m) gt += Num(*im.altitude_m);
+      if (any_depth) gt += optional_field(im.depth_m) + optional_field(im.altitude_m);
+      if (any_attitude) {
+        gt += optional_field(im.heading_rad) + optional_field(im.pitch_rad) +
+              optional_field(im.roll_rad);
       }
       gt += "\n";
     }
@@ -241,8 +255,10 @@ Sequence WriteSequence(const Sequence& seq, const fs::path& out_dir,
                          {"undistorted", undistort},
                          {"crop_px", options.crop_px},
                          {"max_long_side_px", options.max_long_side_px},
+                         {"positions_only", positions_only},
                          {"written_by", "underloc " + Version() + " (git " + GitRevision() + ")"}};
   WriteJsonAtomic(out_dir / "underloc_sequence.json", meta);
+  out.positions_only = positions_only;
   return out;
 }
 

@@ -36,6 +36,11 @@ struct SequenceImage {
   std::optional<double> depth_m;                          // below the sea surface, positive down
   std::optional<double> altitude_m;                       // above the seabed
   std::size_t source_row = 0;  // row/line in the source file (0 = unknown), for messages
+  // Vehicle attitude from navigation, radians: heading clockwise from north (yaw), pitch
+  // positive nose up, roll positive starboard down (SQUIDLE+ `pose.data.heading/pitch/roll`).
+  std::optional<double> heading_rad = std::nullopt, pitch_rad = std::nullopt,
+                        roll_rad = std::nullopt;
+  std::string source = {};  // where the image came from (export URL or path), if known
 };
 
 struct Sequence {
@@ -47,6 +52,9 @@ struct Sequence {
   std::string utm_zone;  // e.g. "52N" when positions are UTM; empty otherwise
   std::array<double, 2> origin_m = {0.0, 0.0};  // subtracted from UTM east/north (import option)
   std::vector<std::string> warnings;            // non-fatal problems found while reading
+  // Positions and navigation only: the image files are not there (yet). Methods that need
+  // pixels cannot run on it; ground truth, the random guesser and planning can.
+  bool positions_only = false;
 
   std::size_t NumWithPosition() const;
   // Planar positions of the images that have one, and the indices of those images.
@@ -73,13 +81,17 @@ struct WriteSequenceOptions {
   int crop_px = 0;           // pixels cut from every side before resizing (re-encodes the image)
   int max_long_side_px = 0;  // > 0: downscale so the long side is at most this (re-encodes)
   bool overwrite = false;    // allow writing into a non-empty folder
+  // Write rgb.csv / groundtruth.csv / underloc_sequence.json only, listing every image at the
+  // place in rgb_0/ a later download puts it (also implied by Sequence::positions_only).
+  bool positions_only = false;
   void Check() const;
 };
 
 // Writes the current VSLAM-LAB layout into `out_dir`: rgb_0/<image files>, rgb.csv
 // (`ts_rgb_0 (ns),path_rgb_0`), groundtruth.csv (`ts (ns),tx (m),ty (m),tz (m),qx,qy,qz,qw`, plus
-// `depth (m),altitude (m)` when any image has them; rows only for images with a position; a missing
-// orientation is written as identity) and calibration.yaml (YAML 1.2 `cameras:` list) when the
+// `depth (m),altitude (m)` when any image has them and `heading (rad),pitch (rad),roll (rad)` when
+// any image has an attitude; rows only for images with a position; a missing orientation is
+// written as identity) and calibration.yaml (YAML 1.2 `cameras:` list) when the
 // sequence has a calibration, and underloc_sequence.json (format, UTM zone, origin, source).
 // Image processing order: undistort, crop, downscale; the calibration is updated to match.
 // Images without a timestamp get their index in ns. File names are made unique. Returns the

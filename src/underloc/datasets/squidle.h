@@ -3,7 +3,10 @@
 //
 // Columns used: `path_best` (URL or path of the image; required), `pose.lat`, `pose.lon` (WGS84
 // degrees; required), `timestamp_start` (ISO-8601; else `pose.timestamp`), `pose.dep` (depth, m,
-// positive down), `pose.alt` (altitude above seabed, m). Everything else is ignored.
+// positive down), `pose.alt` (altitude above seabed, m), `pose.data.heading`, `pose.data.pitch`,
+// `pose.data.roll` (radians; kept when finite) and `deployment.key` (else the deployment is the
+// folder of path_best, as the authors' code splits an export). Everything else is ignored, e.g.
+// the leading unnamed index column pandas writes.
 // Positions: UTM east/north in ONE zone for the whole dataset (forced, or the standard zone of the
 // first valid row) minus an optional origin; z = −depth when the depth is known.
 //
@@ -29,20 +32,43 @@ struct SquidleOptions {
   std::optional<std::array<double, 2>> origin_m;  // subtracted from (east, north)
   bool strict = false;                            // any rejected row is fatal
   bool check_images = true;                       // reject rows whose image file does not exist
-  std::string name;                               // dataset name (default: the CSV file's stem)
+  // Positions and navigation only: no image is needed (path_best may be a URL without an images
+  // folder); the sequence is marked positions_only and lists where each image would be.
+  bool positions_only = false;
+  std::string name;  // dataset name (default: the CSV file's stem)
   void Check() const;
 };
 
 struct ImportIssue {
   std::size_t row = 0;  // line number in the CSV (header = 1)
-  std::string reason;   // "missing coordinates", "negative depth -3.2", ...
+  std::string kind;     // short class of the problem: "missing coordinates", "missing image", ...
+  std::string reason;   // the full message: "negative depth -3.2", ...
 };
 
 struct SquidleImport {
-  Sequence sequence;                // accepted rows in timestamp order, positions in UTM − origin
-  std::vector<ImportIssue> issues;  // rejected rows, in file order
+  Sequence sequence;  // accepted rows in timestamp order, positions in UTM − origin
+  std::vector<std::string> deployment;  // per image of `sequence`: its deployment key
+  std::vector<ImportIssue> issues;      // rejected rows, in file order
   std::size_t rows_read = 0;
 };
+
+// How one export becomes sequences: all in one, one per deployment (deployment.key or the folder
+// of path_best), or one per calendar year (UTC) of the image timestamps.
+enum class SplitBy { kNone, kDeployment, kYear };
+SplitBy ParseSplitBy(const std::string& name);  // none | deployment | year; OptionError otherwise
+std::string SplitByName(SplitBy s);
+
+struct SplitSequence {
+  std::string key;  // folder-safe name: the deployment's distinguishing path, or the year
+  Sequence sequence;
+};
+// Splits an import; the parts are ordered by their first timestamp (the earliest visit first, as
+// the database of a benchmark is the earlier one). Each part keeps the zone and origin.
+std::vector<SplitSequence> SplitImport(const SquidleImport& import, SplitBy by);
+
+// One line per kind of problem: "<count> × <kind> (rows 2, 3, 4, …)", most frequent first.
+std::vector<std::string> SummarizeIssues(const std::vector<ImportIssue>& issues,
+                                         std::size_t max_rows_listed = 5);
 
 // Reads and validates an export. Throws underloc::Error naming the file (and row) on a malformed
 // file (missing required column, bad CSV quoting), and on the first issue when strict.

@@ -4,6 +4,8 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
+#include <cmath>
 #include <cstdlib>
 #include <filesystem>
 
@@ -163,13 +165,147 @@ TEST(ImportCli, SquidleEndToEnd) {
   EXPECT_TRUE(fs::exists(out / "rgb_0" / "img1.jpg"));
   EXPECT_DOUBLE_EQ(*s.images[1].depth_m, 37.2);
   const std::string issues = ReadFileToString(out / "import_issues.csv");
-  EXPECT_NE(issues.find("5,negative depth -3.5"), std::string::npos) << issues;
+  EXPECT_NE(issues.find("5,negative depth,negative depth -3.5"), std::string::npos) << issues;
   EXPECT_NE(issues.find("9,"), std::string::npos) << issues;
   EXPECT_EQ(RunCli(base), 2);  // refuses a non-empty output folder
   EXPECT_EQ(RunCli(base + " --overwrite --origin 1000,2000"), 0);
   const Sequence s2 = ReadVslamLab(out);
   EXPECT_NEAR(s2.images[1].position->x_m, s.images[1].position->x_m - 1000.0, 1e-6);
   EXPECT_EQ(RunCli(base + " --overwrite --origin 1000"), 2);  // malformed origin
+}
+
+// The real export layout (pandas' unnamed index column first, URLs, navigation in radians) of two
+// deployments, the later one listed first.
+const char* kRealExport =
+    ",path_best,timestamp_start,id,pose.alt,pose.data.roll,pose.data.pitch,pose.data.heading,"
+    "pose.timestamp,pose.lat,pose.dep,pose.lon\n"
+    "7,http://h.example/c18/auv/d2/images/B1.png,2018-10-02 01:00:00.5,11,2.5,0.01,-0.02,3.0,"
+    "2018-10-02 01:00:00.5,26.66984,37.0,127.86568\n"
+    "8,http://h.example/c18/auv/d2/images/B2.png,2018-10-02 01:00:02,12,2.4,0.01,-0.02,3.1,"
+    "2018-10-02 01:00:02,26.66985,37.1,127.86569\n"
+    "1,http://h.example/c17/auv/d1/images/A1.png,2017-08-17 03:54:57.629,1,2.219,-0.09,0.02,"
+    "1.5036,2017-08-17 03:54:57.629,26.66984,37.03,127.86568\n"
+    "2,http://h.example/c17/auv/d1/images/A2.png,2017-08-17 03:54:59.630,2,2.169,-0.10,0.016,"
+    ",2017-08-17 03:54:59.630,26.66985,36.92,127.86569\n"
+    "3,http://h.example/c17/auv/d1/images/A3.png,2017-08-17 03:55:01,3,2.1,0,0,1.5,"
+    "2017-08-17 03:55:01,,36.9,127.86570\n";
+
+TEST(Squidle, RealExportPositionsOnlySplitByDeployment) {
+  const fs::path d = Fresh("real");
+  WriteFileAtomic(d / "export.csv", kRealExport);
+  SquidleOptions o;
+  EXPECT_EQ(ReadSquidleExport(d / "export.csv", o).sequence.images.size(), 0u);  // URLs, no images
+  o.positions_only = true;
+  const SquidleImport imp = ReadSquidleExport(d / "export.csv", o);
+  ASSERT_EQ(imp.sequence.images.size(), 4u);
+  ASSERT_EQ(imp.issues.size(), 1u);
+  EXPECT_EQ(imp.issues[0].row, 6u);
+  EXPECT_EQ(imp.issues[0].kind, "missing coordinates");
+  EXPECT_TRUE(imp.sequence.positions_only);
+  const SequenceImage& a1 = imp.sequence.images[0];  // timestamp order: 2017 first
+  EXPECT_EQ(a1.name, "A1.png");
+  EXPECT_EQ(a1.source, "http://h.example/c17/auv/d1/images/A1.png");
+  EXPECT_DOUBLE_EQ(*a1.heading_rad, 1.5036);
+  EXPECT_DOUBLE_EQ(*a1.roll_rad, -0.09);
+  EXPECT_DOUBLE_EQ(*a1.pitch_rad, 0.02);
+  EXPECT_DOUBLE_EQ(*a1.altitude_m, 2.219);
+  EXPECT_FALSE(imp.sequence.images[1].heading_rad);  // empty field: no heading, row kept
+  ASSERT_EQ(imp.deployment.size(), 4u);
+  EXPECT_EQ(imp.deployment[0], "h.example/c17/auv/d1/images");
+
+  const auto parts = SplitImport(imp, SplitBy::kDeployment);
+  ASSERT_EQ(parts.size(), 2u);
+  EXPECT_EQ(parts[0].key, "c17_auv_d1");  // shared host prefix and "images" suffix dropped
+  EXPECT_EQ(parts[1].key, "c18_auv_d2");
+  EXPECT_EQ(parts[0].sequence.images.size(), 2u);
+  EXPECT_EQ(parts[1].sequence.images.size(), 2u);
+  EXPECT_EQ(parts[1].sequence.images[0].name, "B1.png");
+  EXPECT_EQ(parts[0].sequence.utm_zone, imp.sequence.utm_zone);
+  const auto years = SplitImport(imp, SplitBy::kYear);
+  ASSERT_EQ(years.size(), 2u);
+  EXPECT_EQ(years[0].key, "2017");
+  EXPECT_EQ(years[1].key, "2018");
+  EXPECT_EQ(SplitImport(imp, SplitBy::kNone).size(), 1u);
+  EXPECT_EQ(ParseSplitBy("deployment"), SplitBy::kDeployment);
+  EXPECT_THROW(ParseSplitBy("month"), OptionError);
+
+  // Written and read back: positions and navigation without images.
+  WriteSequenceOptions w;
+  WriteSequence(parts[0].sequence, d / "seq17", w);
+  EXPECT_FALSE(fs::exists(d / "seq17" / "rgb_0" / "A1.png"));
+  const Sequence back = ReadVslamLab(d / "seq17");
+  EXPECT_TRUE(back.positions_only);
+  ASSERT_EQ(back.images.size(), 2u);
+  ASSERT_TRUE(back.images[0].position);
+  EXPECT_NEAR(*back.images[0].heading_rad, 1.5036, 1e-12);
+}
+
+TEST(Squidle, IssuesAreSummarisedByKind) {
+  std::vector<ImportIssue> issues;
+  for (std::size_t r = 2; r < 10; ++r) issues.push_back({r, "missing image", "missing image x"});
+  issues.push_back({20, "negative depth", "negative depth -1"});
+  const auto lines = SummarizeIssues(issues, 3);
+  ASSERT_EQ(lines.size(), 2u);
+  EXPECT_EQ(lines[0], "8 x missing image (rows 2, 3, 4, ...)");
+  EXPECT_EQ(lines[1], "1 x negative depth (row 20)");
+}
+
+fs::path DemoOkinawa() { return fs::path(UNDERLOC_SHARED_DATA) / "squidle" / "demo_okinawa.csv"; }
+
+TEST(Squidle, DemoOkinawaExportSplitsIntoItsTwoDeployments) {
+  if (!fs::exists(DemoOkinawa())) GTEST_SKIP() << "shared data absent: " << DemoOkinawa();
+  SquidleOptions o;
+  o.positions_only = true;
+  const SquidleImport imp = ReadSquidleExport(DemoOkinawa(), o);
+  EXPECT_EQ(imp.rows_read, 880u);
+  EXPECT_TRUE(imp.issues.empty()) << imp.issues.front().reason;
+  const auto parts = SplitImport(imp, SplitBy::kDeployment);
+  ASSERT_EQ(parts.size(), 2u);
+  EXPECT_EQ(parts[0].sequence.images.size(), 500u);
+  EXPECT_EQ(parts[1].sequence.images.size(), 380u);
+  EXPECT_EQ(parts[0].key.rfind("ssk17-01", 0), 0u) << parts[0].key;
+  EXPECT_EQ(parts[1].key.rfind("ssk18-01", 0), 0u) << parts[1].key;
+  EXPECT_EQ(imp.sequence.utm_zone, "52N");
+  for (const auto& im : imp.sequence.images) {
+    ASSERT_TRUE(im.heading_rad && im.altitude_m) << im.name;
+    EXPECT_LE(std::abs(*im.heading_rad), 2 * 3.1416) << "heading is in radians";
+  }
+}
+
+// The issue's acceptance run: positions-only import of the authors' demo, then the random
+// guesser under the authors' protocol, close to the closed form (about 34 % at 5 m).
+TEST(ImportCli, DemoOkinawaPositionsOnlyBenchUnderTheAuthorsProtocol) {
+  const fs::path cli = UNDERLOC_CLI_PATH;
+  if (!fs::exists(cli)) GTEST_SKIP() << "underloc binary not built: " << cli;
+  if (!fs::exists(DemoOkinawa())) GTEST_SKIP() << "shared data absent: " << DemoOkinawa();
+  const fs::path d = Fresh("demo_okinawa");
+  ASSERT_EQ(RunCli("'" + cli.string() + "' import squidle '" + DemoOkinawa().string() +
+                   "' --positions-only --split-by deployment --out '" + (d / "seq").string() + "'"),
+            0);
+  std::vector<fs::path> seqs;
+  for (const auto& e : fs::directory_iterator(d / "seq"))
+    if (e.is_directory()) seqs.push_back(e.path());
+  std::sort(seqs.begin(), seqs.end());
+  ASSERT_EQ(seqs.size(), 2u);
+  EXPECT_EQ(ReadVslamLab(seqs[0]).images.size(), 500u);
+  EXPECT_EQ(ReadVslamLab(seqs[1]).images.size(), 380u);
+  const fs::path out = d / "bench";
+  ASSERT_EQ(RunCli("'" + cli.string() + "' bench --db '" + seqs[0].string() + "' --queries '" +
+                   seqs[1].string() + "' --radius-m 5 --protocol underloc-code --quiet --out '" +
+                   out.string() + "'"),
+            0);
+  const auto j = ReadJsonFile(out / "results.json");
+  EXPECT_EQ(j["protocol"]["name"], "underloc-code");
+  EXPECT_EQ(j["protocol"]["distance"], "haversine");
+  EXPECT_EQ(j["ground_truth_stats"]["queries_with_positive"], 380);
+  ASSERT_EQ(j["methods"].size(), 1u);  // every image method skipped: positions only
+  const auto& r = j["methods"][0];
+  const double mc = r["recall_at_k_with_positive"]["1"].get<double>();
+  const double closed = r["random_guesser"]["closed_form"]["1"].get<double>();
+  EXPECT_NEAR(closed, 0.341, 0.01);
+  // 380 queries x 10 draws: standard error about 0.8 %; 4 of them is a generous bound.
+  EXPECT_NEAR(mc, closed, 0.032);
+  EXPECT_EQ(r["random_guesser"]["trials"], 10);
 }
 
 }  // namespace

@@ -1,6 +1,7 @@
 #include "underloc/datasets/utm.h"
 
 #include <GeographicLib/UTMUPS.hpp>
+#include <algorithm>
 #include <cctype>
 #include <cmath>
 
@@ -65,6 +66,33 @@ UtmPoint LatLonToUtm(double lat_deg, double lon_deg, const UtmZone& zone) {
   if (northp && !zone.north) y += 1.0e7;
   if (!northp && zone.north) y -= 1.0e7;
   return {x, y};
+}
+
+LatLon UtmToLatLon(double easting_m, double northing_m, const UtmZone& zone) {
+  if (!std::isfinite(easting_m) || !std::isfinite(northing_m)) {
+    throw Error("invalid UTM easting/northing: " + std::to_string(easting_m) + ", " +
+                std::to_string(northing_m));
+  }
+  LatLon out;
+  try {
+    GeographicLib::UTMUPS::Reverse(zone.zone, zone.north, easting_m, northing_m, out.lat_deg,
+                                   out.lon_deg, /*mgrslimits=*/false);
+  } catch (const std::exception& e) {
+    throw Error("UTM inverse failed for " + std::to_string(easting_m) + ", " +
+                std::to_string(northing_m) + " in zone " + zone.ToString() + ": " + e.what());
+  }
+  return out;
+}
+
+double HaversineM(const LatLon& a, const LatLon& b) {
+  constexpr double kRadiusM = 6371008.8;
+  constexpr double kDeg = 3.14159265358979323846 / 180.0;
+  const double dlat = (b.lat_deg - a.lat_deg) * kDeg;
+  const double dlon = (b.lon_deg - a.lon_deg) * kDeg;
+  const double h = std::sin(dlat / 2) * std::sin(dlat / 2) +
+                   std::cos(a.lat_deg * kDeg) * std::cos(b.lat_deg * kDeg) * std::sin(dlon / 2) *
+                       std::sin(dlon / 2);
+  return 2.0 * kRadiusM * std::asin(std::min(1.0, std::sqrt(h)));
 }
 
 }  // namespace underloc::datasets

@@ -31,4 +31,16 @@ struct UtmPoint {
 // zone's hemisphere, so it may be negative or > 10 000 km near the equator).
 UtmPoint LatLonToUtm(double lat_deg, double lon_deg, const UtmZone& zone);
 
+struct LatLon {
+  double lat_deg = 0.0;
+  double lon_deg = 0.0;
+};
+// Inverse of LatLonToUtm in the same zone (exact to well below a millimetre). Throws Error when
+// the easting/northing are not finite or far outside the zone.
+LatLon UtmToLatLon(double easting_m, double northing_m, const UtmZone& zone);
+
+// Great-circle distance in metres on a sphere of radius 6 371 008.8 m (the mean Earth radius
+// that Python's `haversine` package uses).
+double HaversineM(const LatLon& a, const LatLon& b);
+
 }  // namespace underloc::datasets

@@ -43,5 +43,20 @@ TEST(Utm, ForcedZoneAndHemisphere) {
   EXPECT_NEAR(s2.northing_m, 1.0e7 - 110.530, 0.01);
 }
 
+TEST(Utm, InverseAndHaversine) {
+  const UtmZone z = ParseUtmZone("52R");
+  const UtmPoint u = LatLonToUtm(26.6698415752119, 127.865687244185, z);
+  const LatLon back = UtmToLatLon(u.easting_m, u.northing_m, z);
+  EXPECT_NEAR(back.lat_deg, 26.6698415752119, 1e-10);
+  EXPECT_NEAR(back.lon_deg, 127.865687244185, 1e-10);
+  // One degree of latitude on the 6 371 008.8 m sphere.
+  EXPECT_NEAR(HaversineM({10.0, 20.0}, {11.0, 20.0}), 6371008.8 * 3.14159265358979323846 / 180,
+              1e-6);
+  EXPECT_DOUBLE_EQ(HaversineM({10.0, 20.0}, {10.0, 20.0}), 0.0);
+  // Five metres east near Okinawa agree with UTM to a few millimetres.
+  const LatLon east = UtmToLatLon(u.easting_m + 5.0, u.northing_m, z);
+  EXPECT_NEAR(HaversineM(back, east), 5.0, 0.02);
+}
+
 }  // namespace
 }  // namespace underloc::datasets

@@ -19,7 +19,7 @@ std::int64_t SecondsToNs(double s) { return static_cast<std::int64_t>(std::llrou
 struct TruthRow {
   std::int64_t ts_ns = 0;
   double v[7] = {0, 0, 0, 0, 0, 0, 1};
-  std::optional<double> depth, altitude;
+  std::optional<double> depth, altitude, heading, pitch, roll;
 };
 
 double NeedNumber(const CsvTable& t, const CsvRow& row, int col) {
@@ -42,6 +42,8 @@ std::vector<TruthRow> ReadTruthCsv(const fs::path& path) {
   int cols[7];
   for (int i = 0; i < 7; ++i) cols[i] = t.RequireColumn(ns ? cur[i] : leg[i]);
   const int dep = t.Column("depth (m)"), alt = t.Column("altitude (m)");
+  const int head = t.Column("heading (rad)"), pitch = t.Column("pitch (rad)"),
+            roll = t.Column("roll (rad)");
   std::vector<TruthRow> out;
   for (const CsvRow& row : t.rows) {
     if (row.fields.size() != t.header.size()) {
@@ -60,6 +62,9 @@ std::vector<TruthRow> ReadTruthCsv(const fs::path& path) {
     for (int i = 0; i < 7; ++i) r.v[i] = NeedNumber(t, row, cols[i]);
     if (dep >= 0) r.depth = ParseFiniteDouble(t.Field(row, dep));
     if (alt >= 0) r.altitude = ParseFiniteDouble(t.Field(row, alt));
+    if (head >= 0) r.heading = ParseFiniteDouble(t.Field(row, head));
+    if (pitch >= 0) r.pitch = ParseFiniteDouble(t.Field(row, pitch));
+    if (roll >= 0) r.roll = ParseFiniteDouble(t.Field(row, roll));
     out.push_back(r);
   }
   return out;
@@ -260,7 +265,12 @@ Sequence ReadVslamLab(const fs::path& dir_in, const VslamLabOptions& options) {
   } else {
     throw Error(dir.string() + ": not a VSLAM-LAB sequence (no rgb.csv or rgb.txt)");
   }
-  if (options.require_images_exist) {
+  nlohmann::json meta;
+  if (fs::is_regular_file(dir / "underloc_sequence.json")) {
+    meta = ReadJsonFile(dir / "underloc_sequence.json");
+    seq.positions_only = meta.value("positions_only", false);
+  }
+  if (options.require_images_exist && !seq.positions_only) {
     for (const auto& im : seq.images) {
       if (!fs::exists(im.path)) {
         throw Error(dir.string() + ": image listed on row " + std::to_string(im.source_row) +
@@ -291,6 +301,9 @@ Sequence ReadVslamLab(const fs::path& dir_in, const VslamLabOptions& options) {
       seq.images[i].orientation_xyzw = std::array<double, 4>{r.v[3], r.v[4], r.v[5], r.v[6]};
       seq.images[i].depth_m = r.depth;
       seq.images[i].altitude_m = r.altitude;
+      seq.images[i].heading_rad = r.heading;
+      seq.images[i].pitch_rad = r.pitch;
+      seq.images[i].roll_rad = r.roll;
     }
     if (missing) {
       seq.warnings.push_back(std::to_string(missing) + " of " + std::to_string(seq.images.size()) +
@@ -299,8 +312,7 @@ Sequence ReadVslamLab(const fs::path& dir_in, const VslamLabOptions& options) {
     }
   }
   seq.calibration = ReadCalibrationYaml(dir / "calibration.yaml");
-  if (fs::is_regular_file(dir / "underloc_sequence.json")) {
-    const auto meta = ReadJsonFile(dir / "underloc_sequence.json");
+  if (!meta.is_null()) {
     seq.utm_zone = meta.value("utm_zone", "");
     if (meta.contains("origin_m") && meta["origin_m"].size() == 2) {
       seq.origin_m = {meta["origin_m"][0].get<double>(), meta["origin_m"][1].get<double>()};

@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdint>
+#include <limits>
 #include <string>
 #include <utility>
 
@@ -28,14 +29,30 @@ void CheckFinite(const std::vector<Point2>& pts, const char* what) {
 
 GroundTruth GroundTruth::Build(const std::vector<Point2>& db, const std::vector<Point2>& queries,
                                double radius_m) {
+  const double r2 = radius_m * radius_m;
+  return Build(db, queries, radius_m, radius_m, [&](std::size_t d, std::size_t q) {
+    const double ex = db[d].x_m - queries[q].x_m;
+    const double ey = db[d].y_m - queries[q].y_m;
+    const double e2 = ex * ex + ey * ey;
+    // Compared squared, as before: the planar test stays exact at the boundary.
+    return e2 <= r2 ? 0.0 : std::numeric_limits<double>::infinity();
+  });
+}
+
+GroundTruth GroundTruth::Build(const std::vector<Point2>& db, const std::vector<Point2>& queries,
+                               double radius_m, double search_radius_m,
+                               const std::function<double(std::size_t, std::size_t)>& distance) {
   if (!std::isfinite(radius_m) || radius_m <= 0.0) {
     throw OptionError("ground truth: radius_m must be finite and > 0, got " +
                       std::to_string(radius_m));
   }
+  if (!std::isfinite(search_radius_m) || search_radius_m < radius_m) {
+    throw OptionError("ground truth: search radius must be finite and >= the radius");
+  }
   CheckFinite(db, "database");
   CheckFinite(queries, "query");
-  // Grid of cell size radius_m; a query only needs its own cell and the 8 neighbours.
-  const double cell = radius_m;
+  // Grid of cell size search_radius_m; a query only needs its own cell and the 8 neighbours.
+  const double cell = search_radius_m;
   auto cell_of = [cell](double v) {
     const double c = std::floor(v / cell);
     if (std::abs(c) > 2.0e9) throw Error("ground truth: coordinate too large for the grid");
@@ -46,7 +63,7 @@ GroundTruth GroundTruth::Build(const std::vector<Point2>& db, const std::vector<
     keyed[i] = {CellKey(cell_of(db[i].x_m), cell_of(db[i].y_m)), static_cast<int>(i)};
   }
   std::sort(keyed.begin(), keyed.end());
-  const double r2 = radius_m * radius_m;
+  const double s2 = search_radius_m * search_radius_m;
 
   GroundTruth gt;
   gt.num_db_ = db.size();
@@ -64,7 +81,9 @@ GroundTruth GroundTruth::Build(const std::vector<Point2>& db, const std::vector<
           const Point2& p = db[it->second];
           const double ex = p.x_m - queries[q].x_m;
           const double ey = p.y_m - queries[q].y_m;
-          if (ex * ex + ey * ey <= r2) out.push_back(it->second);
+          if (ex * ex + ey * ey > s2) continue;
+          if (distance(static_cast<std::size_t>(it->second), q) <= radius_m)
+            out.push_back(it->second);
         }
       }
     }

@@ -7,6 +7,7 @@
 // grid of cell size radius_m over the database, so the cost is O((|D| + |Q|) log |D| + #pairs),
 // not |Q|×|D|.
 #include <cstddef>
+#include <functional>
 #include <vector>
 
 namespace underloc::eval {
@@ -24,6 +25,12 @@ class GroundTruth {
   // message names the list and index).
   static GroundTruth Build(const std::vector<Point2>& db, const std::vector<Point2>& queries,
                            double radius_m);
+  // As Build, for distances the plane only approximates (haversine on latitude/longitude, 3-D
+  // Euclidean): pairs within search_radius_m on the plane (which must bound the planar distance
+  // of every true positive) are positive when distance(db_index, query_index) <= radius_m.
+  static GroundTruth Build(const std::vector<Point2>& db, const std::vector<Point2>& queries,
+                           double radius_m, double search_radius_m,
+                           const std::function<double(std::size_t, std::size_t)>& distance);
   // Builds from explicit positive lists (indices into the database, any order, duplicates
   // removed). Throws when an index is out of range.
   static GroundTruth FromPositives(std::vector<std::vector<int>> positives, std::size_t num_db,

@@ -85,5 +85,18 @@ TEST(GroundTruth, DISABLED_Timing10kBy10k) {
   }
 }
 
+TEST(GroundTruth, ExactDistanceInsideThePlanarSearchRadius) {
+  // Planar positions say all three are within 2 m; the exact distance (here: planar x only,
+  // standing in for haversine or 3-D) decides, inclusive.
+  const std::vector<Point2> db = {{0, 0}, {1.0, 1.5}, {1.5, 0}};
+  const std::vector<Point2> q = {{0, 0}};
+  const GroundTruth gt = GroundTruth::Build(db, q, 1.0, 2.0, [&](std::size_t d, std::size_t qi) {
+    return std::abs(db[d].x_m - q[qi].x_m);
+  });
+  EXPECT_EQ(gt.Positives(0), (std::vector<int>{0, 1}));
+  EXPECT_THROW(GroundTruth::Build(db, q, 1.0, 0.5, [](std::size_t, std::size_t) { return 0.0; }),
+               OptionError);
+}
+
 }  // namespace
 }  // namespace underloc::eval

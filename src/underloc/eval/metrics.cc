@@ -59,6 +59,17 @@ nlohmann::json NumOrNull(double v) { return std::isfinite(v) ? nlohmann::json(v)
 void EvalOptions::Check() const {
   CheckKs(ks);
   if (!(chi_px > 0.0)) throw OptionError("eval: chi_px must be > 0");
+  if (recall_denominator != "all" && recall_denominator != "with_positive")
+    throw OptionError("eval: recall_denominator must be all or with_positive, got '" +
+                      recall_denominator + "'");
+  if (pr_thresholds != "distinct" && pr_thresholds != "linspace")
+    throw OptionError("eval: pr_thresholds must be distinct or linspace, got '" + pr_thresholds +
+                      "'");
+  if (pr_num_thresholds < 2) throw OptionError("eval: pr_num_thresholds must be >= 2");
+  if (pr_area != "step" && pr_area != "trapezoid")
+    throw OptionError("eval: pr_area must be step or trapezoid, got '" + pr_area + "'");
+  if (top1 != "first" && top1 != "argmax")
+    throw OptionError("eval: top1 must be first or argmax, got '" + top1 + "'");
 }
 
 void RandomGuesserOptions::Check() const {
@@ -127,6 +138,83 @@ std::vector<PrPoint> PrecisionRecallCurve(const GroundTruth& gt,
   return pr;
 }
 
+std::vector<PrPoint> PrecisionRecallCurve(const GroundTruth& gt, const MethodRun& run,
+                                          const EvalOptions& options) {
+  CheckRun(gt, run.ranked, run.name);
+  const bool valid_only = options.recall_denominator == "with_positive";
+  if (options.pr_thresholds == "distinct" && options.top1 == "first" && !valid_only)
+    return PrecisionRecallCurve(gt, run.ranked);
+  struct Pred {
+    double confidence;
+    bool is_true;
+  };
+  std::vector<Pred> preds;
+  double lo = std::numeric_limits<double>::infinity(), hi = -lo;
+  for (std::size_t q = 0; q < run.ranked.size(); ++q) {
+    const auto& list = run.ranked[q];
+    if (list.empty()) continue;
+    if (valid_only && gt.Positives(q).empty()) continue;
+    std::size_t top = 0;
+    if (options.top1 == "argmax") {
+      for (std::size_t i = 1; i < list.size(); ++i) {
+        const auto& c = list[i];
+        if (c.confidence > list[top].confidence ||
+            (c.confidence == list[top].confidence && c.db_index < list[top].db_index))
+          top = i;
+      }
+    }
+    for (const auto& c : list) {
+      if (!std::isfinite(c.confidence)) continue;
+      lo = std::min(lo, c.confidence);
+      hi = std::max(hi, c.confidence);
+    }
+    preds.push_back({list[top].confidence, gt.IsPositive(q, list[top].db_index)});
+  }
+  std::sort(preds.begin(), preds.end(),
+            [](const Pred& a, const Pred& b) { return a.confidence > b.confidence; });
+  const double num_pos = static_cast<double>(gt.NumQueriesWithPositive());
+  auto point = [&](double threshold) {
+    PrPoint p;
+    p.threshold = threshold;
+    for (const Pred& d : preds) {
+      if (!(d.confidence >= threshold)) break;
+      ++p.accepted;
+      p.true_positives += d.is_true ? 1 : 0;
+    }
+    p.precision = p.accepted ? static_cast<double>(p.true_positives) / p.accepted : kNaN;
+    p.recall = num_pos > 0 ? p.true_positives / num_pos : kNaN;
+    return p;
+  };
+  std::vector<PrPoint> pr;
+  if (options.pr_thresholds == "distinct") {
+    for (std::size_t i = 0; i < preds.size(); ++i)
+      if (i + 1 == preds.size() || preds[i + 1].confidence != preds[i].confidence)
+        pr.push_back(point(preds[i].confidence));
+    return pr;
+  }
+  if (run.score_min) lo = *run.score_min;
+  if (run.score_max) hi = *run.score_max;
+  if (!(lo <= hi)) return pr;
+  const int n = options.pr_num_thresholds;
+  for (int i = n - 1; i >= 0; --i) {
+    // numpy.linspace: start + i·step, the last value exactly the stop.
+    const double t = i == n - 1 ? hi : lo + i * ((hi - lo) / (n - 1));
+    PrPoint p = point(t);
+    if (p.accepted > 0) pr.push_back(p);
+  }
+  return pr;
+}
+
+double TrapezoidArea(const std::vector<PrPoint>& pr) {
+  double area = 0.0;
+  for (std::size_t i = 0; i < pr.size(); ++i) {
+    if (std::isnan(pr[i].recall)) return kNaN;
+    if (i == 0) continue;
+    area += (pr[i].recall - pr[i - 1].recall) * (pr[i].precision + pr[i - 1].precision) / 2.0;
+  }
+  return std::abs(area);
+}
+
 double AveragePrecision(const std::vector<PrPoint>& pr) {
   double ap = 0.0, prev_recall = 0.0;
   for (const PrPoint& p : pr) {
@@ -175,8 +263,10 @@ MethodResult EvaluateMethod(const GroundTruth& gt, const MethodRun& run,
     r.recall_at_k_with_positive.push_back(
         r.num_queries_with_positive ? static_cast<double>(h) / r.num_queries_with_positive : kNaN);
   }
-  r.pr = PrecisionRecallCurve(gt, run.ranked);
-  r.average_precision = AveragePrecision(r.pr);
+  r.recall_denominator = options.recall_denominator;
+  r.pr = PrecisionRecallCurve(gt, run, options);
+  r.average_precision =
+      options.pr_area == "trapezoid" ? TrapezoidArea(r.pr) : AveragePrecision(r.pr);
   if (!run.best_reprojection_error_px.empty()) {
     r.has_filtered_precision = true;
     r.filtered =
@@ -267,6 +357,7 @@ MethodResult EvaluateRandomGuesser(const GroundTruth& gt, const EvalOptions& opt
   r.ks = options.ks;
   r.random.seed = random_options.seed;
   r.random.trials = random_options.trials;
+  r.recall_denominator = options.recall_denominator;
   const std::size_t nq = gt.num_queries();
   for (int k : options.ks) {
     r.random.closed_form.push_back(RandomRecallClosedForm(gt, k));
@@ -382,6 +473,7 @@ nlohmann::json ToJson(const MethodResult& r) {
   }
   j["recall_at_k"] = rk;
   j["recall_at_k_with_positive"] = rkp;
+  j["recall_denominator"] = r.recall_denominator;
   j["average_precision"] = NumOrNull(r.average_precision);
   nlohmann::json pr = nlohmann::json::array();
   for (const PrPoint& p : r.pr) {

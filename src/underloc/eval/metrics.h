@@ -28,6 +28,7 @@
 #include <filesystem>
 #include <limits>
 #include <nlohmann/json.hpp>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -55,12 +56,32 @@ struct MethodRun {
   // computed. Empty = not available (no filtered precision then).
   std::vector<double> best_reprojection_error_px;
   std::vector<StageTime> timing;  // per stage, summed over queries
+  // Optional: the lowest and highest score of the method's whole |D|×|Q| similarity matrix
+  // (also the pairs it did not list); "linspace" PR thresholds span this range.
+  std::optional<double> score_min = std::nullopt, score_max = std::nullopt;
 };
 
 struct EvalOptions {
   std::vector<int> ks = {1, 5, 10, 20};  // Recall@K values, each ≥ 1
   double chi_px = 10.0;                  // reprojection-error gate of the filtered precision
-  void Check() const;                    // throws OptionError
+  // Which Recall@K is the headline (MethodResult::headline_recall: tables, plots): "all" =
+  // divided by every query, "with_positive" = by the queries that have a positive. With
+  // "with_positive" the PR curve counts only those queries as well.
+  std::string recall_denominator = "all";
+  // PR thresholds: "distinct" = each distinct top-1 confidence; "linspace" = pr_num_thresholds
+  // values evenly spaced from the lowest to the highest score of the whole similarity matrix
+  // (MethodRun::score_min/max, else of the listed candidates), thresholds accepting nothing left
+  // out (the authors' evaluate.py).
+  std::string pr_thresholds = "distinct";
+  int pr_num_thresholds = 100;  // >= 2, for "linspace"
+  // Area under the PR curve (MethodResult::average_precision): "step" = Σ (R_i − R_{i−1}) P_i
+  // from R_0 = 0; "trapezoid" = the trapezoid rule over the points (scikit-learn's auc).
+  std::string pr_area = "step";
+  // The top-1 prediction of a query for the PR curve: "first" = the method's first candidate;
+  // "argmax" = the highest confidence, ties to the lowest database index (numpy's argmax over a
+  // similarity column).
+  std::string top1 = "first";
+  void Check() const;  // throws OptionError
 };
 
 struct PrPoint {
@@ -108,6 +129,11 @@ struct MethodResult {
   bool has_filtered_precision = false;
   FilteredPrecision filtered;
   std::vector<StageTime> timing;
+  std::string recall_denominator = "all";  // EvalOptions::recall_denominator used
+  // recall_at_k or recall_at_k_with_positive, as recall_denominator says.
+  const std::vector<double>& headline_recall() const {
+    return recall_denominator == "with_positive" ? recall_at_k_with_positive : recall_at_k;
+  }
   double total_ms_per_query = 0.0;  // Σ stage total_ms / |Q|
   std::vector<BestMatch> best;      // per query (not written to results.json)
   bool is_random_guesser = false;
@@ -123,6 +149,12 @@ std::vector<double> RecallAtK(const GroundTruth& gt,
 std::vector<PrPoint> PrecisionRecallCurve(const GroundTruth& gt,
                                           const std::vector<std::vector<Candidate>>& ranked);
 double AveragePrecision(const std::vector<PrPoint>& pr);
+// The PR curve as `options` defines it (thresholds, top-1 rule, which queries count), points in
+// descending threshold order; with the defaults the same as the function above.
+std::vector<PrPoint> PrecisionRecallCurve(const GroundTruth& gt, const MethodRun& run,
+                                          const EvalOptions& options);
+// Trapezoid-rule area under PR points (any order of thresholds; NaN when a recall is NaN).
+double TrapezoidArea(const std::vector<PrPoint>& pr);
 
 FilteredPrecision ComputeFilteredPrecision(const GroundTruth& gt,
                                            const std::vector<std::vector<Candidate>>& ranked,

@@ -209,5 +209,69 @@ TEST(Eval, DISABLED_TimingBookkeeping10k) {
             << " se " << r.random.standard_error[3] << "\n";
 }
 
+// The authors' evaluate.py by hand: queries without a positive left out, the top-1 the highest
+// confidence with ties to the lowest database index, 100 (here 5) thresholds from the matrix
+// minimum to its maximum, thresholds accepting nothing dropped, trapezoid area.
+TEST(Protocol, AuthorsPrCurveByHand) {
+  const GroundTruth gt = GroundTruth::FromPositives({{1}, {}, {3}, {0, 4}}, 5);
+  MethodRun run;
+  run.name = "m";
+  run.ranked = {{{1, 0.9}, {2, 0.5}}, {{2, 0.8}}, {{3, 0.4}, {0, 0.4}}, {{4, 0.2}}};
+  run.score_min = -1.0;  // e.g. pairs the method never scored
+  run.score_max = 1.0;
+  EvalOptions o;
+  o.ks = {1};
+  o.recall_denominator = "with_positive";
+  o.pr_thresholds = "linspace";
+  o.pr_num_thresholds = 5;  // -1, -0.5, 0, 0.5, 1
+  o.pr_area = "trapezoid";
+  o.top1 = "argmax";
+  const MethodResult r = EvaluateMethod(gt, run, o);
+  // t = 1 accepts nothing (dropped); t = 0.5 accepts q0 (true); t <= 0 accepts q0, q2 (argmax
+  // of the tie 0.4 is db 0: false) and q3 (true). q1 has no positive and does not count.
+  ASSERT_EQ(r.pr.size(), 4u);
+  EXPECT_DOUBLE_EQ(r.pr[0].threshold, 0.5);
+  EXPECT_DOUBLE_EQ(r.pr[0].precision, 1.0);
+  EXPECT_DOUBLE_EQ(r.pr[0].recall, 1.0 / 3);
+  for (std::size_t i = 1; i < 4; ++i) {
+    EXPECT_EQ(r.pr[i].accepted, 3u);
+    EXPECT_DOUBLE_EQ(r.pr[i].precision, 2.0 / 3);
+    EXPECT_DOUBLE_EQ(r.pr[i].recall, 2.0 / 3);
+  }
+  EXPECT_DOUBLE_EQ(r.pr[3].threshold, -1.0);
+  EXPECT_NEAR(r.average_precision, (1.0 / 3) * (1.0 + 2.0 / 3) / 2, 1e-12);  // 5/18
+  // Recall@1 follows the method's order (db 3 first for q2): 3 of 4 queries, 3 of 3 valid.
+  EXPECT_DOUBLE_EQ(r.recall_at_k[0], 0.75);
+  EXPECT_DOUBLE_EQ(r.recall_at_k_with_positive[0], 1.0);
+  EXPECT_DOUBLE_EQ(r.headline_recall()[0], 1.0);
+  EXPECT_EQ(ToJson(r)["recall_denominator"], "with_positive");
+}
+
+// Our default on the same run, by hand: every query with a prediction counts, one point per
+// distinct top-1 confidence, step-wise average precision.
+TEST(Protocol, DefaultPrCurveByHand) {
+  const GroundTruth gt = GroundTruth::FromPositives({{1}, {}, {3}, {0, 4}}, 5);
+  MethodRun run;
+  run.name = "m";
+  run.ranked = {{{1, 0.9}, {2, 0.5}}, {{2, 0.8}}, {{3, 0.4}, {0, 0.4}}, {{4, 0.2}}};
+  EvalOptions o;
+  o.ks = {1};
+  const MethodResult r = EvaluateMethod(gt, run, o);
+  ASSERT_EQ(r.pr.size(), 4u);
+  const double p[] = {1.0, 0.5, 2.0 / 3, 0.75}, rc[] = {1.0 / 3, 1.0 / 3, 2.0 / 3, 1.0};
+  for (int i = 0; i < 4; ++i) {
+    EXPECT_DOUBLE_EQ(r.pr[i].precision, p[i]) << i;
+    EXPECT_DOUBLE_EQ(r.pr[i].recall, rc[i]) << i;
+  }
+  EXPECT_NEAR(r.average_precision, 1.0 / 3 + (1.0 / 3) * (2.0 / 3) + (1.0 / 3) * 0.75, 1e-12);
+  EXPECT_DOUBLE_EQ(r.headline_recall()[0], 0.75);
+  EvalOptions bad;
+  bad.pr_area = "simpson";
+  EXPECT_THROW(bad.Check(), OptionError);
+  bad = {};
+  bad.recall_denominator = "some";
+  EXPECT_THROW(bad.Check(), OptionError);
+}
+
 }  // namespace
 }  // namespace underloc::eval

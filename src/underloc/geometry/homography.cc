@@ -159,7 +159,7 @@ ReprojectionError BidirectionalReprojectionError(const cv::Matx33d& H,
   const double det = cv::determinant(H);
   const bool invertible = std::isfinite(det) && std::abs(det) > 1e-12;
   const cv::Matx33d Hi = invertible ? H.inv() : cv::Matx33d::eye();
-  double sf = 0, sb = 0;
+  double sf = 0, sb = 0, mf = 0, mb = 0;
   for (std::size_t i = 0; i < p1.size(); ++i) {
     if (!mask.empty() && !mask[i]) continue;
     ++e.count;
@@ -167,10 +167,13 @@ ReprojectionError BidirectionalReprojectionError(const cv::Matx33d& H,
     const cv::Point2d b = ApplyHomography(Hi, p2[i]) - p1[i];
     sf += f.dot(f);
     sb += b.dot(b);
+    mf += std::sqrt(f.dot(f));
+    mb += std::sqrt(b.dot(b));
   }
   if (e.count == 0) return e;
   if (!invertible) {
     e.forward_rmse_px = e.backward_rmse_px = e.bidirectional_px = inf;
+    e.forward_mean_px = e.backward_mean_px = e.mean_bidirectional_px = inf;
     return e;
   }
   e.forward_rmse_px = std::sqrt(sf / e.count);
@@ -178,6 +181,9 @@ ReprojectionError BidirectionalReprojectionError(const cv::Matx33d& H,
   if (!std::isfinite(e.forward_rmse_px)) e.forward_rmse_px = inf;
   if (!std::isfinite(e.backward_rmse_px)) e.backward_rmse_px = inf;
   e.bidirectional_px = 0.5 * (e.forward_rmse_px + e.backward_rmse_px);
+  e.forward_mean_px = std::isfinite(mf) ? mf / e.count : inf;
+  e.backward_mean_px = std::isfinite(mb) ? mb / e.count : inf;
+  e.mean_bidirectional_px = 0.5 * (e.forward_mean_px + e.backward_mean_px);
   return e;
 }
 

@@ -59,10 +59,13 @@ HomographyReport EstimateHomography(const std::vector<cv::Point2d>& p1,
 cv::Point2d ApplyHomography(const cv::Matx33d& H, const cv::Point2d& p);
 
 struct ReprojectionError {
-  double forward_rmse_px = 0;   // sqrt(mean ||H p1 - p2||^2)
-  double backward_rmse_px = 0;  // sqrt(mean ||H^-1 p2 - p1||^2)
-  double bidirectional_px = 0;  // the paper's e_r = (forward + backward) / 2
-  int count = 0;                // correspondences used
+  double forward_rmse_px = 0;        // sqrt(mean ||H p1 - p2||^2)
+  double backward_rmse_px = 0;       // sqrt(mean ||H^-1 p2 - p1||^2)
+  double bidirectional_px = 0;       // the paper's e_r = (forward + backward) / 2
+  double forward_mean_px = 0;        // mean ||H p1 - p2|| (the authors' code averages distances)
+  double backward_mean_px = 0;       // mean ||H^-1 p2 - p1||
+  double mean_bidirectional_px = 0;  // (forward_mean + backward_mean) / 2
+  int count = 0;                     // correspondences used
 };
 // The paper's bidirectional reprojection error (paper §IV-C, Eq. 4) over the correspondences whose
 // mask entry is non-zero (all when `mask` is empty). Infinite when H is not invertible or a point

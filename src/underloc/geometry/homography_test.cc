@@ -269,5 +269,16 @@ TEST(HomographyJson, WrongTypesNameTheField) {
       "homography.restarts must be in [1, 64]");
 }
 
+TEST(ReprojectionError, MeanAndRmseByHand) {
+  // Identity H; point errors 5 (3-4-5) and 0 in both directions.
+  const std::vector<cv::Point2d> p1 = {{0, 0}, {10, 10}}, p2 = {{3, 4}, {10, 10}};
+  const ReprojectionError e = BidirectionalReprojectionError(cv::Matx33d::eye(), p1, p2);
+  EXPECT_DOUBLE_EQ(e.forward_mean_px, 2.5);
+  EXPECT_DOUBLE_EQ(e.backward_mean_px, 2.5);
+  EXPECT_DOUBLE_EQ(e.mean_bidirectional_px, 2.5);
+  EXPECT_DOUBLE_EQ(e.forward_rmse_px, std::sqrt(12.5));
+  EXPECT_DOUBLE_EQ(e.bidirectional_px, std::sqrt(12.5));
+}
+
 }  // namespace
 }  // namespace underloc

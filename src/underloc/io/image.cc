@@ -137,6 +137,8 @@ void PreprocessOptions::Check() const {
   if (max_short_side < 16 || max_short_side > max_long_side)
     throw OptionError("preprocess.max_short_side must be in [16, max_long_side], got " +
                       std::to_string(max_short_side));
+  if (resize != "fit" && resize != "area")
+    throw OptionError("preprocess.resize must be fit or area, got '" + resize + "'");
   if (clahe && !(clahe_clip > 0)) throw OptionError("preprocess.clahe_clip must be > 0");
   if (clahe && (clahe_tiles < 1 || clahe_tiles > 64))
     throw OptionError("preprocess.clahe_tiles must be in [1, 64]");
@@ -144,7 +146,7 @@ void PreprocessOptions::Check() const {
 
 std::string PreprocessOptions::Tag() const {
   std::ostringstream s;
-  s << "fit" << max_long_side << "x" << max_short_side << (allow_upscale ? "+up" : "");
+  s << resize << max_long_side << "x" << max_short_side << (allow_upscale ? "+up" : "");
   if (clahe) s << ",clahe" << clahe_clip << "/" << clahe_tiles;
   if (calibration && calibration->HasDistortion()) s << ",undistort";
   return s.str();
@@ -154,6 +156,7 @@ nlohmann::json PreprocessOptions::ToJson() const {
   return {{"max_long_side", max_long_side},
           {"max_short_side", max_short_side},
           {"allow_upscale", allow_upscale},
+          {"resize", resize},
           {"clahe", clahe},
           {"clahe_clip", clahe_clip},
           {"clahe_tiles", clahe_tiles},
@@ -168,6 +171,7 @@ PreprocessOptions PreprocessOptions::FromJson(const nlohmann::json& j) {
   f.Get("max_long_side", o.max_long_side);
   f.Get("max_short_side", o.max_short_side);
   f.Get("allow_upscale", o.allow_upscale);
+  f.Get("resize", o.resize);
   f.Get("clahe", o.clahe);
   f.Get("clahe_clip", o.clahe_clip);
   f.Get("clahe_tiles", o.clahe_tiles);
@@ -217,13 +221,25 @@ PreparedImage Preprocess(const cv::Mat& bgr_in, const PreprocessOptions& opt) {
   PreparedImage out;
   const int w = bgr.cols, h = bgr.rows;
   const int lo = std::max(w, h), sh = std::min(w, h);
-  double s = std::min(static_cast<double>(opt.max_long_side) / lo,
-                      static_cast<double>(opt.max_short_side) / sh);
-  if (!opt.allow_upscale) s = std::min(s, 1.0);
-  const int ww = std::max(1, static_cast<int>(std::lround(w * s)));
-  const int wh = std::max(1, static_cast<int>(std::lround(h * s)));
+  int ww = w, wh = h;
+  int interpolation = cv::INTER_LINEAR;
+  if (opt.resize == "area") {
+    const double area = static_cast<double>(opt.max_long_side) * opt.max_short_side;
+    if (opt.allow_upscale || area < static_cast<double>(w) * h) {
+      wh = std::max(1, static_cast<int>(std::sqrt(static_cast<double>(h) / w * area)));
+      ww = std::max(1, static_cast<int>(area / wh));
+    }
+    interpolation = cv::INTER_LANCZOS4;
+  } else {
+    double s = std::min(static_cast<double>(opt.max_long_side) / lo,
+                        static_cast<double>(opt.max_short_side) / sh);
+    if (!opt.allow_upscale) s = std::min(s, 1.0);
+    ww = std::max(1, static_cast<int>(std::lround(w * s)));
+    wh = std::max(1, static_cast<int>(std::lround(h * s)));
+    if (s < 1) interpolation = cv::INTER_AREA;
+  }
   if (ww != w || wh != h) {
-    cv::resize(bgr, out.bgr, cv::Size(ww, wh), 0, 0, s < 1 ? cv::INTER_AREA : cv::INTER_LINEAR);
+    cv::resize(bgr, out.bgr, cv::Size(ww, wh), 0, 0, interpolation);
   } else {
     out.bgr = bgr.clone();
   }

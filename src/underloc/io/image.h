@@ -62,9 +62,13 @@ struct PreprocessOptions {
   int max_long_side = 640;     // working image fits in max_long_side x max_short_side (aspect kept)
   int max_short_side = 480;    //
   bool allow_upscale = false;  // smaller images are used as they are unless true
-  bool clahe = false;          // contrast-limited adaptive histogram equalisation on luminance
-  double clahe_clip = 2.0;     // CLAHE clip limit (> 0)
-  int clahe_tiles = 8;         // CLAHE tile grid (tiles per side, >= 1)
+  // "fit": scale (aspect kept) to fit max_long_side x max_short_side, INTER_AREA when shrinking;
+  // "area": keep the pixel area of max_long_side x max_short_side at the image's own aspect
+  // (height int(sqrt(h/w·A)), width int(A/height); the authors' SQUIDLE+ import), Lanczos.
+  std::string resize = "fit";
+  bool clahe = false;       // contrast-limited adaptive histogram equalisation on luminance
+  double clahe_clip = 2.0;  // CLAHE clip limit (> 0)
+  int clahe_tiles = 8;      // CLAHE tile grid (tiles per side, >= 1)
   std::optional<PinholeCalibration> calibration;  // undistort first when set and distorted
 
   void Check() const;

@@ -22,6 +22,8 @@ namespace fs = std::filesystem;
 void QueryOptions::Check() const {
   if (top_k < 1) throw OptionError("top_k must be >= 1, got " + std::to_string(top_k));
   if (rerank_keypoints < 0) throw OptionError("rerank_keypoints must be >= 0");
+  if (rerank_score != "inliers" && rerank_score != "matches")
+    throw OptionError("rerank_score must be inliers or matches, got '" + rerank_score + "'");
   if (retrieve_k != 0 && retrieve_k < top_k)
     throw OptionError("retrieve_k must be 0 or >= top_k (" + std::to_string(top_k) + ")");
   if (threads < 1 || threads > 1024) throw OptionError("threads must be in [1, 1024]");
@@ -36,6 +38,8 @@ nlohmann::json QueryOptions::ToJson() const {
           {"retrieve_k", retrieve_k},
           {"rerank", rerank},
           {"rerank_keypoints", rerank_keypoints},
+          {"rerank_score", rerank_score},
+          {"global_score_range", global_score_range},
           {"matcher", matcher.ToJson()},
           {"registration", registration.ToJson()},
           {"threads", threads},
@@ -51,6 +55,8 @@ QueryOptions QueryOptions::FromJson(const nlohmann::json& j) {
   f.Get("retrieve_k", o.retrieve_k);
   f.Get("rerank", o.rerank);
   f.Get("rerank_keypoints", o.rerank_keypoints);
+  f.Get("rerank_score", o.rerank_score);
+  f.Get("global_score_range", o.global_score_range);
   if (const auto* v = f.Find("matcher")) o.matcher = MatcherOptions::FromJson(*v);
   if (const auto* v = f.Find("registration")) o.registration = RegistrationOptions::FromJson(*v);
   f.Get("threads", o.threads);
@@ -151,6 +157,12 @@ void Relocalizer::State::Process(const cv::Mat& bgr, uint64_t hash, bool has_has
   sw.Reset();
   const RowMatrixXf gq = g.transpose();
   const auto nn = ExactTopK(index.global(), gq, std::max(k, opt.retrieve_k))[0];
+  if (opt.global_score_range) {
+    // The farthest database image is the nearest one of the negated descriptor.
+    const RowMatrixXf neg = -gq;
+    const auto far = ExactTopK(index.global(), neg, 1)[0];
+    if (!far.empty()) r.global_score_min = -far[0].similarity;
+  }
   r.times.retrieve_ms = sw.ElapsedMs();
   if (has_hash) {
     auto range = by_hash.equal_range(hash);
@@ -186,11 +198,14 @@ void Relocalizer::State::Process(const cv::Mat& bgr, uint64_t hash, bool has_has
   if (failure) std::rethrow_exception(failure);
   r.times.match_ms = sw.ElapsedMs();
   sw.Reset();
-  // Rerank: most inliers wins; ties keep the better global rank.
+  // Rerank: the highest rerank score wins; ties keep the better global rank.
+  const bool by_matches = opt.rerank_score == "matches";
+  auto score = [&](const CandidateResult& c) {
+    return by_matches ? c.registration.num_matches : c.registration.num_inliers;
+  };
   for (std::size_t c = 0; c < r.candidates.size(); ++c) {
     if (!r.candidates[c].verified) continue;
-    if (r.best < 0 || (opt.rerank && r.candidates[c].registration.num_inliers >
-                                         r.candidates[r.best].registration.num_inliers))
+    if (r.best < 0 || (opt.rerank && score(r.candidates[c]) > score(r.candidates[r.best])))
       r.best = static_cast<int>(c);
   }
   if (r.best >= 0) {

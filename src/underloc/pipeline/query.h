@@ -2,6 +2,7 @@
 // Hierarchical relocalisation of query images against an index (paper §IV): global top-K, rerank
 // by homography inlier count, bidirectional-reprojection gate on the best candidate.
 #include <filesystem>
+#include <limits>
 #include <memory>
 #include <nlohmann/json.hpp>
 #include <optional>
@@ -23,6 +24,13 @@ struct QueryOptions {
   // each image (fast), then the winner is registered again with all keypoints for the final H and
   // the reprojection gate. 0 = rerank with all keypoints (slowest, single pass).
   int rerank_keypoints = 1024;
+  // What the rerank ranks by: "inliers" (homography inliers, the paper's reading) or "matches"
+  // (the correspondences the matcher kept, the authors' code); ties keep the better global rank.
+  std::string rerank_score = "inliers";
+  // Also record, per query, the lowest global similarity over the whole database
+  // (QueryResult::global_score_min; one more pass over the descriptors), for benchmarks whose
+  // thresholds span the full similarity matrix.
+  bool global_score_range = false;
   MatcherOptions matcher;
   RegistrationOptions registration;
   int threads = 2;  // worker threads (>= 1), used as `parallel` says
@@ -66,7 +74,9 @@ struct QueryResult {
   bool ok = false;  // false: the query image itself failed (see error)
   std::string error;
   std::vector<CandidateResult> candidates;  // in global rank order
-  int best = -1;  // index into candidates (most inliers; ties: better rank)
+  int best = -1;  // index into candidates (highest rerank_score; ties: better rank)
+  // Lowest cosine similarity to any database image (NaN unless options.global_score_range).
+  float global_score_min = std::numeric_limits<float>::quiet_NaN();
   bool accepted() const { return best >= 0 && candidates[best].registration.accepted; }
   std::vector<std::string> warnings;  // e.g. identical to a database image
   StageTimes times;

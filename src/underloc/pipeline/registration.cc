@@ -18,12 +18,18 @@ void RegistrationOptions::Check() const {
   if (reprojection_over != "inliers" && reprojection_over != "matches")
     throw OptionError("registration.reprojection_over must be inliers or matches, got '" +
                       reprojection_over + "'");
+  if (reprojection_average != "rmse" && reprojection_average != "mean")
+    throw OptionError("registration.reprojection_average must be rmse or mean, got '" +
+                      reprojection_average + "'");
+  if (min_matches < 0) throw OptionError("registration.min_matches must be >= 0");
 }
 
 nlohmann::json RegistrationOptions::ToJson() const {
   return {{"homography", homography.ToJson()},
           {"max_reprojection_error_px", max_reprojection_error_px},
           {"reprojection_over", reprojection_over},
+          {"reprojection_average", reprojection_average},
+          {"min_matches", min_matches},
           {"min_inlier_ratio", min_inlier_ratio}};
 }
 
@@ -33,6 +39,8 @@ RegistrationOptions RegistrationOptions::FromJson(const nlohmann::json& j) {
   if (const auto* v = f.Find("homography")) o.homography = HomographyOptions::FromJson(*v);
   f.Get("max_reprojection_error_px", o.max_reprojection_error_px);
   f.Get("reprojection_over", o.reprojection_over);
+  f.Get("reprojection_average", o.reprojection_average);
+  f.Get("min_matches", o.min_matches);
   f.Get("min_inlier_ratio", o.min_inlier_ratio);
   o.Check();
   return o;
@@ -142,6 +150,11 @@ RegistrationResult RegisterFeatures(const LocalFeatures& a, const LocalFeatures&
     p1.emplace_back(a.keypoints[m.i0]);
     p2.emplace_back(b.keypoints[m.i1]);
   }
+  if (r.num_matches < opt.min_matches) {
+    r.reason = std::to_string(r.num_matches) + " matches < min_matches " +
+               std::to_string(opt.min_matches) + ": no homography estimated";
+    return r;
+  }
   const auto h = EstimateHomography(p1, p2, opt.homography);
   r.num_inliers = h.success ? h.num_inliers : 0;
   if (!h.success) {
@@ -158,11 +171,16 @@ RegistrationResult RegisterFeatures(const LocalFeatures& a, const LocalFeatures&
   r.H_working = h.H;
   r.H = b.frame.WorkingToOriginal() * h.H * a.frame.OriginalToWorking();
   if (std::abs(r.H(2, 2)) > 1e-12) r.H *= 1.0 / r.H(2, 2);
-  const auto all = BidirectionalReprojectionError(h.H, p1, p2);
+  auto averaged = [&](ReprojectionError e) {
+    if (opt.reprojection_average == "mean") e.bidirectional_px = e.mean_bidirectional_px;
+    return e;
+  };
+  const auto all = averaged(BidirectionalReprojectionError(h.H, p1, p2));
   r.error_all_matches_px = all.bidirectional_px;
   r.error_over = opt.reprojection_over;
-  r.error =
-      r.error_over == "matches" ? all : BidirectionalReprojectionError(h.H, p1, p2, h.inlier_mask);
+  r.error = r.error_over == "matches"
+                ? all
+                : averaged(BidirectionalReprojectionError(h.H, p1, p2, h.inlier_mask));
   if (!(r.error.bidirectional_px <= opt.max_reprojection_error_px)) {
     r.reason = "reprojection error " + std::to_string(r.error.bidirectional_px) + " px > chi " +
                std::to_string(opt.max_reprojection_error_px) + " px";

@@ -19,6 +19,12 @@ struct RegistrationOptions {
   // Over all matches, correct pairs fail chi whenever the matcher keeps outliers: graf1->graf3
   // gives 60.1 px with the classical matcher and 12.4 px with XFeat + LighterGlue.
   std::string reprojection_over = "inliers";
+  // How each direction's point errors are averaged: "rmse" (root mean square, the paper's Eq. 4)
+  // or "mean" (mean Euclidean distance, the authors' code).
+  std::string reprojection_average = "rmse";
+  // No homography is estimated from fewer matches than this (0 = no such gate; the authors' code
+  // uses 10); the pair keeps its match count.
+  int min_matches = 0;
   // Reject pairs whose inliers are fewer than this share of the matches, in [0, 1). Measured:
   // correct pairs 0.49-0.90 (graf2-4, SIFT and XFeat+LighterGlue), wrong pairs that XFeat +
   // LighterGlue returns on the simulator ~0.03 (20-30 MAGSAC++ inliers among 700-1000 matches,
@@ -36,9 +42,11 @@ struct RegistrationResult {
   bool has_homography = false;
   cv::Matx33d H_working = cv::Matx33d::eye();  // working-image pixels, first -> second
   cv::Matx33d H = cv::Matx33d::eye();          // ORIGINAL-image pixels, first -> second
-  ReprojectionError error;                     // over `reprojection_over`, working pixels
-  std::string error_over;                      // "inliers" or "matches"
-  double error_all_matches_px = 0;             // over every match, working pixels
+  // Over `reprojection_over`, working pixels; bidirectional_px is averaged as
+  // `reprojection_average` says (the other average stays in its own fields).
+  ReprojectionError error;
+  std::string error_over;           // "inliers" or "matches"
+  double error_all_matches_px = 0;  // over every match, working pixels
   bool accepted = false;
   std::string reason;  // why not accepted
   nlohmann::json ToJson() const;

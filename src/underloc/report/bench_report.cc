@@ -44,7 +44,7 @@ std::vector<int> UnionKs(const std::vector<MethodResult>& results) {
 }
 double RecallAt(const MethodResult& r, int k) {
   for (std::size_t i = 0; i < r.ks.size(); ++i) {
-    if (r.ks[i] == k) return r.recall_at_k[i];
+    if (r.ks[i] == k) return r.headline_recall()[i];
   }
   return std::nan("");
 }
@@ -140,7 +140,7 @@ void WriteBenchReport(const fs::path& dir, const BenchReportInput& in) {
   // Plots.
   std::vector<Curve> recall, pr;
   for (const auto& r : in.results) {
-    Curve c{r.name, {}, r.recall_at_k};
+    Curve c{r.name, {}, r.headline_recall()};
     for (int k : r.ks) c.x.push_back(k);
     recall.push_back(c);
     if (!r.pr.empty()) {

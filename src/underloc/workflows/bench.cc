@@ -5,11 +5,13 @@
 #include <cstdio>
 #include <limits>
 #include <map>
+#include <optional>
 
 #include "underloc/core/error.h"
 #include "underloc/core/progress.h"
 #include "underloc/core/thread_scope.h"
 #include "underloc/core/version.h"
+#include "underloc/datasets/utm.h"
 #include "underloc/report/bench_report.h"
 
 namespace underloc::workflows {
@@ -17,6 +19,12 @@ namespace fs = std::filesystem;
 
 void BenchOptions::Check() const {
   if (!(radius_m > 0) || !std::isfinite(radius_m)) throw OptionError("bench.radius_m must be > 0");
+  if (distance != "planar" && distance != "haversine")
+    throw OptionError("bench.distance must be planar or haversine, got '" + distance + "'");
+  if (similarity != "cosine" && similarity != "inverse_squared_l2")
+    throw OptionError("bench.similarity must be cosine or inverse_squared_l2, got '" + similarity +
+                      "'");
+  Evaluation().Check();
   if (ks.empty()) throw OptionError("bench.ks must not be empty");
   for (int k : ks)
     if (k < 1) throw OptionError("bench.ks: every K must be >= 1");
@@ -48,6 +56,80 @@ void BenchOptions::Check() const {
   query.Check();
 }
 
+eval::EvalOptions BenchOptions::Evaluation() const {
+  eval::EvalOptions e;
+  e.ks = ks;
+  e.chi_px = query.registration.max_reprojection_error_px;
+  e.recall_denominator = recall_denominator;
+  e.pr_thresholds = pr_thresholds;
+  e.pr_num_thresholds = pr_num_thresholds;
+  e.pr_area = pr_area;
+  e.top1 = top1;
+  return e;
+}
+
+std::vector<std::string> BenchProtocolNames() {
+  return {"underloc", "underloc-code", "underloc-paper", "vpr-eval"};
+}
+
+BenchOptions BenchProtocol(const std::string& name) {
+  BenchOptions o;
+  o.protocol = name;
+  if (name == "underloc") return o;
+  if (name == "underloc-code") {
+    o.ks = {1, 5, 10, 20, 50, 75, 100};
+    o.recall_denominator = "with_positive";
+    o.distance = "haversine";
+    o.similarity = "inverse_squared_l2";
+    o.pr_thresholds = "linspace";
+    o.pr_num_thresholds = 100;
+    o.pr_area = "trapezoid";
+    o.top1 = "argmax";
+    o.trials = 10;
+    o.index.preprocess.resize = "area";
+    o.index.preprocess.max_long_side = 640;
+    o.index.preprocess.max_short_side = 480;
+    o.index.preprocess.allow_upscale = true;
+    o.index.features.max_keypoints = 2048;
+    o.query.top_k = 10;
+    o.query.rerank_score = "matches";
+    o.query.rerank_keypoints = 0;
+    o.query.global_score_range = true;
+    auto& r = o.query.registration;
+    r.homography.method = "ransac";
+    r.homography.threshold_px = 5.0;
+    r.homography.min_inliers = 4;
+    r.homography.restarts = 1;
+    r.min_matches = 10;
+    r.reprojection_over = "matches";
+    r.reprojection_average = "mean";
+    r.min_inlier_ratio = 0.0;
+    r.max_reprojection_error_px = 10.0;
+    return o;
+  }
+  if (name == "underloc-paper") {
+    o.query.rerank_score = "inliers";
+    o.query.registration.reprojection_over = "matches";
+    o.query.registration.reprojection_average = "rmse";
+    o.query.registration.max_reprojection_error_px = 10.0;
+    return o;
+  }
+  if (name == "vpr-eval") {
+    o.radius_m = 25.0;
+    o.ks = {1, 5, 10, 20};
+    o.recall_denominator = "all";
+    return o;
+  }
+  std::string list;
+  for (const auto& n : BenchProtocolNames()) list += (list.empty() ? "" : ", ") + n;
+  throw OptionError("unknown benchmark protocol '" + name + "' (known: " + list + ")");
+}
+
+double BenchProtocolRadius(const std::string& name) {
+  BenchProtocol(name);  // validates the name
+  return name == "vpr-eval" ? 25.0 : 0.0;
+}
+
 namespace {
 
 bool Has(const std::vector<std::string>& v, const std::string& s) {
@@ -69,27 +151,29 @@ eval::Point2 Xy(const datasets::SequenceImage& im) { return {im.position->x_m, i
 
 // The ranked lists of the hierarchical method: the winner first, then the other matched
 // candidates by inliers (ties: better global rank), then the unmatched ones in global order.
-eval::MethodRun RerankRun(const QueryRun& run, const std::string& name) {
+eval::MethodRun RerankRun(const QueryRun& run, const std::string& name, bool by_matches) {
   eval::MethodRun m;
   m.name = name;
+  auto score = [by_matches](const CandidateResult& c) {
+    return static_cast<double>(by_matches ? c.registration.num_matches
+                                          : c.registration.num_inliers);
+  };
   double t_global = 0, t_match = 0, t_final = 0;
   for (const auto& r : run.results) {
     std::vector<eval::Candidate> list;
     double err = std::numeric_limits<double>::quiet_NaN();
     if (r.ok && r.best >= 0) {
       const auto& b = r.candidates[r.best];
-      list.push_back({b.db, static_cast<double>(b.registration.num_inliers)});
+      list.push_back({b.db, score(b)});
       if (b.registration.has_homography && b.registration.error.count > 0)
         err = b.registration.error.bidirectional_px;
       std::vector<const CandidateResult*> rest;
       for (std::size_t c = 0; c < r.candidates.size(); ++c)
         if (static_cast<int>(c) != r.best && r.candidates[c].verified)
           rest.push_back(&r.candidates[c]);
-      std::stable_sort(rest.begin(), rest.end(), [](const auto* a, const auto* b) {
-        return a->registration.num_inliers > b->registration.num_inliers;
-      });
-      for (const auto* c : rest)
-        list.push_back({c->db, static_cast<double>(c->registration.num_inliers)});
+      std::stable_sort(rest.begin(), rest.end(),
+                       [&](const auto* a, const auto* b) { return score(*a) > score(*b); });
+      for (const auto* c : rest) list.push_back({c->db, score(*c)});
       for (const auto& c : r.candidates)
         if (!c.verified) list.push_back({c.db, -1.0});
     }
@@ -103,14 +187,29 @@ eval::MethodRun RerankRun(const QueryRun& run, const std::string& name) {
   return m;
 }
 
-eval::MethodRun GlobalRun(const QueryRun& run, const std::string& name) {
+// 1 / ||a − b||² of unit vectors from their cosine (||a − b||² = 2 − 2 cos), the squared distance
+// floored at 1e-12 so an identical pair stays finite.
+double InverseSquaredL2(double cosine) { return 1.0 / std::max(1e-12, 2.0 - 2.0 * cosine); }
+
+eval::MethodRun GlobalRun(const QueryRun& run, const std::string& name,
+                          const std::string& similarity) {
   eval::MethodRun m;
   m.name = name;
+  const bool inverse = similarity == "inverse_squared_l2";
+  auto conf = [&](double cosine) { return inverse ? InverseSquaredL2(cosine) : cosine; };
   double t = 0;
   for (const auto& r : run.results) {
     std::vector<eval::Candidate> list;
     if (r.ok)
-      for (const auto& c : r.candidates) list.push_back({c.db, c.global_score});
+      for (const auto& c : r.candidates) list.push_back({c.db, conf(c.global_score)});
+    if (r.ok && !r.candidates.empty()) {
+      const double hi = list.front().confidence;
+      m.score_max = m.score_max ? std::max(*m.score_max, hi) : hi;
+      if (std::isfinite(r.global_score_min)) {
+        const double lo = conf(r.global_score_min);
+        m.score_min = m.score_min ? std::min(*m.score_min, lo) : lo;
+      }
+    }
     m.ranked.push_back(std::move(list));
     t += r.times.load_ms + r.times.extract_ms + r.times.global_ms + r.times.retrieve_ms;
   }
@@ -180,6 +279,73 @@ eval::MethodRun BruteForceRun(const Index& index, const std::vector<ImageItem>& 
   return m;
 }
 
+// Latitude/longitude of a sequence image from its UTM position (zone and origin of the sequence).
+datasets::LatLon ImageLatLon(const datasets::Sequence& seq, const datasets::SequenceImage& im) {
+  const auto zone = datasets::ParseUtmZone(seq.utm_zone);
+  return datasets::UtmToLatLon(im.position->x_m + seq.origin_m[0],
+                               im.position->y_m + seq.origin_m[1], zone);
+}
+
+// Ground truth under opt.distance, and a note when haversine had to fall back to 3-D.
+eval::GroundTruth BuildGroundTruth(const datasets::Sequence& db, const datasets::Sequence& queries,
+                                   const std::vector<std::size_t>& db_image,
+                                   const std::vector<std::size_t>& query_image,
+                                   const BenchOptions& opt, std::vector<std::string>* notes,
+                                   std::string* used) {
+  std::vector<eval::Point2> db_xy, q_xy;
+  for (std::size_t i : db_image) db_xy.push_back(Xy(db.images[i]));
+  for (std::size_t i : query_image) q_xy.push_back(Xy(queries.images[i]));
+  if (opt.distance == "planar") {
+    *used = "planar";
+    return eval::GroundTruth::Build(db_xy, q_xy, opt.radius_m);
+  }
+  if (!db.utm_zone.empty() && db.utm_zone == queries.utm_zone) {
+    std::vector<datasets::LatLon> dl, ql;
+    for (std::size_t i : db_image) dl.push_back(ImageLatLon(db, db.images[i]));
+    for (std::size_t i : query_image) ql.push_back(ImageLatLon(queries, queries.images[i]));
+    *used = "haversine";
+    // UTM scale (<= 0.1 % inside a zone) and sphere vs ellipsoid (<= 0.6 %) bound the planar
+    // distance of every haversine positive by 2 % more.
+    return eval::GroundTruth::Build(
+        db_xy, q_xy, opt.radius_m, opt.radius_m * 1.02 + 0.01,
+        [&](std::size_t d, std::size_t q) { return datasets::HaversineM(dl[d], ql[q]); });
+  }
+  notes->push_back("distance haversine needs both sequences in one UTM zone (db '" + db.utm_zone +
+                   "', queries '" + queries.utm_zone +
+                   "'): 3-D Euclidean distance used, as the authors' code does for a local frame");
+  *used = "euclidean-3d";
+  auto z = [](const datasets::SequenceImage& im) { return im.position->z_m.value_or(0.0); };
+  return eval::GroundTruth::Build(db_xy, q_xy, opt.radius_m, opt.radius_m,
+                                  [&](std::size_t d, std::size_t q) {
+                                    const auto& a = db.images[db_image[d]];
+                                    const auto& b = queries.images[query_image[q]];
+                                    const double dx = a.position->x_m - b.position->x_m;
+                                    const double dy = a.position->y_m - b.position->y_m;
+                                    const double dz = z(a) - z(b);
+                                    return std::sqrt(dx * dx + dy * dy + dz * dz);
+                                  });
+}
+
+// Positives per query and the random guesser's closed form: what the ground truth alone says.
+nlohmann::json GroundTruthStats(const eval::GroundTruth& gt, const std::vector<int>& ks) {
+  std::vector<std::size_t> counts;
+  for (std::size_t q = 0; q < gt.num_queries(); ++q) counts.push_back(gt.Positives(q).size());
+  std::sort(counts.begin(), counts.end());
+  const double mean = gt.num_queries() ? static_cast<double>(gt.NumPositivePairs()) /
+                                             static_cast<double>(gt.num_queries())
+                                       : 0.0;
+  nlohmann::json closed = nlohmann::json::object();
+  for (int k : ks) closed[std::to_string(k)] = eval::RandomRecallClosedForm(gt, k);
+  return {{"num_queries", gt.num_queries()},
+          {"num_db", gt.num_db()},
+          {"queries_with_positive", gt.NumQueriesWithPositive()},
+          {"positive_pairs", gt.NumPositivePairs()},
+          {"positives_per_query_mean", mean},
+          {"positives_per_query_median", counts.empty() ? 0 : counts[counts.size() / 2]},
+          {"positives_per_query_max", counts.empty() ? 0 : counts.back()},
+          {"random_recall_closed_form", closed}};
+}
+
 }  // namespace
 
 BenchOutcome RunBench(const datasets::Sequence& db, const datasets::Sequence& queries,
@@ -194,85 +360,130 @@ BenchOutcome RunBench(const datasets::Sequence& db, const datasets::Sequence& qu
   if (q_items.empty())
     throw Error("bench: no query image has a position (" + queries.root.string() + ")");
 
+  // Methods that need pixels cannot run on positions-only sequences.
+  std::vector<std::string> methods;
+  for (const auto& m : opt.methods) {
+    if (m != "random" && (db.positions_only || queries.positions_only)) {
+      o.skipped.push_back(m);
+      o.notes.push_back(m + " skipped: it needs images and " +
+                        (db.positions_only ? db.name : queries.name) +
+                        " is positions-only (import it with its images to run it)");
+      continue;
+    }
+    methods.push_back(m);
+  }
+  const bool need_index =
+      std::any_of(methods.begin(), methods.end(), [](const auto& m) { return m != "random"; });
+
   IndexOptions io = opt.index;
   io.quiet = opt.quiet;
   if (db.calibration && db.calibration->HasDistortion()) io.preprocess.calibration = db.calibration;
-  const auto isum = BuildIndex(db_items, out / "index", io);
-  const Index index = Index::Open(out / "index");
-  std::map<std::string, std::size_t> by_key;
-  for (std::size_t i = 0; i < db_items.size(); ++i) by_key[db_items[i].key] = db_src[i];
-  std::vector<eval::Point2> db_xy, q_xy;
-  for (int i = 0; i < index.size(); ++i) {
-    o.db_image.push_back(by_key.at(index.key(i)));
-    db_xy.push_back(Xy(db.images[o.db_image.back()]));
+  std::optional<Index> index_holder;
+  IndexSummary isum;
+  if (need_index) {
+    isum = BuildIndex(db_items, out / "index", io);
+    index_holder.emplace(Index::Open(out / "index"));
+    std::map<std::string, std::size_t> by_key;
+    for (std::size_t i = 0; i < db_items.size(); ++i) by_key[db_items[i].key] = db_src[i];
+    for (int i = 0; i < index_holder->size(); ++i)
+      o.db_image.push_back(by_key.at(index_holder->key(i)));
+  } else {
+    o.db_image = db_src;
   }
+  std::vector<eval::Point2> db_xy, q_xy;
+  for (std::size_t i : o.db_image) db_xy.push_back(Xy(db.images[i]));
   for (std::size_t i = 0; i < q_items.size(); ++i) {
     o.query_image.push_back(q_src[i]);
     q_xy.push_back(Xy(queries.images[q_src[i]]));
   }
-  o.ground_truth = eval::GroundTruth::Build(db_xy, q_xy, opt.radius_m);
+  std::string distance_used;
+  o.ground_truth =
+      BuildGroundTruth(db, queries, o.db_image, o.query_image, opt, &o.notes, &distance_used);
 
   QueryOptions qo = opt.query;
   qo.quiet = opt.quiet;
   qo.retrieve_k = std::max(qo.top_k, *std::max_element(opt.ks.begin(), opt.ks.end()));
   if (queries.calibration && queries.calibration->HasDistortion())
     qo.calibration = queries.calibration;  // queries undistorted with their own camera's
-  o.query_run = RunQueries(index, q_items, qo);
-  WriteQueryOutputs(index, o.query_run, qo, out / "query");
-
-  eval::EvalOptions eo;
-  eo.ks = opt.ks;
-  eo.chi_px = qo.registration.max_reprojection_error_px;
-  // The hierarchical methods of one global descriptor's run, in the order of opt.methods.
-  auto evaluate_run = [&](const QueryRun& run, const std::string& suffix) {
-    for (const auto& m : opt.methods) {
+  const eval::EvalOptions eo = opt.Evaluation();
+  const bool by_matches = qo.rerank_score == "matches";
+  // Full-matrix score range of the rerank: pairs it did not match count as −1 (the authors'
+  // matrices), the highest listed score over the queries with a positive.
+  auto with_rerank_range = [&](eval::MethodRun run, int num_db) {
+    double hi = -1.0;
+    bool unlisted = num_db > qo.top_k;
+    for (std::size_t q = 0; q < run.ranked.size(); ++q) {
+      if (o.ground_truth.Positives(q).empty()) {
+        unlisted = true;
+        continue;
+      }
+      for (const auto& c : run.ranked[q]) hi = std::max(hi, c.confidence);
+    }
+    if (unlisted) run.score_min = -1.0;
+    run.score_max = hi;
+    return run;
+  };
+  // The hierarchical methods of one global descriptor's run, in the order of the methods.
+  auto evaluate_run = [&](const QueryRun& run, const std::string& suffix, int num_db) {
+    for (const auto& m : methods) {
       const auto colon = m.find(':');
       const std::string base = m.substr(0, colon);
       const std::string g = colon == std::string::npos ? "" : m.substr(colon);
       if (g != suffix) continue;
       if (base == "global")
-        o.results.push_back(eval::EvaluateMethod(o.ground_truth, GlobalRun(run, m), eo));
+        o.results.push_back(
+            eval::EvaluateMethod(o.ground_truth, GlobalRun(run, m, opt.similarity), eo));
       if (base == "rerank")
-        o.results.push_back(eval::EvaluateMethod(o.ground_truth, RerankRun(run, m), eo));
+        o.results.push_back(eval::EvaluateMethod(
+            o.ground_truth, with_rerank_range(RerankRun(run, m, by_matches), num_db), eo));
       if (base == "rerank_gate")
         o.results.push_back(eval::EvaluateMethod(
             o.ground_truth,
-            eval::GateByReprojectionError(RerankRun(run, "rerank" + g), eo.chi_px, "_gate"), eo));
+            with_rerank_range(eval::GateByReprojectionError(
+                                  RerankRun(run, "rerank" + g, by_matches), eo.chi_px, "_gate"),
+                              num_db),
+            eo));
     }
   };
-  evaluate_run(o.query_run, "");
-  // Methods of other global descriptors ("global:NAME"): one index and query run each.
-  std::vector<std::string> other_globals;
-  for (const auto& m : opt.methods) {
-    const auto colon = m.find(':');
-    if (colon == std::string::npos) continue;
-    const std::string g = m.substr(colon + 1);
-    if (std::find(other_globals.begin(), other_globals.end(), g) == other_globals.end())
-      other_globals.push_back(g);
-  }
-  for (const auto& g : other_globals) {
-    if (g == io.global.type) {
-      evaluate_run(o.query_run, ":" + g);  // the primary descriptor under its own name
-      continue;
+  if (need_index) {
+    const Index& index = *index_holder;
+    o.query_run = RunQueries(index, q_items, qo);
+    WriteQueryOutputs(index, o.query_run, qo, out / "query");
+    evaluate_run(o.query_run, "", index.size());
+    // Methods of other global descriptors ("global:NAME"): one index and query run each.
+    std::vector<std::string> other_globals;
+    for (const auto& m : methods) {
+      const auto colon = m.find(':');
+      if (colon == std::string::npos) continue;
+      const std::string g = m.substr(colon + 1);
+      if (std::find(other_globals.begin(), other_globals.end(), g) == other_globals.end())
+        other_globals.push_back(g);
     }
-    IndexOptions gio = io;
-    gio.global.type = g;
-    const bool learned_primary = io.global.type != "vlad";
-    if (learned_primary) gio.global.model.model_path.clear();  // the primary's own file
-    const fs::path gdir = out / ("index-" + g);
-    LinkFeatureFiles(out / "index", gdir);
-    gio.quiet = true;
-    BuildIndex(db_items, gdir, gio);
-    const Index gindex = Index::Open(gdir);
-    for (int i = 0; i < gindex.size(); ++i)
-      if (i >= index.size() || gindex.key(i) != index.key(i))
-        throw Error("bench: index of global descriptor " + g + " holds other images than " +
-                    (out / "index").string());
-    const auto grun = RunQueries(gindex, q_items, qo);
-    WriteQueryOutputs(gindex, grun, qo, out / ("query-" + g));
-    evaluate_run(grun, ":" + g);
+    for (const auto& g : other_globals) {
+      if (g == io.global.type) {
+        evaluate_run(o.query_run, ":" + g, index.size());  // the primary under its own name
+        continue;
+      }
+      IndexOptions gio = io;
+      gio.global.type = g;
+      const bool learned_primary = io.global.type != "vlad";
+      if (learned_primary) gio.global.model.model_path.clear();  // the primary's own file
+      const fs::path gdir = out / ("index-" + g);
+      LinkFeatureFiles(out / "index", gdir);
+      gio.quiet = true;
+      BuildIndex(db_items, gdir, gio);
+      const Index gindex = Index::Open(gdir);
+      for (int i = 0; i < gindex.size(); ++i)
+        if (i >= index.size() || gindex.key(i) != index.key(i))
+          throw Error("bench: index of global descriptor " + g + " holds other images than " +
+                      (out / "index").string());
+      const auto grun = RunQueries(gindex, q_items, qo);
+      WriteQueryOutputs(gindex, grun, qo, out / ("query-" + g));
+      evaluate_run(grun, ":" + g, gindex.size());
+    }
   }
-  if (Has(opt.methods, "bruteforce")) {
+  if (Has(methods, "bruteforce")) {
+    const Index& index = *index_holder;
     const long long pairs = static_cast<long long>(q_items.size()) * index.size();
     if (pairs <= opt.max_pairs) {
       o.results.push_back(
@@ -282,7 +493,7 @@ BenchOutcome RunBench(const datasets::Sequence& db, const datasets::Sequence& qu
                         std::to_string(opt.max_pairs));
     }
   }
-  if (Has(opt.methods, "random")) {
+  if (Has(methods, "random")) {
     eval::RandomGuesserOptions ro;
     ro.trials = opt.trials;
     ro.seed = opt.seed;
@@ -306,34 +517,53 @@ BenchOutcome RunBench(const datasets::Sequence& db, const datasets::Sequence& qu
   }
   int failed_queries = 0;
   for (const auto& r : o.query_run.results) failed_queries += !r.ok;
-  nlohmann::json extra = {{"underloc_version", Version()},
-                          {"git_revision", GitRevision()},
-                          {"seed", opt.seed},
-                          {"radius_m", opt.radius_m},
-                          {"datasets",
-                           {{"db",
-                             {{"name", db.name},
-                              {"root", db.root.string()},
-                              {"format", db.format},
-                              {"images", db.images.size()},
-                              {"with_position", db_items.size()},
-                              {"indexed", index.size()}}},
-                            {"queries",
-                             {{"name", queries.name},
-                              {"root", queries.root.string()},
-                              {"format", queries.format},
-                              {"images", queries.images.size()},
-                              {"with_position", q_items.size()},
-                              {"failed", failed_queries}}}}},
-                          {"configuration",
-                           {{"index_producer", index.manifest().at("producer")},
-                            {"query", qo.ToJson()},
-                            {"methods", opt.methods},
-                            {"max_pairs", opt.max_pairs},
-                            {"trials", opt.trials}}},
-                          {"index_summary", isum.ToJson()},
-                          {"speedup_rerank_over_bruteforce", speedup},
-                          {"notes", o.notes}};
+  nlohmann::json extra = {
+      {"underloc_version", Version()},
+      {"git_revision", GitRevision()},
+      {"seed", opt.seed},
+      {"radius_m", opt.radius_m},
+      {"datasets",
+       {{"db",
+         {{"name", db.name},
+          {"root", db.root.string()},
+          {"format", db.format},
+          {"images", db.images.size()},
+          {"with_position", db_items.size()},
+          {"positions_only", db.positions_only},
+          {"indexed", index_holder ? index_holder->size() : 0}}},
+        {"queries",
+         {{"name", queries.name},
+          {"root", queries.root.string()},
+          {"format", queries.format},
+          {"images", queries.images.size()},
+          {"with_position", q_items.size()},
+          {"positions_only", queries.positions_only},
+          {"failed", failed_queries}}}}},
+      {"protocol",
+       {{"name", opt.protocol},
+        {"distance", distance_used},
+        {"radius_m", opt.radius_m},
+        {"ks", opt.ks},
+        {"recall_denominator", opt.recall_denominator},
+        {"similarity", opt.similarity},
+        {"pr_thresholds", opt.pr_thresholds},
+        {"pr_num_thresholds", opt.pr_num_thresholds},
+        {"pr_area", opt.pr_area},
+        {"top1", opt.top1},
+        {"rerank_score", qo.rerank_score},
+        {"random_trials", opt.trials}}},
+      {"ground_truth_stats", GroundTruthStats(o.ground_truth, opt.ks)},
+      {"configuration",
+       {{"index_producer",
+         index_holder ? index_holder->manifest().at("producer") : nlohmann::json(nullptr)},
+        {"query", qo.ToJson()},
+        {"methods", opt.methods},
+        {"skipped_methods", o.skipped},
+        {"max_pairs", opt.max_pairs},
+        {"trials", opt.trials}}},
+      {"index_summary", index_holder ? isum.ToJson() : nlohmann::json(nullptr)},
+      {"speedup_rerank_over_bruteforce", speedup},
+      {"notes", o.notes}};
   report::BenchReportInput in;
   char radius[32];
   std::snprintf(radius, sizeof radius, "%g", opt.radius_m);
@@ -343,7 +573,7 @@ BenchOutcome RunBench(const datasets::Sequence& db, const datasets::Sequence& qu
   in.results = o.results;
   in.db_positions = db_xy;
   in.query_positions = q_xy;
-  in.map_method = Has(opt.methods, "rerank") ? "rerank" : "";
+  in.map_method = Has(methods, "rerank") ? "rerank" : "";
   in.extra = extra;
   in.hardware = report::DescribeMachine() + ", CPU only";
   report::WriteBenchReport(out, in);

@@ -16,8 +16,21 @@
 namespace underloc::workflows {
 
 struct BenchOptions {
-  double radius_m = 5.0;                 // positive when planar distance <= radius_m (> 0)
+  std::string protocol = "underloc";  // the named preset last applied (recorded only)
+  double radius_m = 5.0;              // positive when distance <= radius_m (> 0)
+  // "planar": distance in the sequences' metric plane (UTM or local); "haversine": great-circle
+  // distance of the latitude/longitude recovered from the UTM positions (the authors' code),
+  // 3-D Euclidean for sequences without a UTM zone (their Eiffel Tower SfM frame).
+  std::string distance = "planar";
   std::vector<int> ks = {1, 5, 10, 20};  // Recall@K
+  // Confidence of the global methods: "cosine" similarity, or "inverse_squared_l2" =
+  // 1 / ||a − b||² of the unit descriptors (the authors' VPR similarity matrices).
+  std::string similarity = "cosine";
+  std::string recall_denominator = "all";  // all | with_positive (eval::EvalOptions)
+  std::string pr_thresholds = "distinct";  // distinct | linspace (eval::EvalOptions)
+  int pr_num_thresholds = 100;
+  std::string pr_area = "step";  // step | trapezoid (eval::EvalOptions)
+  std::string top1 = "first";    // first | argmax (eval::EvalOptions)
   // Methods: global (descriptor alone), rerank (global top-K + inlier rerank), rerank_gate (same,
   // best match dropped when its reprojection error > chi), bruteforce (every query x every DB
   // image, ranked by inliers), random (Monte Carlo + closed form). global, rerank and rerank_gate
@@ -34,7 +47,25 @@ struct BenchOptions {
   QueryOptions query;           // top_k = rerank candidates, registration, threads
   bool quiet = false;
   void Check() const;
+  eval::EvalOptions Evaluation() const;  // the metric settings above, chi from the registration
 };
+
+// Named benchmark protocols (docs/benchmark.md lists every setting and difference):
+//  underloc        our defaults;
+//  underloc-code   the authors' public code (bev-gorry/underloc) exactly: K 1..100, queries with
+//                  a positive as denominator, haversine, 1/L2² similarity, 100 linspace PR
+//                  thresholds and trapezoid area, match-count rerank, RANSAC 5 px from >= 10
+//                  matches, mean-distance reprojection error over all matches, area-preserving
+//                  640x480 resize, 10 random draws (seeded);
+//  underloc-paper  the paper's text: inlier-count rerank, RMSE reprojection error over the
+//                  correspondences, every query in the denominator;
+//  vpr-eval        gmberton/VPR-methods-evaluation: every query in the denominator, 25 m,
+//                  K 1, 5, 10, 20.
+std::vector<std::string> BenchProtocolNames();
+// Options with `name`'s settings over the defaults; OptionError for an unknown name.
+BenchOptions BenchProtocol(const std::string& name);
+// The protocol's default radius in metres, 0 when the dataset's radius must be given.
+double BenchProtocolRadius(const std::string& name);
 
 struct BenchOutcome {
   eval::GroundTruth ground_truth;
@@ -43,11 +74,14 @@ struct BenchOutcome {
   std::vector<std::size_t> db_image;     // index row -> image in the DB sequence
   std::vector<std::size_t> query_image;  // query row -> image in the query sequence
   std::vector<std::string> notes;        // e.g. skipped methods
+  std::vector<std::string> skipped;      // methods not run (each with its reason in notes)
 };
 
 // Runs the benchmark and writes OUT/{results.json, recall.csv, timing.csv, pr_*.csv, best_*.csv,
 // plots, report.md}, OUT/index/ and OUT/query/{matches.csv, homographies.json, summary.json}.
-// Images without a position are left out (counted in results.json).
+// Images without a position are left out (counted in results.json). When a sequence is
+// positions-only, only the methods that need no pixels run (random) and the others are listed in
+// BenchOutcome::skipped with the reason; no index is built.
 BenchOutcome RunBench(const datasets::Sequence& db, const datasets::Sequence& queries,
                       const std::filesystem::path& out, const BenchOptions& options,
                       const std::string& title = "");
