@@ -297,6 +297,20 @@ TEST(Cli, BenchProtocolsSetTheirSettings) {
   j = ReadJsonFile(root / "code_k" / "results.json");
   EXPECT_EQ(j["protocol"]["ks"].size(), 2u);
   EXPECT_EQ(j["protocol"]["rerank_score"], "inliers");
+  // Footprint ground truth from the simulator's poses (altitude = z, camera-to-world
+  // quaternion), with the radius results side by side and every positive pair listed.
+  r = Cli(base + " --radius-m 1 --gt footprint --min-overlap 0.4 --out " +
+          (root / "footprint").string());
+  ASSERT_EQ(r.code, 0) << r.out;
+  j = ReadJsonFile(root / "footprint" / "results.json");
+  EXPECT_EQ(j["ground_truth_kind"], "footprint");
+  EXPECT_EQ(j["footprint"]["queries_with_footprint"], 8);
+  EXPECT_TRUE(j["recall_under_radius"].contains("global")) << j["recall_under_radius"];
+  const std::string gt_csv = ReadFileToString(root / "footprint" / "ground_truth.csv");
+  EXPECT_EQ(gt_csv.rfind("query,db,query_name,db_name,distance_m,overlap,iou\n", 0), 0u);
+  EXPECT_GT(std::count(gt_csv.begin(), gt_csv.end(), '\n'), 1);
+  EXPECT_NE(ReadFileToString(root / "footprint" / "report.md").find("under the radius"),
+            std::string::npos);
   // vpr-eval has its own radius; underloc-code needs the dataset's.
   r = Cli(base + " --protocol vpr-eval --out " + (root / "vpr").string());
   ASSERT_EQ(r.code, 0) << r.out;

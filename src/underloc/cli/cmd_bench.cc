@@ -88,6 +88,15 @@ int Run(BenchArgs& a) {
     for (double v : r.headline_recall()) std::printf("  %5.1f ", 100 * v);
     std::printf("  %5.3f  %8.1f\n", r.average_precision, r.total_ms_per_query);
   }
+  if (!o.results_under_radius.empty()) {
+    std::cout << "ground truth: footprint overlap >= " << a.options.min_overlap
+              << "; the same methods under the radius ground truth:\n";
+    for (const auto& r : o.results_under_radius) {
+      std::printf("%-20s", r.name.c_str());
+      for (double v : r.headline_recall()) std::printf("  %5.1f ", 100 * v);
+      std::printf("\n");
+    }
+  }
   for (const auto& n : o.notes) std::cout << "note: " << n << "\n";
   std::cout << "wrote " << a.out
             << "/report.md (and results.json, recall.csv, pr_*.csv, timing.csv, "
@@ -114,6 +123,18 @@ CommandRegistrar reg(
       app.add_option("--distance", o.distance,
                      "Ground-truth distance: planar | haversine (lat/lon from UTM)")
           ->check(CLI::IsMember({"planar", "haversine"}))
+          ->capture_default_str();
+      app.add_option("--gt", o.ground_truth,
+                     "Ground truth: radius (distance <= --radius-m) | footprint (seafloor "
+                     "footprints overlap >= --min-overlap; needs altitude and heading)")
+          ->check(CLI::IsMember({"radius", "footprint"}))
+          ->capture_default_str();
+      app.add_option("--min-overlap", o.min_overlap,
+                     "Footprint ground truth: intersection over the smaller footprint")
+          ->capture_default_str();
+      app.add_option("--footprint-hfov", o.footprint_hfov_deg,
+                     "Horizontal field of view (deg) for footprints of sequences without a "
+                     "calibration (aspect 4:3)")
           ->capture_default_str();
       app.add_option("--similarity", o.similarity,
                      "Global methods' confidence: cosine | inverse_squared_l2")

@@ -182,7 +182,11 @@ void WriteBenchReport(const fs::path& dir, const BenchReportInput& in) {
   md += "| | |\n| :--- | ---: |\n";
   md += "| Database images | " + std::to_string(gt.num_db()) + " |\n";
   md += "| Query images | " + std::to_string(gt.num_queries()) + " |\n";
-  md += "| Localisation radius | " + FormatFixed(gt.radius_m(), 2) + " m |\n";
+  if (in.ground_truth_label.empty()) {
+    md += "| Localisation radius | " + FormatFixed(gt.radius_m(), 2) + " m |\n";
+  } else {
+    md += "| Ground truth | " + in.ground_truth_label + " |\n";
+  }
   md += "| Queries with ≥ 1 positive | " + std::to_string(gt.NumQueriesWithPositive()) + " (" +
         FormatPercent(gt.num_queries()
                           ? static_cast<double>(gt.NumQueriesWithPositive()) / gt.num_queries()
@@ -190,12 +194,18 @@ void WriteBenchReport(const fs::path& dir, const BenchReportInput& in) {
         "%) |\n";
   md += "| Positive pairs | " + std::to_string(gt.NumPositivePairs()) + " |\n\n";
   md += "## Recall@K (paper Table II layout)\n\n";
-  md +=
-      "A query counts as found at K when one of its first K candidates lies within the radius. "
-      "Queries without any positive stay in the denominator, so R@K cannot exceed the share of "
-      "queries with a positive above. AP: step-wise area under the PR curve of the best single "
-      "match (docs/benchmark.md).\n\n";
+  const bool all_queries = in.results.empty() || in.results[0].recall_denominator == "all";
+  md += std::string(
+            "A query counts as found at K when one of its first K candidates is a positive. ") +
+        (all_queries ? "Queries without any positive stay in the denominator, so R@K cannot exceed "
+                       "the share of queries with a positive above. "
+                     : "Recall is over the queries that have a positive. ") +
+        "AP: area under the PR curve of the best single match (docs/benchmark.md).\n\n";
   md += RecallTableMarkdown(in.results) + "\n";
+  if (!in.results_alt.empty()) {
+    md += "### The same methods under " + in.alt_label + "\n\n";
+    md += RecallTableMarkdown(in.results_alt) + "\n";
+  }
   for (const auto& r : in.results) {
     if (!r.is_random_guesser) continue;
     md += "Random guesser: Monte Carlo with " + std::to_string(r.random.trials) +

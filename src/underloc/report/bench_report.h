@@ -32,6 +32,12 @@ struct BenchReportInput {
   std::string map_method;
   nlohmann::json extra = nlohmann::json::object();  // configuration, datasets, machine, seed, …
   std::string hardware;  // stated under Table III, e.g. "2-core x86-64, no GPU"
+  // What makes a pair positive, e.g. "footprint overlap >= 0.5" (empty: the radius).
+  std::string ground_truth_label;
+  // The same methods under a second ground truth, shown side by side (e.g. the radius when the
+  // footprint is the headline), with its label.
+  std::vector<eval::MethodResult> results_alt;
+  std::string alt_label;
 };
 
 // Writes every file listed above into dir (atomically, file by file). Throws underloc::Error on

@@ -16,3 +16,6 @@ if(TARGET simulate_cli_simulate_test)
   # The CLI test runs the built binary.
   add_dependencies(simulate_cli_simulate_test underloc_cli)
 endif()
+# The footprint ground truth of eval/ checked against the simulator's exact homographies.
+underloc_add_test(simulate/footprint_truth_test SOURCES footprint_truth_test.cc
+  DEPS underloc_simulate underloc_eval OpenMP::OpenMP_CXX)

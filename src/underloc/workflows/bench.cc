@@ -6,12 +6,15 @@
 #include <limits>
 #include <map>
 #include <optional>
+#include <sstream>
 
 #include "underloc/core/error.h"
+#include "underloc/core/fs.h"
 #include "underloc/core/progress.h"
 #include "underloc/core/thread_scope.h"
 #include "underloc/core/version.h"
 #include "underloc/datasets/utm.h"
+#include "underloc/eval/footprint.h"
 #include "underloc/report/bench_report.h"
 
 namespace underloc::workflows {
@@ -19,6 +22,13 @@ namespace fs = std::filesystem;
 
 void BenchOptions::Check() const {
   if (!(radius_m > 0) || !std::isfinite(radius_m)) throw OptionError("bench.radius_m must be > 0");
+  if (ground_truth != "radius" && ground_truth != "footprint")
+    throw OptionError("bench.ground_truth must be radius or footprint, got '" + ground_truth + "'");
+  if (!(min_overlap > 0 && min_overlap <= 1))
+    throw OptionError("bench.min_overlap must be in (0, 1]");
+  if (!(footprint_hfov_deg >= 0 && footprint_hfov_deg < 180))
+    throw OptionError("bench.footprint_hfov_deg must be in [0, 180)");
+  if (!(footprint_aspect > 0)) throw OptionError("bench.footprint_aspect must be > 0");
   if (distance != "planar" && distance != "haversine")
     throw OptionError("bench.distance must be planar or haversine, got '" + distance + "'");
   if (similarity != "cosine" && similarity != "inverse_squared_l2")
@@ -326,6 +336,16 @@ eval::GroundTruth BuildGroundTruth(const datasets::Sequence& db, const datasets:
                                   });
 }
 
+// Method name -> {K: headline recall}, for the side-by-side ground-truth comparison.
+nlohmann::json RecallTable(const std::vector<eval::MethodResult>& results) {
+  if (results.empty()) return nullptr;
+  nlohmann::json j = nlohmann::json::object();
+  for (const auto& r : results)
+    for (std::size_t i = 0; i < r.ks.size(); ++i)
+      j[r.name][std::to_string(r.ks[i])] = r.headline_recall()[i];
+  return j;
+}
+
 // Positives per query and the random guesser's closed form: what the ground truth alone says.
 nlohmann::json GroundTruthStats(const eval::GroundTruth& gt, const std::vector<int>& ks) {
   std::vector<std::size_t> counts;
@@ -344,6 +364,99 @@ nlohmann::json GroundTruthStats(const eval::GroundTruth& gt, const std::vector<i
           {"positives_per_query_median", counts.empty() ? 0 : counts[counts.size() / 2]},
           {"positives_per_query_max", counts.empty() ? 0 : counts.back()},
           {"random_recall_closed_form", closed}};
+}
+
+// The footprint of every listed image, or nullopt with the reason counted in `missing`.
+std::vector<std::optional<eval::Polygon>> Footprints(const datasets::Sequence& seq,
+                                                     const std::vector<std::size_t>& images,
+                                                     const BenchOptions& opt,
+                                                     std::map<std::string, int>* missing) {
+  std::optional<eval::PinholeIntrinsics> cam;
+  if (seq.calibration && seq.calibration->fx > 0 && seq.calibration->width > 0 &&
+      seq.calibration->height > 0) {
+    const auto& c = *seq.calibration;
+    cam = eval::PinholeIntrinsics{c.fx, c.fy, c.cx, c.cy, c.width, c.height};
+  } else if (opt.footprint_hfov_deg > 0) {
+    // A nominal sensor: only angles matter for the footprint.
+    const int w = 1000, h = std::max(1, static_cast<int>(std::lround(1000 / opt.footprint_aspect)));
+    const double f = (w / 2.0) / std::tan(opt.footprint_hfov_deg * 3.14159265358979323846 / 360);
+    cam = eval::PinholeIntrinsics{f, f, (w - 1) / 2.0, (h - 1) / 2.0, w, h};
+  }
+  std::vector<std::optional<eval::Polygon>> out;
+  for (std::size_t i : images) {
+    const auto& im = seq.images[i];
+    if (!cam) {
+      ++(*missing)["no camera (calibration.yaml with image size, or --footprint-hfov)"];
+      out.emplace_back();
+      continue;
+    }
+    eval::FootprintPose pose;
+    pose.x_m = im.position->x_m;
+    pose.y_m = im.position->y_m;
+    if (im.altitude_m) {
+      pose.altitude_m = *im.altitude_m;
+    } else if (!im.depth_m && im.position->z_m && *im.position->z_m > 0) {
+      pose.altitude_m = *im.position->z_m;  // a frame with the seafloor at z = 0
+    } else {
+      ++(*missing)["no altitude"];
+      out.emplace_back();
+      continue;
+    }
+    if (im.heading_rad) {
+      pose.R_world_camera = eval::NadirCameraRotation(*im.heading_rad, im.pitch_rad.value_or(0.0),
+                                                      im.roll_rad.value_or(0.0));
+    } else if (im.orientation_xyzw) {
+      const auto& q = *im.orientation_xyzw;
+      const double x = q[0], y = q[1], z = q[2], w = q[3];
+      const double n = std::sqrt(x * x + y * y + z * z + w * w);
+      if (!(n > 0)) {
+        ++(*missing)["no heading"];
+        out.emplace_back();
+        continue;
+      }
+      const double a = x / n, b = y / n, c = z / n, d = w / n;
+      pose.R_world_camera = {
+          1 - 2 * (b * b + c * c), 2 * (a * b - c * d),     2 * (a * c + b * d),
+          2 * (a * b + c * d),     1 - 2 * (a * a + c * c), 2 * (b * c - a * d),
+          2 * (a * c - b * d),     2 * (b * c + a * d),     1 - 2 * (a * a + b * b)};
+    } else {
+      ++(*missing)["no heading"];
+      out.emplace_back();
+      continue;
+    }
+    auto fp = eval::GroundFootprint(pose, *cam);
+    if (!fp) ++(*missing)["camera does not look down at the seafloor"];
+    out.push_back(std::move(fp));
+  }
+  return out;
+}
+
+// OUT/ground_truth.csv: every positive pair with its distance and, when known, footprint overlap.
+void WriteGroundTruthCsv(const fs::path& path, const eval::GroundTruth& gt,
+                         const std::vector<eval::Point2>& db_xy,
+                         const std::vector<eval::Point2>& q_xy,
+                         const std::vector<std::optional<eval::Polygon>>& db_fp,
+                         const std::vector<std::optional<eval::Polygon>>& q_fp,
+                         const std::vector<std::string>& db_names,
+                         const std::vector<std::string>& q_names) {
+  std::ostringstream csv;
+  csv.precision(6);
+  csv << "query,db,query_name,db_name,distance_m,overlap,iou\n";
+  for (std::size_t q = 0; q < gt.num_queries(); ++q) {
+    for (int d : gt.Positives(q)) {
+      const double dx = db_xy[d].x_m - q_xy[q].x_m, dy = db_xy[d].y_m - q_xy[q].y_m;
+      csv << q << ',' << d << ',' << q_names[q] << ',' << db_names[d] << ','
+          << std::sqrt(dx * dx + dy * dy) << ',';
+      if (q < q_fp.size() && static_cast<std::size_t>(d) < db_fp.size() && q_fp[q] && db_fp[d]) {
+        const auto ov = eval::Overlap(*q_fp[q], *db_fp[d]);
+        csv << ov.overlap << ',' << ov.iou;
+      } else {
+        csv << ',';
+      }
+      csv << '\n';
+    }
+  }
+  WriteFileAtomic(path, csv.str());
 }
 
 }  // namespace
@@ -399,6 +512,47 @@ BenchOutcome RunBench(const datasets::Sequence& db, const datasets::Sequence& qu
   std::string distance_used;
   o.ground_truth =
       BuildGroundTruth(db, queries, o.db_image, o.query_image, opt, &o.notes, &distance_used);
+  const eval::GroundTruth radius_gt = o.ground_truth;
+  o.ground_truth_used = "radius";
+  std::map<std::string, int> missing_db, missing_q;
+  const auto db_fp = Footprints(db, o.db_image, opt, &missing_db);
+  const auto q_fp = Footprints(queries, o.query_image, opt, &missing_q);
+  nlohmann::json footprint_info = nullptr;
+  if (opt.ground_truth == "footprint") {
+    auto count = [](const auto& v) {
+      return std::count_if(v.begin(), v.end(), [](const auto& f) { return f.has_value(); });
+    };
+    for (const auto* m : {&missing_db, &missing_q})
+      for (const auto& [why, n] : *m)
+        o.notes.push_back("footprint: " + std::to_string(n) + " " +
+                          (m == &missing_db ? "database" : "query") +
+                          " images without one: " + why);
+    if (count(db_fp) == 0 || count(q_fp) == 0) {
+      o.notes.push_back(
+          "footprint ground truth impossible (see the notes above): radius ground truth used");
+    } else {
+      const auto f = eval::BuildFootprintGroundTruth(db_fp, q_fp, opt.min_overlap);
+      o.ground_truth = f.gt;
+      o.ground_truth_used = "footprint";
+      double overlap_sum = 0;
+      for (const auto& pr : f.pairs) overlap_sum += pr.overlap.overlap;
+      footprint_info = {
+          {"min_overlap", opt.min_overlap},
+          {"db_with_footprint", count(db_fp)},
+          {"queries_with_footprint", count(q_fp)},
+          {"positive_pairs", f.pairs.size()},
+          {"mean_overlap_of_positives", f.pairs.empty() ? 0.0 : overlap_sum / f.pairs.size()},
+          {"radius_positive_pairs", radius_gt.NumPositivePairs()},
+          {"radius_queries_with_positive", radius_gt.NumQueriesWithPositive()}};
+    }
+  }
+  {
+    std::vector<std::string> dn, qn;
+    for (std::size_t i : o.db_image) dn.push_back(db.images[i].name);
+    for (std::size_t i : o.query_image) qn.push_back(queries.images[i].name);
+    fs::create_directories(out);
+    WriteGroundTruthCsv(out / "ground_truth.csv", o.ground_truth, db_xy, q_xy, db_fp, q_fp, dn, qn);
+  }
 
   QueryOptions qo = opt.query;
   qo.quiet = opt.quiet;
@@ -423,6 +577,7 @@ BenchOutcome RunBench(const datasets::Sequence& db, const datasets::Sequence& qu
     run.score_max = hi;
     return run;
   };
+  std::vector<eval::MethodRun> runs;  // evaluated at the end, under each ground truth
   // The hierarchical methods of one global descriptor's run, in the order of the methods.
   auto evaluate_run = [&](const QueryRun& run, const std::string& suffix, int num_db) {
     for (const auto& m : methods) {
@@ -430,19 +585,14 @@ BenchOutcome RunBench(const datasets::Sequence& db, const datasets::Sequence& qu
       const std::string base = m.substr(0, colon);
       const std::string g = colon == std::string::npos ? "" : m.substr(colon);
       if (g != suffix) continue;
-      if (base == "global")
-        o.results.push_back(
-            eval::EvaluateMethod(o.ground_truth, GlobalRun(run, m, opt.similarity), eo));
+      if (base == "global") runs.push_back(GlobalRun(run, m, opt.similarity));
       if (base == "rerank")
-        o.results.push_back(eval::EvaluateMethod(
-            o.ground_truth, with_rerank_range(RerankRun(run, m, by_matches), num_db), eo));
+        runs.push_back(with_rerank_range(RerankRun(run, m, by_matches), num_db));
       if (base == "rerank_gate")
-        o.results.push_back(eval::EvaluateMethod(
-            o.ground_truth,
+        runs.push_back(
             with_rerank_range(eval::GateByReprojectionError(
                                   RerankRun(run, "rerank" + g, by_matches), eo.chi_px, "_gate"),
-                              num_db),
-            eo));
+                              num_db));
     }
   };
   if (need_index) {
@@ -486,18 +636,24 @@ BenchOutcome RunBench(const datasets::Sequence& db, const datasets::Sequence& qu
     const Index& index = *index_holder;
     const long long pairs = static_cast<long long>(q_items.size()) * index.size();
     if (pairs <= opt.max_pairs) {
-      o.results.push_back(
-          eval::EvaluateMethod(o.ground_truth, BruteForceRun(index, q_items, qo, opt.quiet), eo));
+      runs.push_back(BruteForceRun(index, q_items, qo, opt.quiet));
     } else {
       o.notes.push_back("bruteforce skipped: " + std::to_string(pairs) + " pairs > --max-pairs " +
                         std::to_string(opt.max_pairs));
     }
+  }
+  for (const auto& run : runs) {
+    o.results.push_back(eval::EvaluateMethod(o.ground_truth, run, eo));
+    if (o.ground_truth_used == "footprint")
+      o.results_under_radius.push_back(eval::EvaluateMethod(radius_gt, run, eo));
   }
   if (Has(methods, "random")) {
     eval::RandomGuesserOptions ro;
     ro.trials = opt.trials;
     ro.seed = opt.seed;
     o.results.push_back(eval::EvaluateRandomGuesser(o.ground_truth, eo, ro));
+    if (o.ground_truth_used == "footprint")
+      o.results_under_radius.push_back(eval::EvaluateRandomGuesser(radius_gt, eo, ro));
   }
 
   // Speed-up of the hierarchical method over brute force, measured in this run.
@@ -552,7 +708,10 @@ BenchOutcome RunBench(const datasets::Sequence& db, const datasets::Sequence& qu
         {"top1", opt.top1},
         {"rerank_score", qo.rerank_score},
         {"random_trials", opt.trials}}},
+      {"ground_truth_kind", o.ground_truth_used},
       {"ground_truth_stats", GroundTruthStats(o.ground_truth, opt.ks)},
+      {"footprint", footprint_info},
+      {"recall_under_radius", RecallTable(o.results_under_radius)},
       {"configuration",
        {{"index_producer",
          index_holder ? index_holder->manifest().at("producer") : nlohmann::json(nullptr)},
@@ -576,6 +735,14 @@ BenchOutcome RunBench(const datasets::Sequence& db, const datasets::Sequence& qu
   in.map_method = Has(methods, "rerank") ? "rerank" : "";
   in.extra = extra;
   in.hardware = report::DescribeMachine() + ", CPU only";
+  if (o.ground_truth_used == "footprint") {
+    std::ostringstream label, alt;
+    label << "footprint overlap >= " << opt.min_overlap << " of the smaller footprint";
+    alt << "the radius ground truth (" << opt.radius_m << " m, " << distance_used << ")";
+    in.ground_truth_label = label.str();
+    in.results_alt = o.results_under_radius;
+    in.alt_label = alt.str();
+  }
   report::WriteBenchReport(out, in);
   return o;
 }

@@ -22,6 +22,16 @@ struct BenchOptions {
   // distance of the latitude/longitude recovered from the UTM positions (the authors' code),
   // 3-D Euclidean for sequences without a UTM zone (their Eiffel Tower SfM frame).
   std::string distance = "planar";
+  // Ground truth: "radius" (distance <= radius_m) or "footprint" (the seafloor footprints overlap
+  // by >= min_overlap of the smaller one; eval/footprint.h). Footprints need per image a position,
+  // an altitude (altitude_m, else z above a seafloor at z = 0 as the simulator writes), an
+  // attitude (navigation heading/pitch/roll, else a downward camera-to-world orientation) and the
+  // camera (the sequence's calibration with its image size, else footprint_hfov_deg at
+  // footprint_aspect). Without them for any image the bench falls back to radius with a note.
+  std::string ground_truth = "radius";
+  double min_overlap = 0.5;        // (0, 1]
+  double footprint_hfov_deg = 0;   // > 0: horizontal field of view for sequences without calibration
+  double footprint_aspect = 4.0 / 3.0;  // width / height with footprint_hfov_deg
   std::vector<int> ks = {1, 5, 10, 20};  // Recall@K
   // Confidence of the global methods: "cosine" similarity, or "inverse_squared_l2" =
   // 1 / ||a − b||² of the unit descriptors (the authors' VPR similarity matrices).
@@ -75,6 +85,9 @@ struct BenchOutcome {
   std::vector<std::size_t> query_image;  // query row -> image in the query sequence
   std::vector<std::string> notes;        // e.g. skipped methods
   std::vector<std::string> skipped;      // methods not run (each with its reason in notes)
+  std::string ground_truth_used;         // "radius" or "footprint"
+  // With the footprint ground truth: every method again under the radius ground truth.
+  std::vector<eval::MethodResult> results_under_radius;
 };
 
 // Runs the benchmark and writes OUT/{results.json, recall.csv, timing.csv, pr_*.csv, best_*.csv,
