@@ -306,6 +306,21 @@ TEST(ImportCli, DemoOkinawaPositionsOnlyBenchUnderTheAuthorsProtocol) {
   // 380 queries x 10 draws: standard error about 0.8 %; 4 of them is a generous bound.
   EXPECT_NEAR(mc, closed, 0.032);
   EXPECT_EQ(r["random_guesser"]["trials"], 10);
+  // The plan before a download: the same closed form, and a cover far smaller than the database.
+  const fs::path plan = d / "plan";
+  ASSERT_EQ(RunCli("'" + cli.string() + "' plan --db '" + seqs[0].string() + "' --queries '" +
+                   seqs[1].string() + "' --radius-m 5 --distance haversine --out '" +
+                   plan.string() + "'"),
+            0);
+  const auto p = ReadJsonFile(plan / "plan.json");
+  EXPECT_EQ(p["queries_with_positive"], 380);
+  EXPECT_NEAR(p["random_recall_closed_form"]["1"].get<double>(), closed, 1e-12);
+  const std::size_t cover = p["cover_size"].get<std::size_t>();
+  EXPECT_GE(cover, 1u);
+  EXPECT_LT(cover, 50u);
+  const std::string dl = ReadFileToString(plan / "download.csv");
+  EXPECT_NE(dl.find("http://soi-uos-data.storage.googleapis.com/ssk17-01/"), std::string::npos);
+  EXPECT_EQ(static_cast<std::size_t>(std::count(dl.begin(), dl.end(), '\n')), cover + 1);
 }
 
 }  // namespace

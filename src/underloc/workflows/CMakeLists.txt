@@ -3,7 +3,7 @@ if(NOT TARGET underloc_eval OR NOT TARGET underloc_report OR NOT TARGET underloc
    NOT TARGET underloc_change)
   return()
 endif()
-set(_sources bench.cc query_change.cc)
+set(_sources bench.cc plan.cc query_change.cc)
 set(_deps underloc_pipeline underloc_eval underloc_report underloc_datasets underloc_change)
 if(TARGET underloc_simulate)
   list(APPEND _sources demo.cc)
@@ -13,6 +13,7 @@ underloc_add_library(workflows
   SOURCES ${_sources}
   PUBLIC_DEPS ${_deps}
   PRIVATE_DEPS OpenMP::OpenMP_CXX)
+underloc_add_test(workflows/plan_test SOURCES plan_test.cc DEPS underloc_workflows)
 if(TARGET underloc_simulate)
   underloc_add_test(workflows/demo_test SOURCES demo_test.cc DEPS underloc_workflows)
   underloc_add_test(workflows/distortion_test SOURCES distortion_test.cc

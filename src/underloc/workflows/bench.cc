@@ -431,24 +431,78 @@ std::vector<std::optional<eval::Polygon>> Footprints(const datasets::Sequence& s
   return out;
 }
 
-// OUT/ground_truth.csv: every positive pair with its distance and, when known, footprint overlap.
-void WriteGroundTruthCsv(const fs::path& path, const eval::GroundTruth& gt,
-                         const std::vector<eval::Point2>& db_xy,
-                         const std::vector<eval::Point2>& q_xy,
-                         const std::vector<std::optional<eval::Polygon>>& db_fp,
-                         const std::vector<std::optional<eval::Polygon>>& q_fp,
-                         const std::vector<std::string>& db_names,
-                         const std::vector<std::string>& q_names) {
+// A CSV field, quoted when it holds a comma, quote or line break.
+std::string CsvField(const std::string& v) {
+  if (v.find_first_of(",\"\n\r") == std::string::npos) return v;
+  std::string out = "\"";
+  for (char c : v) {
+    if (c == '"') out += '"';
+    out += c;
+  }
+  return out + "\"";
+}
+
+}  // namespace
+
+BenchGroundTruth MakeBenchGroundTruth(const datasets::Sequence& db,
+                                      const datasets::Sequence& queries,
+                                      const std::vector<std::size_t>& db_image,
+                                      const std::vector<std::size_t>& query_image,
+                                      const BenchOptions& opt) {
+  BenchGroundTruth b;
+  b.db_image = db_image;
+  b.query_image = query_image;
+  b.radius = BuildGroundTruth(db, queries, db_image, query_image, opt, &b.notes, &b.distance);
+  b.gt = b.radius;
+  b.kind = "radius";
+  std::map<std::string, int> missing_db, missing_q;
+  b.db_footprints = Footprints(db, db_image, opt, &missing_db);
+  b.query_footprints = Footprints(queries, query_image, opt, &missing_q);
+  if (opt.ground_truth != "footprint") return b;
+  auto count = [](const auto& v) {
+    return std::count_if(v.begin(), v.end(), [](const auto& f) { return f.has_value(); });
+  };
+  for (const auto* m : {&missing_db, &missing_q})
+    for (const auto& [why, n] : *m)
+      b.notes.push_back("footprint: " + std::to_string(n) + " " +
+                        (m == &missing_db ? "database" : "query") + " images without one: " + why);
+  if (count(b.db_footprints) == 0 || count(b.query_footprints) == 0) {
+    b.notes.push_back(
+        "footprint ground truth impossible (see the notes above): radius ground truth used");
+    return b;
+  }
+  const auto f =
+      eval::BuildFootprintGroundTruth(b.db_footprints, b.query_footprints, opt.min_overlap);
+  b.gt = f.gt;
+  b.kind = "footprint";
+  double overlap_sum = 0;
+  for (const auto& pr : f.pairs) overlap_sum += pr.overlap.overlap;
+  b.footprint_info = {
+      {"min_overlap", opt.min_overlap},
+      {"db_with_footprint", count(b.db_footprints)},
+      {"queries_with_footprint", count(b.query_footprints)},
+      {"positive_pairs", f.pairs.size()},
+      {"mean_overlap_of_positives", f.pairs.empty() ? 0.0 : overlap_sum / f.pairs.size()},
+      {"radius_positive_pairs", b.radius.NumPositivePairs()},
+      {"radius_queries_with_positive", b.radius.NumQueriesWithPositive()}};
+  return b;
+}
+
+void WriteGroundTruthCsv(const fs::path& path, const BenchGroundTruth& b,
+                         const datasets::Sequence& db, const datasets::Sequence& queries) {
   std::ostringstream csv;
   csv.precision(6);
   csv << "query,db,query_name,db_name,distance_m,overlap,iou\n";
-  for (std::size_t q = 0; q < gt.num_queries(); ++q) {
-    for (int d : gt.Positives(q)) {
-      const double dx = db_xy[d].x_m - q_xy[q].x_m, dy = db_xy[d].y_m - q_xy[q].y_m;
-      csv << q << ',' << d << ',' << q_names[q] << ',' << db_names[d] << ','
+  for (std::size_t q = 0; q < b.gt.num_queries(); ++q) {
+    const auto& qi = queries.images[b.query_image[q]];
+    for (int d : b.gt.Positives(q)) {
+      const auto& di = db.images[b.db_image[d]];
+      const double dx = di.position->x_m - qi.position->x_m;
+      const double dy = di.position->y_m - qi.position->y_m;
+      csv << q << ',' << d << ',' << CsvField(qi.name) << ',' << CsvField(di.name) << ','
           << std::sqrt(dx * dx + dy * dy) << ',';
-      if (q < q_fp.size() && static_cast<std::size_t>(d) < db_fp.size() && q_fp[q] && db_fp[d]) {
-        const auto ov = eval::Overlap(*q_fp[q], *db_fp[d]);
+      if (b.query_footprints[q] && b.db_footprints[d]) {
+        const auto ov = eval::Overlap(*b.query_footprints[q], *b.db_footprints[d]);
         csv << ov.overlap << ',' << ov.iou;
       } else {
         csv << ',';
@@ -458,8 +512,6 @@ void WriteGroundTruthCsv(const fs::path& path, const eval::GroundTruth& gt,
   }
   WriteFileAtomic(path, csv.str());
 }
-
-}  // namespace
 
 BenchOutcome RunBench(const datasets::Sequence& db, const datasets::Sequence& queries,
                       const fs::path& out, const BenchOptions& opt, const std::string& title) {
@@ -509,50 +561,15 @@ BenchOutcome RunBench(const datasets::Sequence& db, const datasets::Sequence& qu
     o.query_image.push_back(q_src[i]);
     q_xy.push_back(Xy(queries.images[q_src[i]]));
   }
-  std::string distance_used;
-  o.ground_truth =
-      BuildGroundTruth(db, queries, o.db_image, o.query_image, opt, &o.notes, &distance_used);
-  const eval::GroundTruth radius_gt = o.ground_truth;
-  o.ground_truth_used = "radius";
-  std::map<std::string, int> missing_db, missing_q;
-  const auto db_fp = Footprints(db, o.db_image, opt, &missing_db);
-  const auto q_fp = Footprints(queries, o.query_image, opt, &missing_q);
-  nlohmann::json footprint_info = nullptr;
-  if (opt.ground_truth == "footprint") {
-    auto count = [](const auto& v) {
-      return std::count_if(v.begin(), v.end(), [](const auto& f) { return f.has_value(); });
-    };
-    for (const auto* m : {&missing_db, &missing_q})
-      for (const auto& [why, n] : *m)
-        o.notes.push_back("footprint: " + std::to_string(n) + " " +
-                          (m == &missing_db ? "database" : "query") +
-                          " images without one: " + why);
-    if (count(db_fp) == 0 || count(q_fp) == 0) {
-      o.notes.push_back(
-          "footprint ground truth impossible (see the notes above): radius ground truth used");
-    } else {
-      const auto f = eval::BuildFootprintGroundTruth(db_fp, q_fp, opt.min_overlap);
-      o.ground_truth = f.gt;
-      o.ground_truth_used = "footprint";
-      double overlap_sum = 0;
-      for (const auto& pr : f.pairs) overlap_sum += pr.overlap.overlap;
-      footprint_info = {
-          {"min_overlap", opt.min_overlap},
-          {"db_with_footprint", count(db_fp)},
-          {"queries_with_footprint", count(q_fp)},
-          {"positive_pairs", f.pairs.size()},
-          {"mean_overlap_of_positives", f.pairs.empty() ? 0.0 : overlap_sum / f.pairs.size()},
-          {"radius_positive_pairs", radius_gt.NumPositivePairs()},
-          {"radius_queries_with_positive", radius_gt.NumQueriesWithPositive()}};
-    }
-  }
-  {
-    std::vector<std::string> dn, qn;
-    for (std::size_t i : o.db_image) dn.push_back(db.images[i].name);
-    for (std::size_t i : o.query_image) qn.push_back(queries.images[i].name);
-    fs::create_directories(out);
-    WriteGroundTruthCsv(out / "ground_truth.csv", o.ground_truth, db_xy, q_xy, db_fp, q_fp, dn, qn);
-  }
+  BenchGroundTruth bgt = MakeBenchGroundTruth(db, queries, o.db_image, o.query_image, opt);
+  o.ground_truth = bgt.gt;
+  o.ground_truth_used = bgt.kind;
+  o.notes.insert(o.notes.end(), bgt.notes.begin(), bgt.notes.end());
+  const eval::GroundTruth& radius_gt = bgt.radius;
+  const std::string& distance_used = bgt.distance;
+  const nlohmann::json& footprint_info = bgt.footprint_info;
+  fs::create_directories(out);
+  WriteGroundTruthCsv(out / "ground_truth.csv", bgt, db, queries);
 
   QueryOptions qo = opt.query;
   qo.quiet = opt.quiet;

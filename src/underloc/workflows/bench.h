@@ -4,10 +4,12 @@
 // (docs/benchmark.md).
 #include <filesystem>
 #include <nlohmann/json.hpp>
+#include <optional>
 #include <string>
 #include <vector>
 
 #include "underloc/datasets/sequence.h"
+#include "underloc/eval/footprint.h"
 #include "underloc/eval/ground_truth.h"
 #include "underloc/eval/metrics.h"
 #include "underloc/pipeline/index.h"
@@ -29,9 +31,9 @@ struct BenchOptions {
   // camera (the sequence's calibration with its image size, else footprint_hfov_deg at
   // footprint_aspect). Without them for any image the bench falls back to radius with a note.
   std::string ground_truth = "radius";
-  double min_overlap = 0.5;        // (0, 1]
-  double footprint_hfov_deg = 0;   // > 0: horizontal field of view for sequences without calibration
-  double footprint_aspect = 4.0 / 3.0;  // width / height with footprint_hfov_deg
+  double min_overlap = 0.5;       // (0, 1]
+  double footprint_hfov_deg = 0;  // > 0: horizontal field of view for sequences without calibration
+  double footprint_aspect = 4.0 / 3.0;   // width / height with footprint_hfov_deg
   std::vector<int> ks = {1, 5, 10, 20};  // Recall@K
   // Confidence of the global methods: "cosine" similarity, or "inverse_squared_l2" =
   // 1 / ||a − b||² of the unit descriptors (the authors' VPR similarity matrices).
@@ -89,6 +91,29 @@ struct BenchOutcome {
   // With the footprint ground truth: every method again under the radius ground truth.
   std::vector<eval::MethodResult> results_under_radius;
 };
+
+// The ground truth of a benchmark as the options ask for it: the radius one always, the footprint
+// one when asked and possible (else the radius with a note). Rows are the listed images (those
+// with a position), in the given order.
+struct BenchGroundTruth {
+  eval::GroundTruth gt;                            // the one used
+  eval::GroundTruth radius;                        // distance <= radius_m
+  std::string kind;                                // "radius" | "footprint"
+  std::string distance;                            // "planar" | "haversine" | "euclidean-3d"
+  std::vector<std::size_t> db_image, query_image;  // rows -> sequence images
+  std::vector<std::optional<eval::Polygon>> db_footprints, query_footprints;
+  std::vector<std::string> notes;
+  nlohmann::json footprint_info;  // null unless kind == "footprint"
+};
+BenchGroundTruth MakeBenchGroundTruth(const datasets::Sequence& db,
+                                      const datasets::Sequence& queries,
+                                      const std::vector<std::size_t>& db_image,
+                                      const std::vector<std::size_t>& query_image,
+                                      const BenchOptions& options);
+// ground_truth.csv: query,db,query_name,db_name,distance_m,overlap,iou for every positive pair
+// (overlap and IoU empty where a footprint is missing). Written atomically.
+void WriteGroundTruthCsv(const std::filesystem::path& path, const BenchGroundTruth& gt,
+                         const datasets::Sequence& db, const datasets::Sequence& queries);
 
 // Runs the benchmark and writes OUT/{results.json, recall.csv, timing.csv, pr_*.csv, best_*.csv,
 // plots, report.md}, OUT/index/ and OUT/query/{matches.csv, homographies.json, summary.json}.
