@@ -431,17 +431,6 @@ std::vector<std::optional<eval::Polygon>> Footprints(const datasets::Sequence& s
   return out;
 }
 
-// A CSV field, quoted when it holds a comma, quote or line break.
-std::string CsvField(const std::string& v) {
-  if (v.find_first_of(",\"\n\r") == std::string::npos) return v;
-  std::string out = "\"";
-  for (char c : v) {
-    if (c == '"') out += '"';
-    out += c;
-  }
-  return out + "\"";
-}
-
 }  // namespace
 
 BenchGroundTruth MakeBenchGroundTruth(const datasets::Sequence& db,
@@ -499,7 +488,7 @@ void WriteGroundTruthCsv(const fs::path& path, const BenchGroundTruth& b,
       const auto& di = db.images[b.db_image[d]];
       const double dx = di.position->x_m - qi.position->x_m;
       const double dy = di.position->y_m - qi.position->y_m;
-      csv << q << ',' << d << ',' << CsvField(qi.name) << ',' << CsvField(di.name) << ','
+      csv << q << ',' << d << ',' << CsvEscape(qi.name) << ',' << CsvEscape(di.name) << ','
           << std::sqrt(dx * dx + dy * dy) << ',';
       if (b.query_footprints[q] && b.db_footprints[d]) {
         const auto ov = eval::Overlap(*b.query_footprints[q], *b.db_footprints[d]);

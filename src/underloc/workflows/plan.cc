@@ -59,15 +59,6 @@ std::map<std::string, std::string> Sources(const datasets::Sequence& seq) {
   return out;
 }
 
-std::string CsvField(const std::string& v) {
-  if (v.find_first_of(",\"\n\r") == std::string::npos) return v;
-  std::string out = "\"";
-  for (char c : v) {
-    if (c == '"') out += '"';
-    out += c;
-  }
-  return out + "\"";
-}
 }  // namespace
 
 PlanOutcome RunPlan(const datasets::Sequence& db, const datasets::Sequence& queries,
@@ -99,8 +90,8 @@ PlanOutcome RunPlan(const datasets::Sequence& db, const datasets::Sequence& quer
   for (std::size_t i = 0; i < o.cover.size(); ++i) {
     const auto& im = db.images[o.ground_truth.db_image[o.cover[i]]];
     const auto it = sources.find(im.name);
-    csv << o.cover[i] << ',' << CsvField(im.name) << ','
-        << CsvField(it != sources.end() ? it->second : im.path.string()) << ',' << o.cover_gain[i]
+    csv << o.cover[i] << ',' << CsvEscape(im.name) << ','
+        << CsvEscape(it != sources.end() ? it->second : im.path.string()) << ',' << o.cover_gain[i]
         << '\n';
   }
   WriteFileAtomic(out / "download.csv", csv.str());
