@@ -311,6 +311,22 @@ TEST(Cli, BenchProtocolsSetTheirSettings) {
   EXPECT_GT(std::count(gt_csv.begin(), gt_csv.end(), '\n'), 1);
   EXPECT_NE(ReadFileToString(root / "footprint" / "report.md").find("under the radius"),
             std::string::npos);
+  // Three visits: every later one against every earlier one, database indexes shared.
+  r = Cli("simulate --quiet --out " + (root / "sim3").string() +
+          " --seed 6 --preset easy --visits 3 --size-m 3 --images-per-visit 6");
+  ASSERT_EQ(r.code, 0) << r.out;
+  r = Cli("bench --quiet --vlad-clusters 16 --methods global,random --radius-m 1 --visits " +
+          (root / "sim3" / "visit_1").string() + "," + (root / "sim3" / "visit_2").string() + "," +
+          (root / "sim3" / "visit_3").string() + " --out " + (root / "visits").string());
+  ASSERT_EQ(r.code, 0) << r.out;
+  const auto vj = ReadJsonFile(root / "visits" / "visits.json");
+  ASSERT_EQ(vj["pairs"].size(), 3u);  // 1 vs 2, 1 vs 3, 2 vs 3
+  EXPECT_EQ(vj["pairs"][1]["db"], 0);
+  EXPECT_EQ(vj["pairs"][1]["query"], 2);
+  EXPECT_TRUE(fs::exists(root / "visits" / "v1_vs_v3" / "report.md"));
+  EXPECT_TRUE(fs::exists(root / "visits" / "index-v1" / "index.json"));
+  const std::string vmd = ReadFileToString(root / "visits" / "visits.md");
+  EXPECT_NE(vmd.find("| v3 |"), std::string::npos) << vmd;
   // vpr-eval has its own radius; underloc-code needs the dataset's.
   r = Cli(base + " --protocol vpr-eval --out " + (root / "vpr").string());
   ASSERT_EQ(r.code, 0) << r.out;

@@ -13,6 +13,7 @@ namespace {
 
 struct BenchArgs {
   std::string db, queries, out, title;
+  std::vector<std::string> visits;
   std::string protocol = "underloc";
   workflows::BenchOptions options;
 };
@@ -65,7 +66,29 @@ void ApplyProtocol(const CLI::App& app, BenchArgs& a) {
   if (unset("--chi")) r.max_reprojection_error_px = pr.max_reprojection_error_px;
 }
 
+int RunVisits(BenchArgs& a) {
+  std::vector<datasets::Sequence> seqs;
+  for (const auto& v : a.visits) seqs.push_back(datasets::OpenDataset(v, {}));
+  const auto pairs = workflows::RunMultiVisitBench(seqs, a.out, a.options);
+  std::cout << "bench over " << seqs.size() << " visits: " << pairs.size() << " pairs\n";
+  for (const auto& p : pairs) {
+    std::printf("v%d (db) vs v%d:", p.db + 1, p.query + 1);
+    for (const auto& r : p.outcome.results)
+      std::printf("  %s R@%d %.1f", r.name.c_str(), r.ks[0], 100 * r.headline_recall()[0]);
+    std::printf("\n");
+  }
+  std::cout << "wrote " << a.out << "/visits.md (matrices) and one report per pair\n";
+  return 0;
+}
+
 int Run(BenchArgs& a) {
+  if (!a.visits.empty()) {
+    if (!a.db.empty() || !a.queries.empty())
+      throw OptionError("--visits replaces --db/--queries; give one or the other");
+    return RunVisits(a);
+  }
+  if (a.db.empty() || a.queries.empty())
+    throw OptionError("bench needs --db and --queries (or --visits A,B,C)");
   datasets::DatasetOptions dopt;
   const auto db = datasets::OpenDataset(a.db, dopt);
   const auto q = datasets::OpenDataset(a.queries, dopt);
@@ -109,9 +132,12 @@ CommandRegistrar reg(
     [](CLI::App& app) {
       auto a = std::make_shared<BenchArgs>();
       auto& o = a->options;
-      app.add_option("--db", a->db, "Database: a sequence or dataset folder (positions needed)")
-          ->required();
-      app.add_option("--queries", a->queries, "Queries: a sequence or dataset folder")->required();
+      app.add_option("--db", a->db, "Database: a sequence or dataset folder (positions needed)");
+      app.add_option("--queries", a->queries, "Queries: a sequence or dataset folder");
+      app.add_option("--visits", a->visits,
+                     "Three or more visits of one site, earliest first: every later visit against "
+                     "every earlier one, with matrix tables (replaces --db/--queries)")
+          ->delimiter(',');
       app.add_option("--radius-m", o.radius_m,
                      "Localisation radius in metres (real number; required unless the protocol "
                      "has one)");

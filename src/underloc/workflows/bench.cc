@@ -753,4 +753,83 @@ BenchOutcome RunBench(const datasets::Sequence& db, const datasets::Sequence& qu
   return o;
 }
 
+std::vector<VisitPair> RunMultiVisitBench(const std::vector<datasets::Sequence>& visits,
+                                          const fs::path& out, const BenchOptions& opt) {
+  if (visits.size() < 2) throw OptionError("bench: --visits needs at least two sequences");
+  opt.Check();
+  std::vector<VisitPair> pairs;
+  fs::create_directories(out);
+  for (std::size_t j = 1; j < visits.size(); ++j) {
+    for (std::size_t i = 0; i < j; ++i) {
+      const fs::path dir = out / ("v" + std::to_string(i + 1) + "_vs_v" + std::to_string(j + 1));
+      // One index per database visit: the pair's index folder points at it, so BuildIndex finds
+      // the artefacts of the previous pair with the same database and skips every stage.
+      const fs::path shared = out / ("index-v" + std::to_string(i + 1));
+      fs::create_directories(shared);
+      fs::create_directories(dir);
+      std::error_code ec;
+      if (!fs::is_symlink(dir / "index")) {
+        fs::remove_all(dir / "index", ec);
+        fs::create_directory_symlink(fs::absolute(shared), dir / "index");
+      }
+      VisitPair p;
+      p.db = static_cast<int>(i);
+      p.query = static_cast<int>(j);
+      p.outcome =
+          RunBench(visits[i], visits[j], dir, opt, visits[i].name + " (DB) vs " + visits[j].name);
+      pairs.push_back(std::move(p));
+    }
+  }
+  // Matrices: method -> K -> [query visit][db visit].
+  nlohmann::json j = {{"visits", nlohmann::json::array()}, {"pairs", nlohmann::json::array()}};
+  for (const auto& v : visits) j["visits"].push_back({{"name", v.name}, {"root", v.root.string()}});
+  std::vector<std::string> methods;
+  for (const auto& p : pairs) {
+    nlohmann::json pj = {{"db", p.db}, {"query", p.query}, {"recall", nlohmann::json::object()}};
+    for (const auto& r : p.outcome.results) {
+      if (std::find(methods.begin(), methods.end(), r.name) == methods.end())
+        methods.push_back(r.name);
+      for (std::size_t k = 0; k < r.ks.size(); ++k)
+        pj["recall"][r.name][std::to_string(r.ks[k])] = r.headline_recall()[k];
+    }
+    j["pairs"].push_back(pj);
+  }
+  std::ostringstream md;
+  md << "# Every later visit against every earlier one\n\n";
+  for (std::size_t v = 0; v < visits.size(); ++v)
+    md << "- v" << v + 1 << ": " << visits[v].name << " (" << visits[v].images.size()
+       << " images)\n";
+  md << "\nRecall@K (" << opt.recall_denominator << " queries in the denominator, ground truth "
+     << opt.ground_truth
+     << "); rows: query visit, columns: database visit. Each pair's full report "
+     << "is in `v<db>_vs_v<query>/report.md`.\n";
+  char buf[32];
+  for (const auto& m : methods) {
+    for (int k : opt.ks) {
+      md << "\n### " << m << ", R@" << k << "\n\n| query \\ db |";
+      for (std::size_t c = 0; c + 1 < visits.size(); ++c) md << " v" << c + 1 << " |";
+      md << "\n|---|";
+      for (std::size_t c = 0; c + 1 < visits.size(); ++c) md << "---:|";
+      md << "\n";
+      for (std::size_t r = 1; r < visits.size(); ++r) {
+        md << "| v" << r + 1 << " |";
+        for (std::size_t c = 0; c + 1 < visits.size(); ++c) {
+          std::string cell = " ";
+          for (const auto& pj : j["pairs"])
+            if (pj["db"] == c && pj["query"] == r && pj["recall"].contains(m)) {
+              std::snprintf(buf, sizeof buf, "%.1f",
+                            100 * pj["recall"][m][std::to_string(k)].get<double>());
+              cell = buf;
+            }
+          md << ' ' << cell << " |";
+        }
+        md << "\n";
+      }
+    }
+  }
+  WriteJsonAtomic(out / "visits.json", j);
+  WriteFileAtomic(out / "visits.md", md.str());
+  return pairs;
+}
+
 }  // namespace underloc::workflows

@@ -124,4 +124,17 @@ BenchOutcome RunBench(const datasets::Sequence& db, const datasets::Sequence& qu
                       const std::filesystem::path& out, const BenchOptions& options,
                       const std::string& title = "");
 
+// Every later visit against every earlier one (a survey site revisited 3–4 times, e.g. the Eiffel
+// Tower 2015/16/18/20 or the simulator's visits): RunBench of (visits[i] as database, visits[j]
+// as queries) for each i < j into OUT/v<i+1>_vs_v<j+1>/ (the index of a database visit built once,
+// in OUT/index-v<i+1>/, and shared), then OUT/visits.json and OUT/visits.md with one matrix per
+// method and K (rows: query visit, columns: database visit). Throws OptionError for fewer than 2.
+struct VisitPair {
+  int db = 0, query = 0;  // 0-based visit indices, db < query
+  BenchOutcome outcome;
+};
+std::vector<VisitPair> RunMultiVisitBench(const std::vector<datasets::Sequence>& visits,
+                                          const std::filesystem::path& out,
+                                          const BenchOptions& options);
+
 }  // namespace underloc::workflows
