@@ -14,6 +14,7 @@ underloc_add_library(workflows
   PUBLIC_DEPS ${_deps}
   PRIVATE_DEPS OpenMP::OpenMP_CXX)
 underloc_add_test(workflows/plan_test SOURCES plan_test.cc DEPS underloc_workflows)
+underloc_add_test(workflows/bench_protocol_test SOURCES bench_protocol_test.cc DEPS underloc_workflows)
 if(TARGET underloc_simulate)
   underloc_add_test(workflows/demo_test SOURCES demo_test.cc DEPS underloc_workflows)
   underloc_add_test(workflows/distortion_test SOURCES distortion_test.cc
