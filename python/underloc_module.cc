@@ -21,7 +21,12 @@
 #include <utility>
 #include <vector>
 
+#include "underloc/core/fs.h"
+#include "underloc/datasets/open_dataset.h"
+#include "underloc/datasets/squidle.h"
 #include "underloc/underloc.h"
+#include "underloc/workflows/bench.h"
+#include "underloc/workflows/plan.h"
 
 namespace py = pybind11;
 namespace fs = std::filesystem;
@@ -286,6 +291,12 @@ QueryResult Convert(const underloc::QueryResult& r, const underloc::Index& index
   return out;
 }
 
+// A JSON file as Python objects (dicts, lists, numbers) through the json module.
+py::object JsonFileToPython(const fs::path& path) {
+  const std::string text = underloc::ReadFileToString(path);
+  return py::module_::import("json").attr("loads")(text);
+}
+
 }  // namespace
 
 PYBIND11_MODULE(underloc, m) {
@@ -541,4 +552,91 @@ PYBIND11_MODULE(underloc, m) {
           py::arg("images_dir"),
           "run(images_dir) -> list of QueryResult: every image of a folder (key = file name); a "
           "bad image gives a result with ok False unless strict");
+
+  // ---- benchmark -------------------------------------------------------------------------------
+  m.def(
+      "import_squidle",
+      [](const fs::path& export_csv, const fs::path& out, bool positions_only,
+         const std::string& split_by, const fs::path& images, const std::string& utm_zone,
+         bool overwrite) {
+        underloc::datasets::SquidleOptions o;
+        o.positions_only = positions_only;
+        o.images_dir = images.empty() ? fs::path() : fs::absolute(images);
+        o.utm_zone = utm_zone;
+        underloc::datasets::WriteSequenceOptions w;
+        w.overwrite = overwrite;
+        const auto split = underloc::datasets::ParseSplitBy(split_by);
+        py::gil_scoped_release release;
+        const auto r = underloc::datasets::ImportSquidle(export_csv, out, o, split, w);
+        std::vector<std::string> dirs;
+        for (const auto& d : r.sequences) dirs.push_back(d.string());
+        return dirs;
+      },
+      py::arg("export_csv"), py::arg("out"), py::kw_only(), py::arg("positions_only") = false,
+      py::arg("split_by") = "none", py::arg("images") = fs::path(), py::arg("utm_zone") = "",
+      py::arg("overwrite") = false,
+      "import_squidle(export_csv, out, *, positions_only=False, split_by='none', images='', "
+      "utm_zone='', overwrite=False) -> list of the sequence folders written (underloc import "
+      "squidle; split_by none|deployment|year)");
+  m.def(
+      "plan",
+      [](const fs::path& db, const fs::path& queries, const fs::path& out, double radius_m,
+         const std::string& gt, const std::string& distance, double min_overlap,
+         double footprint_hfov, const std::vector<int>& k) {
+        underloc::workflows::PlanOptions o;
+        o.bench.radius_m = radius_m;
+        o.bench.ground_truth = gt;
+        o.bench.distance = distance;
+        o.bench.min_overlap = min_overlap;
+        o.bench.footprint_hfov_deg = footprint_hfov;
+        o.bench.ks = k;
+        {
+          py::gil_scoped_release release;
+          underloc::workflows::RunPlan(underloc::datasets::OpenDataset(db),
+                                       underloc::datasets::OpenDataset(queries), out, o);
+        }
+        return JsonFileToPython(out / "plan.json");
+      },
+      py::arg("db"), py::arg("queries"), py::arg("out"), py::kw_only(), py::arg("radius_m"),
+      py::arg("gt") = "radius", py::arg("distance") = "planar", py::arg("min_overlap") = 0.5,
+      py::arg("footprint_hfov") = 0.0, py::arg("k") = std::vector<int>{1, 5, 10, 20},
+      "plan(db, queries, out, *, radius_m, gt='radius', distance='planar', min_overlap=0.5, "
+      "footprint_hfov=0, k=[1, 5, 10, 20]) -> dict of plan.json (underloc plan)");
+  m.def(
+      "bench",
+      [](const fs::path& db, const fs::path& queries, const fs::path& out,
+         const std::string& protocol, std::optional<double> radius_m,
+         std::optional<std::vector<std::string>> methods, std::optional<std::vector<int>> k,
+         std::optional<std::string> gt, std::optional<double> min_overlap,
+         std::optional<double> footprint_hfov, std::optional<int> trials,
+         std::optional<std::uint64_t> seed) {
+        auto o = underloc::workflows::BenchProtocol(protocol);
+        const double preset_radius = underloc::workflows::BenchProtocolRadius(protocol);
+        if (!radius_m && preset_radius <= 0)
+          throw underloc::OptionError("bench: radius_m is required (protocol " + protocol +
+                                      " has no default radius)");
+        o.radius_m = radius_m ? *radius_m : preset_radius;
+        if (methods) o.methods = *methods;
+        if (k) o.ks = *k;
+        if (gt) o.ground_truth = *gt;
+        if (min_overlap) o.min_overlap = *min_overlap;
+        if (footprint_hfov) o.footprint_hfov_deg = *footprint_hfov;
+        if (trials) o.trials = *trials;
+        if (seed) o.seed = *seed;
+        o.quiet = true;
+        {
+          py::gil_scoped_release release;
+          underloc::workflows::RunBench(underloc::datasets::OpenDataset(db),
+                                        underloc::datasets::OpenDataset(queries), out, o);
+        }
+        return JsonFileToPython(out / "results.json");
+      },
+      py::arg("db"), py::arg("queries"), py::arg("out"), py::kw_only(),
+      py::arg("protocol") = "underloc", py::arg("radius_m") = py::none(),
+      py::arg("methods") = py::none(), py::arg("k") = py::none(), py::arg("gt") = py::none(),
+      py::arg("min_overlap") = py::none(), py::arg("footprint_hfov") = py::none(),
+      py::arg("trials") = py::none(), py::arg("seed") = py::none(),
+      "bench(db, queries, out, *, protocol='underloc', radius_m=None, methods=None, k=None, "
+      "gt=None, min_overlap=None, footprint_hfov=None, trials=None, seed=None) -> dict of "
+      "results.json (underloc bench; unset options keep the protocol's settings)");
 }

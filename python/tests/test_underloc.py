@@ -176,3 +176,35 @@ def test_errors_carry_the_cpp_message(tmp_path):
     assert isinstance(info.value, RuntimeError)
     with pytest.raises(underloc.Error):
         underloc.register(np.zeros((0, 0, 3), np.uint8), synthetic_image(5))
+
+
+SQUIDLE_EXPORT = (
+    ",path_best,timestamp_start,pose.alt,pose.data.roll,pose.data.pitch,pose.data.heading,"
+    "pose.lat,pose.dep,pose.lon\n"
+    + "".join(
+        f"{i},http://h.example/c17/d1/images/A{i}.png,2017-08-17 03:{i:02d}:00,2.0,0,0,1.5,"
+        f"{26.66984 + i * 1e-5:.8f},37.0,127.86568\n" for i in range(6))
+    + "".join(
+        f"{i},http://h.example/c18/d2/images/B{i}.png,2018-10-02 01:{i:02d}:00,2.0,0,0,1.6,"
+        f"{26.66984 + i * 1e-5:.8f},37.0,127.86569\n" for i in range(6, 10)))
+
+
+def test_import_plan_and_bench_on_positions(tmp_path):
+    export = tmp_path / "export.csv"
+    export.write_text(SQUIDLE_EXPORT)
+    seqs = underloc.import_squidle(str(export), str(tmp_path / "seq"), positions_only=True,
+                                   split_by="deployment")
+    assert [s.split("/")[-1] for s in seqs] == ["c17_d1", "c18_d2"]
+    plan = underloc.plan(seqs[0], seqs[1], str(tmp_path / "plan"), radius_m=10.0,
+                         distance="haversine")
+    assert plan["queries_with_positive"] == 4
+    assert plan["cover_size"] >= 1
+    results = underloc.bench(seqs[0], seqs[1], str(tmp_path / "bench"), protocol="underloc-code",
+                             radius_m=10.0)
+    assert results["protocol"]["name"] == "underloc-code"
+    assert [m["name"] for m in results["methods"]] == ["Random guesser"]
+    closed = results["methods"][0]["random_guesser"]["closed_form"]["1"]
+    assert closed == pytest.approx(plan["random_recall_closed_form"]["1"])
+    with pytest.raises(underloc.OptionError):
+        underloc.bench(seqs[0], seqs[1], str(tmp_path / "bench2"), protocol="underloc-code")
+

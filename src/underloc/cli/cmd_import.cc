@@ -3,7 +3,6 @@
 // (rgb_0/, rgb.csv, groundtruth.csv, calibration.yaml) that every other command reads.
 #include <spdlog/spdlog.h>
 
-#include <ctime>
 #include <memory>
 #include <sstream>
 
@@ -18,16 +17,6 @@
 namespace {
 using namespace underloc;
 using namespace underloc::datasets;
-
-// "2017-08-17 03:54:57" (UTC) for messages.
-std::string FormatUtc(std::int64_t ns) {
-  const std::time_t t = static_cast<std::time_t>(ns / 1000000000);
-  std::tm tm{};
-  gmtime_r(&t, &tm);
-  char buf[32];
-  std::strftime(buf, sizeof buf, "%Y-%m-%d %H:%M:%S", &tm);
-  return buf;
-}
 
 // Flags bind to the option structs' fields, so their defaults are the structs' defaults.
 struct ImportArgs {
@@ -115,49 +104,29 @@ int RunSquidle(const ImportArgs& a) {
     spdlog::info("download: {} fetched ({} resumed), {} already present, {} failed", r.downloaded,
                  r.resumed, r.already_present, r.failures.size());
   }
-  const SquidleImport imp = ReadSquidleExport(a.input, o);
   const std::filesystem::path out(a.out);
-  std::string issues = "row,kind,reason\n";
-  for (const auto& is : imp.issues) {
-    issues += std::to_string(is.row) + "," + CsvEscape(is.kind) + "," + CsvEscape(is.reason) + "\n";
+  SquidleImportResult r;
+  try {
+    r = ImportSquidle(a.input, out, o, split, w);
+  } catch (const Error&) {
+    // Every row rejected: say why, in one line per kind, before the error.
+    const SquidleImport imp = ReadSquidleExport(a.input, o);
+    for (const auto& line : SummarizeIssues(imp.issues)) spdlog::warn("  {}", line);
+    throw;
   }
+  const SquidleImport& imp = r.import;
   if (!imp.issues.empty()) {
     spdlog::warn("{}: {} of {} rows skipped (every row in {}):", a.input, imp.issues.size(),
                  imp.rows_read, (out / "import_issues.csv").string());
     for (const auto& line : SummarizeIssues(imp.issues)) spdlog::warn("  {}", line);
   }
-  if (imp.sequence.images.empty()) {
-    std::filesystem::create_directories(out);
-    WriteFileAtomic(out / "import_issues.csv", issues);
-    throw Error(a.input + ": no valid row to import (reasons above and in " +
-                (out / "import_issues.csv").string() + ")");
-  }
-  const auto parts = SplitImport(imp, split);
-  for (const auto& part : parts) {
-    const std::filesystem::path dir = split == SplitBy::kNone ? out : out / part.key;
-    const Sequence written = WriteSequence(part.sequence, dir, w);
-    // Provenance: which export row (and media) every image came from.
-    std::string map = "path_rgb_0,source_row,source_path\n";
-    for (std::size_t i = 0; i < written.images.size(); ++i) {
-      const auto& src = part.sequence.images[i];
-      map += CsvEscape(written.images[i].name) + "," + std::to_string(src.source_row) + "," +
-             CsvEscape(src.source.empty() ? src.path.string() : src.source) + "\n";
-    }
-    WriteFileAtomic(dir / "import_map.csv", map);
-    spdlog::info("{}: {} images{} ({} to {})", dir.string(), written.images.size(),
-                 written.positions_only ? ", positions only" : "",
-                 part.sequence.images.front().timestamp_ns
-                     ? FormatUtc(*part.sequence.images.front().timestamp_ns)
-                     : std::string("?"),
-                 part.sequence.images.back().timestamp_ns
-                     ? FormatUtc(*part.sequence.images.back().timestamp_ns)
-                     : std::string("?"));
-  }
+  for (std::size_t i = 0; i < r.sequences.size(); ++i)
+    spdlog::info("{}: {} images{}", r.sequences[i].string(), r.images[i],
+                 o.positions_only ? ", positions only" : "");
   if (a.download) WriteFileAtomic(out / "download_failures.csv", download_failures);
-  WriteFileAtomic(out / "import_issues.csv", issues);
   spdlog::info("imported {} of {} rows into {} sequence{} under {} (UTM zone {}; {} rows skipped)",
-               imp.sequence.images.size(), imp.rows_read, parts.size(),
-               parts.size() == 1 ? "" : "s", a.out, imp.sequence.utm_zone, imp.issues.size());
+               imp.sequence.images.size(), imp.rows_read, r.sequences.size(),
+               r.sequences.size() == 1 ? "" : "s", a.out, imp.sequence.utm_zone, imp.issues.size());
   return 0;
 }
 

@@ -7,6 +7,7 @@
 #include <sstream>
 
 #include "underloc/core/error.h"
+#include "underloc/core/fs.h"
 #include "underloc/datasets/csv.h"
 #include "underloc/datasets/utm.h"
 
@@ -444,6 +445,39 @@ std::vector<std::string> SummarizeIssues(const std::vector<ImportIssue>& issues,
     out.push_back(line.str());
   }
   return out;
+}
+
+SquidleImportResult ImportSquidle(const fs::path& csv, const fs::path& out,
+                                  const SquidleOptions& options, SplitBy split,
+                                  const WriteSequenceOptions& write) {
+  SquidleImportResult r;
+  r.import = ReadSquidleExport(csv, options);
+  const SquidleImport& imp = r.import;
+  std::string issues = "row,kind,reason\n";
+  for (const auto& is : imp.issues)
+    issues += std::to_string(is.row) + "," + CsvEscape(is.kind) + "," + CsvEscape(is.reason) + "\n";
+  if (imp.sequence.images.empty()) {
+    fs::create_directories(out);
+    WriteFileAtomic(out / "import_issues.csv", issues);
+    throw Error(csv.string() + ": no valid row to import (every row's reason in " +
+                (out / "import_issues.csv").string() + ")");
+  }
+  for (const auto& part : SplitImport(imp, split)) {
+    const fs::path dir = split == SplitBy::kNone ? out : out / part.key;
+    const Sequence written = WriteSequence(part.sequence, dir, write);
+    // Provenance: which export row (and media) every image came from.
+    std::string map = "path_rgb_0,source_row,source_path\n";
+    for (std::size_t i = 0; i < written.images.size(); ++i) {
+      const auto& src = part.sequence.images[i];
+      map += CsvEscape(written.images[i].name) + "," + std::to_string(src.source_row) + "," +
+             CsvEscape(src.source.empty() ? src.path.string() : src.source) + "\n";
+    }
+    WriteFileAtomic(dir / "import_map.csv", map);
+    r.sequences.push_back(dir);
+    r.images.push_back(written.images.size());
+  }
+  WriteFileAtomic(out / "import_issues.csv", issues);
+  return r;
 }
 
 }  // namespace underloc::datasets

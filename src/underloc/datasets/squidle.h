@@ -81,4 +81,18 @@ std::optional<std::int64_t> ParseIso8601Ns(const std::string& s);
 // The file-name part of a URL or path ("https://x/y/img%201.jpg?sig=…" → "img 1.jpg").
 std::string MediaFileName(const std::string& path_or_url);
 
+struct SquidleImportResult {
+  SquidleImport import;                          // what was read (rows, issues)
+  std::vector<std::filesystem::path> sequences;  // the sequence folders written, in time order
+  std::vector<std::size_t> images;               // images per sequence
+};
+
+// `underloc import squidle` as a function: reads the export, splits it, writes each part with
+// WriteSequence (into `out`, or `out/<name>/` when split) with its import_map.csv
+// (path_rgb_0,source_row,source_path), and out/import_issues.csv (row,kind,reason). Throws Error
+// naming the export when no row is valid (import_issues.csv is written first).
+SquidleImportResult ImportSquidle(const std::filesystem::path& csv,
+                                  const std::filesystem::path& out, const SquidleOptions& options,
+                                  SplitBy split, const WriteSequenceOptions& write);
+
 }  // namespace underloc::datasets
