@@ -3,7 +3,7 @@
 # SAM2's ONNX models plug in through sam2_masks.cc when ONNX Runtime is built (target
 # underloc_onnx); without it the stage builds the same minus that file.
 set(_change_sources masks.cc amg.cc classical.cc mask_source.cc compare.cc change_map.cc
-                    accuracy.cc)
+                    accuracy.cc detect.cc coralnet.cc)
 set(_change_deps underloc_core underloc_geometry ${OpenCV_LIBS})
 if(TARGET underloc_onnx)
   list(APPEND _change_sources sam2_masks.cc)
@@ -12,7 +12,7 @@ endif()
 underloc_add_library(change
   SOURCES ${_change_sources}
   PUBLIC_DEPS ${_change_deps}
-  PRIVATE_DEPS opencv_ximgproc yaml-cpp)
+  PRIVATE_DEPS opencv_ximgproc yaml-cpp underloc_datasets)
 if(TARGET underloc_onnx)
   # Tells users of the stage (cmd_change.cc) that change/sam2_masks.h exists.
   target_compile_definitions(underloc_change PUBLIC UNDERLOC_CHANGE_SAM2=1)
@@ -23,8 +23,11 @@ underloc_add_test(change/amg_test SOURCES amg_test.cc DEPS underloc_change)
 underloc_add_test(change/classical_test SOURCES classical_test.cc DEPS underloc_change)
 underloc_add_test(change/compare_test SOURCES compare_test.cc DEPS underloc_change)
 underloc_add_test(change/change_map_test SOURCES change_map_test.cc DEPS underloc_change)
+underloc_add_test(change/detect_test SOURCES detect_test.cc DEPS underloc_change)
+underloc_add_test(change/coralnet_test SOURCES coralnet_test.cc DEPS underloc_change)
 underloc_add_test(change/accuracy_test SOURCES accuracy_test.cc DEPS underloc_change)
 underloc_add_test(change/cli_change_test SOURCES cli_change_test.cc DEPS underloc_core ${OpenCV_LIBS})
+underloc_add_test(change/demo_change_test SOURCES demo_change_test.cc DEPS underloc_core)
 if(TARGET underloc_onnx AND UNDERLOC_BUILD_TESTS)
   # The small SAM2 models written by onnx/CMakeLists.txt (the test skips when they are missing).
   get_target_property(_sam2_testdata underloc_onnx_sam2_testdata UNDERLOC_TESTDATA_DIR)

@@ -71,6 +71,7 @@ std::vector<MethodScores> ScoreChangeMethods(const ChangeResult& r, const cv::Ma
     throw Error("ScoreChangeMethods: the true change mask is not the database image's size");
   }
   std::vector<MethodScores> out;
+  out.push_back({"default", ScoreChangeDetection(r.detected.changed, true_change_db, r.overlap)});
   out.push_back({"mask_xor", ScoreChangeDetection(r.changed_mask, true_change_db, r.overlap)});
   if (r.has_classes) {
     out.push_back(

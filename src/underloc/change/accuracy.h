@@ -40,6 +40,7 @@ nlohmann::json DetectionScoresToJson(const DetectionScores& s);
 
 // Scores of every change detector a ChangeResult carries, against a true change mask given in
 // DATABASE-image pixels (CV_8U, nonzero = changed), counted inside r.overlap:
+//   "default"   the default change detector (r.detected, detect.h)
 //   "mask_xor"  merged masks disagree (r.changed_mask; the paper's IoU made pixel-wise)
 //   "labels"    class differs (r.label_changed_mask; only when both sides had label maps)
 //   "ssim"      local SSIM below ChangeOptions::ssim_change_thresh (r.ssim_changed_mask)

@@ -82,12 +82,15 @@ TEST(Accuracy, ScoresEveryMethodOfAComparison) {
   cv::Mat truth = cv::Mat::zeros(img.size(), CV_8U);
   truth(cv::Rect(20, 10, 10, 5)).setTo(255);  // the truth: only half of it changed
   const auto s = ScoreChangeMethods(r, truth);
-  ASSERT_EQ(s.size(), 3u);
-  EXPECT_EQ(s[0].method, "mask_xor");
-  EXPECT_DOUBLE_EQ(s[0].scores.precision, 0.5);
-  EXPECT_DOUBLE_EQ(s[0].scores.recall, 1.0);
-  EXPECT_EQ(s[1].method, "ssim");  // identical images: nothing flagged
-  EXPECT_TRUE(s[1].scores.no_prediction);
+  ASSERT_EQ(s.size(), 4u);
+  EXPECT_EQ(s[0].method, "default");  // identical images: nothing detected
+  EXPECT_TRUE(s[0].scores.no_prediction);
+  EXPECT_EQ(s[1].method, "mask_xor");
+  EXPECT_DOUBLE_EQ(s[1].scores.precision, 0.5);
+  EXPECT_DOUBLE_EQ(s[1].scores.recall, 1.0);
+  EXPECT_EQ(s[2].method, "ssim");  // identical images: nothing flagged
+  EXPECT_TRUE(s[2].scores.no_prediction);
+  EXPECT_EQ(s[3].method, "photometric");
   EXPECT_THROW(ScoreChangeMethods(r, cv::Mat::zeros(3, 3, CV_8U)), Error);
 }
 

@@ -132,6 +132,7 @@ nlohmann::json WriteChangeArtefacts(const std::filesystem::path& dir, const cv::
   put("db_mask", "db_mask.png", r.db_mask);
   put("overlap", "overlap.png", r.overlap);
   put("changed", "changed.png", r.changed_mask);
+  if (!r.detected.changed.empty()) put("detected", "detected.png", r.detected.changed);
   cv::Mat ssim8;
   r.ssim.map.convertTo(ssim8, CV_8U, 255.0);  // saturates negatives to 0
   ssim8.setTo(0, r.overlap == 0);

@@ -85,6 +85,40 @@ TEST_F(CliChange, ExplicitFilesAndClassicalDefault) {
             "classical:slic");
 }
 
+TEST_F(CliChange, TransferPointsCoralNet) {
+  // Database points carried into the query: H maps query (x, y) to database (x + 6, y - 4).
+  underloc::WriteFileAtomic(dir_ / "points.csv",
+                            ",Name,Row,Column,Label,Annotator\n"
+                            "0,d.png,20,30,Sand,me\n"     // -> query row 24, column 24: inside
+                            "1,d.png,2,2,CCA,me\n"        // -> query column -4: outside
+                            "2,d.png,x,3,CCA,me\n"        // line 4: not a number
+                            "3,other.png,5,5,CCA,me\n"    // line 5: another image
+                            "4,d.png,59,79,Porit,me\n");  // -> query row 63: outside
+  const fs::path out = dir_ / "o_points";
+  ASSERT_EQ(RunCli(Base() + " --transfer-points " + (dir_ / "points.csv").string() +
+                   " --transfer-integer --out " + out.string()),
+            0)
+      << underloc::ReadFileToString(dir_ / "stderr.txt");
+  const std::string csv = underloc::ReadFileToString(out / "annotations_transferred.csv");
+  EXPECT_NE(csv.find(",Name,Row,Column,Label,Annotator,status,source_line\n"), std::string::npos)
+      << csv;
+  EXPECT_NE(csv.find("0,q.png,24,24,Sand,me,inside,2\n"), std::string::npos) << csv;
+  EXPECT_NE(csv.find("1,q.png,6,-4,CCA,me,outside,3\n"), std::string::npos) << csv;
+  EXPECT_NE(csv.find("4,q.png,63,73,Porit,me,outside,6\n"), std::string::npos) << csv;
+  const auto j = underloc::ReadJsonFile(out / "change.json");
+  EXPECT_EQ(j["transfer"]["points"], 3);
+  EXPECT_EQ(j["transfer"]["skipped"], 2);
+  const std::string err = underloc::ReadFileToString(dir_ / "stderr.txt");
+  EXPECT_NE(err.find("points.csv:4"), std::string::npos) << err;
+  EXPECT_NE(err.find("points.csv:5"), std::string::npos) << err;
+  // A file without the CoralNet columns is refused, naming it.
+  underloc::WriteFileAtomic(dir_ / "bad.csv", "Name,Row,Label\nd.png,1,Sand\n");
+  EXPECT_EQ(RunCli(Base() + " --transfer-points " + (dir_ / "bad.csv").string() + " --out " +
+                   (dir_ / "o_bad").string()),
+            2);
+  EXPECT_NE(underloc::ReadFileToString(dir_ / "stderr.txt").find("bad.csv"), std::string::npos);
+}
+
 TEST_F(CliChange, ErrorsNameTheProblem) {
   cv::imwrite((dir_ / "masks" / "bad.png").string(), cv::Mat::zeros(10, 10, CV_8U));
   EXPECT_EQ(

@@ -42,6 +42,7 @@ void ChangeOptions::Check() const {
     fail("ssim_change_thresh must be in [-1, 1]");
   }
   if (!(diff_change_thresh >= 0.0)) fail("diff_change_thresh must be >= 0");
+  detect.Check();
 }
 
 IouStats MaskIou(const cv::Mat& a, const cv::Mat& b, const cv::Mat& region) {
@@ -371,6 +372,8 @@ ChangeResult CompareRegisteredPair(const cv::Mat& query_bgr, const cv::Mat& db_b
   db_bgr.convertTo(w.df, CV_32FC3);
   cv::transform(w.qf, w.gq, cv::Mat(tq));
   cv::transform(w.df, w.gd, cv::Mat(td));
+  r.detected =
+      DetectChange(db_bgr, r.query_bgr_warped, r.overlap, options.detect, options.scale_m_per_px);
   r.query_bgr_warped.setTo(cv::Scalar::all(0), r.overlap == 0);
   // Ssim uses the same scratch, but not qf/df/gq/gd.
   r.ssim = Ssim(w.gq, w.gd, r.overlap, options.ssim);
@@ -439,6 +442,21 @@ nlohmann::json ChangeResultToJson(const ChangeResult& r, const ChangeOptions& op
                       {"rms_diff", r.rms_diff},
                       {"change_thresh", options.diff_change_thresh},
                       {"changed_px", r.diff_changed_px}};
+  const DetectResult& d = r.detected;
+  j["detection"] = {
+      {"method", "default"},
+      {"changed_px", d.changed_px},
+      {"changed_area_m2",
+       options.scale_m_per_px > 0
+           ? nlohmann::json(d.changed_px * options.scale_m_per_px * options.scale_m_per_px)
+           : nlohmann::json()},
+      {"regions", d.regions},
+      {"threshold_high", d.threshold_high},
+      {"threshold_low", d.threshold_low},
+      {"min_region_px", d.min_region_px},
+      {"noise_colour", {{"median", d.noise_colour_median}, {"sigma", d.noise_colour_sigma}}},
+      {"norm_inlier_fraction", d.norm_inlier_fraction},
+      {"options", options.detect.ToJson()}};
   if (r.has_classes) {
     nlohmann::json pc = nlohmann::json::array();
     for (const auto& c : r.per_class) {

@@ -26,6 +26,7 @@
 #include <string>
 #include <vector>
 
+#include "underloc/change/detect.h"
 #include "underloc/change/masks.h"
 
 namespace underloc::change {
@@ -55,6 +56,7 @@ struct ChangeOptions {
   SsimOptions ssim;                               // SSIM window and constants
   double ssim_change_thresh = 0.5;   // local SSIM below this flags a pixel changed, [-1, 1]
   double diff_change_thresh = 40.0;  // |grey difference| above this flags a pixel changed, >= 0
+  DetectOptions detect;              // the default image-based change detector (detect.h)
 
   void Check() const;
 };
@@ -158,7 +160,8 @@ struct ChangeResult {
   double rms_diff = 0;
   cv::Mat diff_changed_mask;  // CV_8U 0/255: |grey difference| > diff_change_thresh
   int64_t diff_changed_px = 0;
-  double time_ms = 0;  // wall time of CompareRegisteredPair
+  DetectResult detected;  // the default change detector (DetectChange) inside the overlap
+  double time_ms = 0;     // wall time of CompareRegisteredPair
 };
 
 // The whole comparison. query_bgr / db_bgr are 8-bit BGR; the masks must have their images'

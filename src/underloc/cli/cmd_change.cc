@@ -10,6 +10,7 @@
 
 #include "underloc/change/change_map.h"
 #include "underloc/change/compare.h"
+#include "underloc/change/coralnet.h"
 #include "underloc/change/mask_source.h"
 #include "underloc/cli/command.h"
 #include "underloc/core/error.h"
@@ -35,6 +36,9 @@ struct ChangeArgs {
   std::string mask_kind = MaskKindName(MaskSourceOptions{}.kind);
   std::string classes;
   std::string colour_norm = ColourNormName(ChangeOptions{}.colour_norm);
+  std::string detect_threshold = ThresholdMethodName(DetectOptions{}.threshold);
+  std::string transfer_points;  // CoralNet annotations of the database image to carry over
+  bool transfer_integer = false;
   bool json = false;
   ChangeOptions change;
   ClassicalOptions classical;
@@ -48,6 +52,7 @@ cv::Mat LoadBgr(const std::string& path) {
 
 int Run(ChangeArgs a) {
   a.change.colour_norm = ParseColourNorm(a.colour_norm);
+  a.change.detect.threshold = ParseThresholdMethod(a.detect_threshold);
   a.change.Check();
   const bool any_mask_flag = !a.masks_query.empty() || !a.masks_db.empty() || !a.masks_dir.empty();
   std::string segmenter =
@@ -120,6 +125,27 @@ int Run(ChangeArgs a) {
   j["convention"] =
       "H maps a query pixel (x, y, 1) to the database image; pixel centres at integer coordinates; "
       "all maps are in database-image pixels";
+  if (!a.transfer_points.empty()) {
+    // CoralNet points of the database image carried into the query image (H^-1), marked inside /
+    // outside the overlap / on the default detector's change.
+    const CoralNetAnnotations ann = ReadCoralNetCsv(a.transfer_points);
+    PointTransferOptions po;
+    po.write.integer_pixels = a.transfer_integer;
+    const PointTransferResult t = TransferPoints(ann, fs::path(a.db).filename().string(),
+                                                 fs::path(a.query).filename().string(), H,
+                                                 query.size(), db.size(), r.detected.changed, po);
+    const fs::path csv = fs::path(a.out) / "annotations_transferred.csv";
+    WriteCoralNetCsv(csv, t.transferred, po.write, TransferExtraColumns(), t.extra);
+    for (const auto& p : t.problems) std::cerr << "warning: " << p << "\n";
+    j["transfer"] = {{"annotations", a.transfer_points},
+                     {"file", csv.filename().string()},
+                     {"points", t.points.size()},
+                     {"inside", t.inside},
+                     {"outside", t.outside},
+                     {"changed", t.changed},
+                     {"skipped", t.problems.size()},
+                     {"problems", t.problems}};
+  }
   WriteJsonAtomic(fs::path(a.out) / "change.json", j);
   WriteFileAtomic(fs::path(a.out) / "change.csv",
                   ChangeCsvHeader() + ChangeCsvRow(a.query, a.db, r));
@@ -130,6 +156,12 @@ int Run(ChangeArgs a) {
               << ", overlap IoU " << r.overlap_iou.iou << ", SSIM " << r.ssim.mean << ", changed "
               << r.changed_px << " px";
     if (r.changed_area_m2) std::cout << " (" << *r.changed_area_m2 << " m2)";
+    std::cout << ", detected change " << r.detected.changed_px << " px in " << r.detected.regions
+              << " regions";
+    if (j.contains("transfer"))
+      std::cout << ", points " << j["transfer"]["inside"] << " inside / "
+                << j["transfer"]["outside"] << " outside / " << j["transfer"]["changed"]
+                << " changed (" << j["transfer"]["skipped"] << " skipped)";
     std::cout << ", overlap " << 100.0 * r.overlap_fraction << "% of the database image\n";
   }
   spdlog::debug("change: wrote {}", a.out);
@@ -185,6 +217,29 @@ CommandRegistrar reg(
                      "Classical segmenter: illumination flattening sigma as a fraction of the long "
                      "image side (0 = off)")
           ->capture_default_str();
+      app.add_option("--detect-threshold", a->detect_threshold,
+                     "Default change detector's threshold: noise (robust z-score) | otsu")
+          ->capture_default_str();
+      app.add_option("--detect-z-high", a->change.detect.z_high,
+                     "Default change detector: seed threshold, robust sigmas of unchanged pixels")
+          ->capture_default_str();
+      app.add_option("--detect-z-low", a->change.detect.z_low,
+                     "Default change detector: region-growing threshold, robust sigmas")
+          ->capture_default_str();
+      app.add_option("--min-region-px", a->change.detect.min_region_px,
+                     "Default change detector: smallest changed region kept, pixels")
+          ->capture_default_str();
+      app.add_option("--min-region-m2", a->change.detect.min_region_m2,
+                     "Default change detector: smallest changed region kept, m2 (used with "
+                     "--scale-m-per-px)")
+          ->capture_default_str();
+      app.add_option("--transfer-points", a->transfer_points,
+                     "CoralNet annotation CSV (Name, Row, Column, Label): carry the database "
+                     "image's points into the query image (OUT/annotations_transferred.csv)")
+          ->check(CLI::ExistingFile);
+      app.add_flag("--transfer-integer", a->transfer_integer,
+                   "Write transferred Row/Column rounded to integers (CoralNet upload) instead of "
+                   "3 decimals");
       app.add_flag("--json", a->json, "Print change.json to stdout");
       return [a]() { return Run(*a); };
     });

@@ -1,0 +1,198 @@
+#include "underloc/change/detect.h"
+
+#include <gtest/gtest.h>
+
+#include <opencv2/imgproc.hpp>
+#include <random>
+
+#include "underloc/change/compare.h"
+#include "underloc/core/error.h"
+#include "underloc/core/expect_error.h"
+
+namespace underloc::change {
+namespace {
+
+// Seafloor-like texture: smoothed noise (sand grains and ripples) on a sand colour, seeded.
+cv::Mat Texture(cv::Size size, uint64_t seed, cv::Vec3f base, double amplitude) {
+  std::mt19937_64 rng(seed);
+  std::normal_distribution<float> n(0.0f, 1.0f);
+  cv::Mat noise(size, CV_32F);
+  for (int y = 0; y < size.height; ++y)
+    for (int x = 0; x < size.width; ++x) noise.at<float>(y, x) = n(rng);
+  cv::GaussianBlur(noise, noise, cv::Size(), 1.5);
+  cv::normalize(noise, noise, 0, 1, cv::NORM_MINMAX);
+  cv::Mat img(size, CV_8UC3);
+  for (int y = 0; y < size.height; ++y) {
+    for (int x = 0; x < size.width; ++x) {
+      const float t = noise.at<float>(y, x) - 0.5f;
+      const float ripple = 0.3f * std::sin(0.4f * x);
+      for (int c = 0; c < 3; ++c)
+        img.at<cv::Vec3b>(y, x)[c] =
+            cv::saturate_cast<uchar>(base[c] + amplitude * (t + ripple) * (1.0f + 0.2f * c));
+    }
+  }
+  return img;
+}
+
+// The same scene under other light: gain rising from left to right and an offset, per channel.
+cv::Mat Relight(const cv::Mat& img, double gain0, double gain1, cv::Vec3d offset) {
+  cv::Mat out(img.size(), CV_8UC3);
+  for (int y = 0; y < img.rows; ++y)
+    for (int x = 0; x < img.cols; ++x) {
+      const double g = gain0 + (gain1 - gain0) * x / (img.cols - 1.0);
+      for (int c = 0; c < 3; ++c)
+        out.at<cv::Vec3b>(y, x)[c] =
+            cv::saturate_cast<uchar>(g * img.at<cv::Vec3b>(y, x)[c] + offset[c]);
+    }
+  return out;
+}
+
+double Iou(const cv::Mat& a, const cv::Mat& b) {
+  const double i = cv::countNonZero(a & b), u = cv::countNonZero(a | b);
+  return u == 0 ? 1.0 : i / u;
+}
+
+const cv::Size kSize(320, 240);
+
+TEST(DetectChange, FindsChangedDiskUnderGainAndOffset) {
+  const cv::Mat db = Texture(kSize, 11, {120, 160, 180}, 60);
+  cv::Mat query = Relight(db, 0.8, 1.1, {12, -5, 8});
+  // A colony appeared: a disk of another colour and texture.
+  cv::Mat truth = cv::Mat::zeros(kSize, CV_8U);
+  cv::circle(truth, {200, 110}, 35, 255, cv::FILLED);
+  Texture(kSize, 99, {70, 60, 150}, 80).copyTo(query, truth);
+  const cv::Mat overlap(kSize, CV_8U, cv::Scalar(255));
+  const DetectResult r = DetectChange(db, query, overlap, DetectOptions{});
+  EXPECT_GT(Iou(r.changed, truth), 0.85);
+  EXPECT_EQ(r.regions, 1);
+  EXPECT_EQ(r.changed_px, cv::countNonZero(r.changed));
+  EXPECT_GT(r.norm_inlier_fraction, 0.7);
+}
+
+TEST(DetectChange, FindsBleachedDisk) {
+  // Same texture, colour lost (bleaching): only the colour score sees it.
+  cv::Mat db = Texture(kSize, 5, {120, 160, 180}, 50);
+  cv::Mat truth = cv::Mat::zeros(kSize, CV_8U);
+  cv::circle(truth, {100, 120}, 30, 255, cv::FILLED);
+  const cv::Mat colony = Texture(kSize, 6, {60, 70, 170}, 60);
+  colony.copyTo(db, truth);
+  cv::Mat query = db.clone();
+  cv::Mat bleached = Relight(colony, 1.0, 1.0, {150, 140, 60});
+  bleached.copyTo(query, truth);
+  const cv::Mat overlap(kSize, CV_8U, cv::Scalar(255));
+  const DetectResult r = DetectChange(db, Relight(query, 1.1, 0.9, {0, 6, -6}), overlap, {});
+  EXPECT_GT(Iou(r.changed, truth), 0.85);
+}
+
+TEST(DetectChange, PureGainAndOffsetIsNoChange) {
+  const cv::Mat db = Texture(kSize, 3, {110, 150, 170}, 60);
+  const cv::Mat query = Relight(db, 0.7, 1.2, {20, 10, -10});
+  const cv::Mat overlap(kSize, CV_8U, cv::Scalar(255));
+  const DetectResult r = DetectChange(db, query, overlap, DetectOptions{});
+  EXPECT_EQ(r.changed_px, 0);
+  EXPECT_EQ(r.regions, 0);
+  EXPECT_GT(r.norm_inlier_fraction, 0.9);
+}
+
+TEST(DetectChange, NothingOutsideTheOverlap) {
+  const cv::Mat db = Texture(kSize, 21, {120, 160, 180}, 60);
+  cv::Mat query = db.clone();
+  cv::Mat truth = cv::Mat::zeros(kSize, CV_8U);
+  cv::circle(truth, {160, 120}, 40, 255, cv::FILLED);
+  query.setTo(cv::Scalar(30, 200, 40), truth);
+  cv::Mat overlap = cv::Mat::zeros(kSize, CV_8U);
+  overlap(cv::Rect(0, 0, 160, 240)).setTo(255);  // the left half of the disk is seen by both
+  // Outside the overlap the warped query is black (what a warp leaves there).
+  query.setTo(cv::Scalar::all(0), overlap == 0);
+  const DetectResult r = DetectChange(db, query, overlap, DetectOptions{});
+  EXPECT_EQ(cv::countNonZero(r.changed & (overlap == 0)), 0);
+  EXPECT_GT(Iou(r.changed, truth & overlap), 0.85);
+}
+
+TEST(DetectChange, MinimumRegionAreaInPixelsAndSquareMetres) {
+  const cv::Mat db = Texture(kSize, 31, {120, 160, 180}, 60);
+  cv::Mat query = db.clone();
+  cv::Mat truth = cv::Mat::zeros(kSize, CV_8U);
+  cv::circle(truth, {80, 80}, 6, 255, cv::FILLED);  // 113 px
+  cv::circle(truth, {220, 150}, 25, 255, cv::FILLED);
+  query.setTo(cv::Scalar(30, 200, 40), truth);
+  const cv::Mat overlap(kSize, CV_8U, cv::Scalar(255));
+  DetectOptions o;
+  o.min_region_px = 300;
+  DetectResult r = DetectChange(db, query, overlap, o);
+  EXPECT_EQ(r.regions, 1);
+  EXPECT_EQ(r.min_region_px, 300);
+  o.min_region_px = 50;
+  r = DetectChange(db, query, overlap, o);
+  EXPECT_EQ(r.regions, 2);
+  // With a known scale the area in m^2 decides: 0.01 m^2 at 5 mm/px = 400 px.
+  o.min_region_m2 = 0.01;
+  r = DetectChange(db, query, overlap, o, 0.005);
+  EXPECT_EQ(r.min_region_px, 400);
+  EXPECT_EQ(r.regions, 1);
+}
+
+TEST(DetectChange, OtsuThresholdFindsTheDiskToo) {
+  const cv::Mat db = Texture(kSize, 41, {120, 160, 180}, 60);
+  cv::Mat query = Relight(db, 0.9, 1.0, {5, 5, 5});
+  cv::Mat truth = cv::Mat::zeros(kSize, CV_8U);
+  cv::circle(truth, {120, 100}, 40, 255, cv::FILLED);
+  Texture(kSize, 42, {60, 90, 60}, 70).copyTo(query, truth);
+  DetectOptions o;
+  o.threshold = ThresholdMethod::kOtsu;
+  const DetectResult r = DetectChange(db, query, cv::Mat(kSize, CV_8U, cv::Scalar(255)), o);
+  EXPECT_GE(r.threshold_high, o.z_low);
+  EXPECT_GT(Iou(r.changed, truth), 0.8);
+}
+
+TEST(DetectChange, EmptyOverlapAndBadInput) {
+  const cv::Mat db = Texture(kSize, 1, {120, 160, 180}, 60);
+  const DetectResult r = DetectChange(db, db, cv::Mat::zeros(kSize, CV_8U), DetectOptions{});
+  EXPECT_EQ(r.changed_px, 0);
+  EXPECT_EQ(r.changed.size(), kSize);
+  EXPECT_THROW(DetectChange(db, cv::Mat(10, 10, CV_8UC3), cv::Mat::zeros(kSize, CV_8U), {}), Error);
+  EXPECT_THROW(DetectChange(db, db, cv::Mat::zeros(10, 10, CV_8U), {}), Error);
+}
+
+TEST(DetectChange, Deterministic) {
+  const cv::Mat db = Texture(kSize, 51, {120, 160, 180}, 60);
+  cv::Mat query = Relight(db, 0.9, 1.1, {3, 2, 1});
+  cv::circle(query, {100, 100}, 30, cv::Scalar(20, 30, 200), cv::FILLED);
+  const cv::Mat overlap(kSize, CV_8U, cv::Scalar(255));
+  const DetectResult a = DetectChange(db, query, overlap, {}),
+                     b = DetectChange(db, query, overlap, {});
+  EXPECT_EQ(cv::countNonZero(a.changed != b.changed), 0);
+}
+
+TEST(DetectOptions, CheckAndJsonRoundTrip) {
+  DetectOptions o;
+  o.norm_degree = 1;
+  o.threshold = ThresholdMethod::kOtsu;
+  o.z_high = 6;
+  o.min_region_px = 77;
+  o.min_region_m2 = 0.02;
+  const DetectOptions back = DetectOptions::FromJson(o.ToJson());
+  EXPECT_EQ(back.ToJson(), o.ToJson());
+  EXPECT_EQ(DetectOptions::FromJson(nlohmann::json::object()).ToJson(), DetectOptions{}.ToJson());
+  using testing::ExpectJsonError;
+  using testing::ExpectOptionError;
+  ExpectJsonError([] { DetectOptions::FromJson({{"z_high", "5"}}); }, {"change_detect.z_high"});
+  ExpectJsonError(
+      [] {
+        DetectOptions::FromJson({{"threshold", "median"}});
+      },
+      {"change_detect.threshold", "median"});
+  ExpectOptionError([] { DetectOptions::FromJson({{"z_low", 9.0}}); }, "z_low");
+  DetectOptions bad;
+  bad.scales = 9;
+  ExpectOptionError([&] { bad.Check(); }, "scales");
+  bad = {};
+  bad.norm_degree = 4;
+  ExpectOptionError([&] { bad.Check(); }, "norm_degree");
+  ChangeOptions co;
+  co.detect.min_region_px = -1;
+  ExpectOptionError([&] { co.Check(); }, "min_region_px");
+}
+
+}  // namespace
+}  // namespace underloc::change
