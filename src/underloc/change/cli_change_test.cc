@@ -111,6 +111,20 @@ TEST_F(CliChange, TransferPointsCoralNet) {
   const std::string err = underloc::ReadFileToString(dir_ / "stderr.txt");
   EXPECT_NE(err.find("points.csv:4"), std::string::npos) << err;
   EXPECT_NE(err.find("points.csv:5"), std::string::npos) << err;
+  // And back: the transferred file (3 decimals) carried from the query into the database image
+  // returns the inside point to where it came from (status and source_line overwritten, the
+  // source line now that of the transferred file).
+  ASSERT_EQ(RunCli(Base() + " --transfer-points " + (dir_ / "points.csv").string() + " --out " +
+                   (dir_ / "o_fwd").string()),
+            0);
+  ASSERT_EQ(RunCli(Base() + " --transfer-points " +
+                   (dir_ / "o_fwd" / "annotations_transferred.csv").string() +
+                   " --transfer-from query --out " + (dir_ / "o_back").string()),
+            0)
+      << underloc::ReadFileToString(dir_ / "stderr.txt");
+  const std::string back =
+      underloc::ReadFileToString(dir_ / "o_back" / "annotations_transferred.csv");
+  EXPECT_NE(back.find("0,d.png,20.000,30.000,Sand,me,inside,2\n"), std::string::npos) << back;
   // A file without the CoralNet columns is refused, naming it.
   underloc::WriteFileAtomic(dir_ / "bad.csv", "Name,Row,Label\nd.png,1,Sand\n");
   EXPECT_EQ(RunCli(Base() + " --transfer-points " + (dir_ / "bad.csv").string() + " --out " +

@@ -1,5 +1,6 @@
 #include "underloc/change/coralnet.h"
 
+#include <algorithm>
 #include <cmath>
 #include <iomanip>
 #include <sstream>
@@ -109,30 +110,33 @@ std::string CoralNetCsv(const CoralNetAnnotations& a, const CoralNetWriteOptions
   if (!extra.empty() && extra.size() != a.points.size())
     throw Error("CoralNetCsv: " + std::to_string(extra.size()) + " extra rows for " +
                 std::to_string(a.points.size()) + " points");
+  // An extra column already in the header (a file that went through a transfer before) is
+  // overwritten in place; the others are appended.
+  std::vector<std::string> header = a.header;
+  std::vector<std::size_t> extra_at;
+  for (const auto& name : extra_columns) {
+    const auto it = std::find(header.begin(), header.end(), name);
+    extra_at.push_back(static_cast<std::size_t>(it - header.begin()));
+    if (it == header.end()) header.push_back(name);
+  }
   std::ostringstream ss;
-  auto line = [&](const std::vector<std::string>& fields, const std::vector<std::string>* more) {
-    bool first = true;
-    for (const auto& f : fields) {
-      ss << (first ? "" : ",") << CsvEscape(f);
-      first = false;
-    }
-    if (more)
-      for (const auto& f : *more) {
-        ss << (first ? "" : ",") << CsvEscape(f);
-        first = false;
-      }
+  auto line = [&](const std::vector<std::string>& fields) {
+    for (std::size_t i = 0; i < fields.size(); ++i) ss << (i ? "," : "") << CsvEscape(fields[i]);
     ss << '\n';
   };
-  line(a.header, &extra_columns);
+  line(header);
   for (std::size_t i = 0; i < a.points.size(); ++i) {
     const CoralNetPoint& p = a.points[i];
     std::vector<std::string> f = p.fields;
-    f.resize(a.header.size());
+    f.resize(header.size());
     f[a.name_col] = p.name;
     f[a.row_col] = Pixel(p.row, options.integer_pixels);
     f[a.column_col] = Pixel(p.column, options.integer_pixels);
     f[a.label_col] = p.label;
-    line(f, extra.empty() ? nullptr : &extra[i]);
+    if (!extra.empty())
+      for (std::size_t k = 0; k < extra_at.size() && k < extra[i].size(); ++k)
+        f[extra_at[k]] = extra[i][k];
+    line(f);
   }
   return ss.str();
 }

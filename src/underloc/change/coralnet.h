@@ -63,8 +63,9 @@ struct CoralNetWriteOptions {
 };
 
 // CSV text in the layout of `a.header` (points' `fields` with Name/Row/Column/Label replaced by
-// the point's values); `extra_columns` are appended to the header and `extra[i]` to row i (both
-// may be empty). Fields are CSV-escaped.
+// the point's values); `extra_columns` are appended to the header (or overwrite a column of that
+// name already there) with `extra[i]` as row i's values (both may be empty). Fields are
+// CSV-escaped.
 std::string CoralNetCsv(const CoralNetAnnotations& a, const CoralNetWriteOptions& options = {},
                         const std::vector<std::string>& extra_columns = {},
                         const std::vector<std::vector<std::string>>& extra = {});

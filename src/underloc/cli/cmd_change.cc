@@ -37,7 +37,8 @@ struct ChangeArgs {
   std::string classes;
   std::string colour_norm = ColourNormName(ChangeOptions{}.colour_norm);
   std::string detect_threshold = ThresholdMethodName(DetectOptions{}.threshold);
-  std::string transfer_points;  // CoralNet annotations of the database image to carry over
+  std::string transfer_points;       // CoralNet annotations to carry to the other image
+  std::string transfer_from = "db";  // whose annotations they are: db | query
   bool transfer_integer = false;
   bool json = false;
   ChangeOptions change;
@@ -126,18 +127,28 @@ int Run(ChangeArgs a) {
       "H maps a query pixel (x, y, 1) to the database image; pixel centres at integer coordinates; "
       "all maps are in database-image pixels";
   if (!a.transfer_points.empty()) {
-    // CoralNet points of the database image carried into the query image (H^-1), marked inside /
-    // outside the overlap / on the default detector's change.
+    // CoralNet points carried from one image into the other and marked inside / outside the
+    // overlap / on the default detector's change. From the database image they go through H^-1;
+    // from the query image through H (TransferPoints with the roles swapped: H^-1 maps the
+    // database image to the query, and the change mask is warped into the query's pixels).
+    if (a.transfer_from != "db" && a.transfer_from != "query")
+      throw OptionError("--transfer-from '" + a.transfer_from + "' unknown; allowed: db, query");
+    const bool from_db = a.transfer_from == "db";
     const CoralNetAnnotations ann = ReadCoralNetCsv(a.transfer_points);
     PointTransferOptions po;
     po.write.integer_pixels = a.transfer_integer;
-    const PointTransferResult t = TransferPoints(ann, fs::path(a.db).filename().string(),
-                                                 fs::path(a.query).filename().string(), H,
-                                                 query.size(), db.size(), r.detected.changed, po);
+    const std::string qname = fs::path(a.query).filename().string();
+    const std::string dname = fs::path(a.db).filename().string();
+    const PointTransferResult t =
+        from_db
+            ? TransferPoints(ann, dname, qname, H, query.size(), db.size(), r.detected.changed, po)
+            : TransferPoints(ann, qname, dname, H.inv(), db.size(), query.size(),
+                             WarpNearest(r.detected.changed, H.inv(), query.size()), po);
     const fs::path csv = fs::path(a.out) / "annotations_transferred.csv";
     WriteCoralNetCsv(csv, t.transferred, po.write, TransferExtraColumns(), t.extra);
     for (const auto& p : t.problems) std::cerr << "warning: " << p << "\n";
     j["transfer"] = {{"annotations", a.transfer_points},
+                     {"from", a.transfer_from},
                      {"file", csv.filename().string()},
                      {"points", t.points.size()},
                      {"inside", t.inside},
@@ -237,6 +248,10 @@ CommandRegistrar reg(
                      "CoralNet annotation CSV (Name, Row, Column, Label): carry the database "
                      "image's points into the query image (OUT/annotations_transferred.csv)")
           ->check(CLI::ExistingFile);
+      app.add_option("--transfer-from", a->transfer_from,
+                     "Whose points --transfer-points holds: db (carried into the query image) or "
+                     "query (carried into the database image)")
+          ->capture_default_str();
       app.add_flag("--transfer-integer", a->transfer_integer,
                    "Write transferred Row/Column rounded to integers (CoralNet upload) instead of "
                    "3 decimals");
