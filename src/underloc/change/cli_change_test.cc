@@ -85,6 +85,34 @@ TEST_F(CliChange, ExplicitFilesAndClassicalDefault) {
             "classical:slic");
 }
 
+TEST_F(CliChange, CoverInTheOverlapFromLabelMaps) {
+  // The binary masks as label maps (0 sand, 1 coral): coral 400 px of the query and 500 px of the
+  // database image, all inside the 74 x 56 overlap of the translation.
+  underloc::WriteFileAtomic(dir_ / "classes.csv",
+                            "id,name,r,g,b,background\n0,sand,0,0,0,1\n"
+                            "1,coral,255,0,0,0\n");
+  for (const char* n : {"q", "d"}) {
+    cv::Mat m =
+        cv::imread((dir_ / "masks" / (std::string(n) + ".png")).string(), cv::IMREAD_UNCHANGED);
+    cv::Mat l;
+    cv::Mat(m / 255).convertTo(l, CV_16U);
+    cv::imwrite((dir_ / (std::string(n) + "_labels.png")).string(), l);
+  }
+  const fs::path out = dir_ / "o_cover";
+  ASSERT_EQ(RunCli(Base() + " --masks-query " + (dir_ / "q_labels.png").string() + " --masks-db " +
+                   (dir_ / "d_labels.png").string() + " --mask-kind labels --classes " +
+                   (dir_ / "classes.csv").string() + " --out " + out.string()),
+            0)
+      << underloc::ReadFileToString(dir_ / "stderr.txt");
+  const auto j = underloc::ReadJsonFile(out / "change.json");
+  ASSERT_EQ(j["cover_in_overlap"].size(), 2u) << j.dump();
+  const auto& coral = j["cover_in_overlap"][1];
+  EXPECT_EQ(coral["name"], "coral");
+  EXPECT_DOUBLE_EQ(coral["db_fraction"].get<double>(), 500.0 / 4144.0);
+  EXPECT_DOUBLE_EQ(coral["query_fraction"].get<double>(), 400.0 / 4144.0);
+  EXPECT_DOUBLE_EQ(coral["change"].get<double>(), -100.0 / 4144.0);
+}
+
 TEST_F(CliChange, TransferPointsCoralNet) {
   // Database points carried into the query: H maps query (x, y) to database (x + 6, y - 4).
   underloc::WriteFileAtomic(dir_ / "points.csv",

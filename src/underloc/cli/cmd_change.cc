@@ -11,6 +11,7 @@
 #include "underloc/change/change_map.h"
 #include "underloc/change/compare.h"
 #include "underloc/change/coralnet.h"
+#include "underloc/change/cover.h"
 #include "underloc/change/mask_source.h"
 #include "underloc/cli/command.h"
 #include "underloc/core/error.h"
@@ -126,6 +127,18 @@ int Run(ChangeArgs a) {
   j["convention"] =
       "H maps a query pixel (x, y, 1) to the database image; pixel centres at integer coordinates; "
       "all maps are in database-image pixels";
+  if (r.has_classes) {
+    // Percent cover of every class in both visits over the overlap only, and its change.
+    nlohmann::json cover = nlohmann::json::array();
+    for (const auto& c :
+         CoverChangeInOverlap(r.db_labels, r.query_labels_warped, r.overlap, r.classes))
+      cover.push_back({{"id", c.id},
+                       {"name", c.name},
+                       {"db_fraction", c.db_fraction},
+                       {"query_fraction", c.query_fraction},
+                       {"change", c.change}});
+    j["cover_in_overlap"] = cover;
+  }
   if (!a.transfer_points.empty()) {
     // CoralNet points carried from one image into the other and marked inside / outside the
     // overlap / on the default detector's change. From the database image they go through H^-1;
