@@ -10,6 +10,8 @@
 
 #include "underloc/change/change_map.h"
 #include "underloc/change/compare.h"
+#include "underloc/change/coralnet.h"
+#include "underloc/change/cover.h"
 #include "underloc/change/mask_source.h"
 #include "underloc/cli/command.h"
 #include "underloc/core/error.h"
@@ -35,6 +37,10 @@ struct ChangeArgs {
   std::string mask_kind = MaskKindName(MaskSourceOptions{}.kind);
   std::string classes;
   std::string colour_norm = ColourNormName(ChangeOptions{}.colour_norm);
+  std::string detect_threshold = ThresholdMethodName(DetectOptions{}.threshold);
+  std::string transfer_points;       // CoralNet annotations to carry to the other image
+  std::string transfer_from = "db";  // whose annotations they are: db | query
+  bool transfer_integer = false;
   bool json = false;
   ChangeOptions change;
   ClassicalOptions classical;
@@ -48,6 +54,7 @@ cv::Mat LoadBgr(const std::string& path) {
 
 int Run(ChangeArgs a) {
   a.change.colour_norm = ParseColourNorm(a.colour_norm);
+  a.change.detect.threshold = ParseThresholdMethod(a.detect_threshold);
   a.change.Check();
   const bool any_mask_flag = !a.masks_query.empty() || !a.masks_db.empty() || !a.masks_dir.empty();
   std::string segmenter =
@@ -120,6 +127,49 @@ int Run(ChangeArgs a) {
   j["convention"] =
       "H maps a query pixel (x, y, 1) to the database image; pixel centres at integer coordinates; "
       "all maps are in database-image pixels";
+  if (r.has_classes) {
+    // Percent cover of every class in both visits over the overlap only, and its change.
+    nlohmann::json cover = nlohmann::json::array();
+    for (const auto& c :
+         CoverChangeInOverlap(r.db_labels, r.query_labels_warped, r.overlap, r.classes))
+      cover.push_back({{"id", c.id},
+                       {"name", c.name},
+                       {"db_fraction", c.db_fraction},
+                       {"query_fraction", c.query_fraction},
+                       {"change", c.change}});
+    j["cover_in_overlap"] = cover;
+  }
+  if (!a.transfer_points.empty()) {
+    // CoralNet points carried from one image into the other and marked inside / outside the
+    // overlap / on the default detector's change. From the database image they go through H^-1;
+    // from the query image through H (TransferPoints with the roles swapped: H^-1 maps the
+    // database image to the query, and the change mask is warped into the query's pixels).
+    if (a.transfer_from != "db" && a.transfer_from != "query")
+      throw OptionError("--transfer-from '" + a.transfer_from + "' unknown; allowed: db, query");
+    const bool from_db = a.transfer_from == "db";
+    const CoralNetAnnotations ann = ReadCoralNetCsv(a.transfer_points);
+    PointTransferOptions po;
+    po.write.integer_pixels = a.transfer_integer;
+    const std::string qname = fs::path(a.query).filename().string();
+    const std::string dname = fs::path(a.db).filename().string();
+    const PointTransferResult t =
+        from_db
+            ? TransferPoints(ann, dname, qname, H, query.size(), db.size(), r.detected.changed, po)
+            : TransferPoints(ann, qname, dname, H.inv(), db.size(), query.size(),
+                             WarpNearest(r.detected.changed, H.inv(), query.size()), po);
+    const fs::path csv = fs::path(a.out) / "annotations_transferred.csv";
+    WriteCoralNetCsv(csv, t.transferred, po.write, TransferExtraColumns(), t.extra);
+    for (const auto& p : t.problems) std::cerr << "warning: " << p << "\n";
+    j["transfer"] = {{"annotations", a.transfer_points},
+                     {"from", a.transfer_from},
+                     {"file", csv.filename().string()},
+                     {"points", t.points.size()},
+                     {"inside", t.inside},
+                     {"outside", t.outside},
+                     {"changed", t.changed},
+                     {"skipped", t.problems.size()},
+                     {"problems", t.problems}};
+  }
   WriteJsonAtomic(fs::path(a.out) / "change.json", j);
   WriteFileAtomic(fs::path(a.out) / "change.csv",
                   ChangeCsvHeader() + ChangeCsvRow(a.query, a.db, r));
@@ -130,6 +180,12 @@ int Run(ChangeArgs a) {
               << ", overlap IoU " << r.overlap_iou.iou << ", SSIM " << r.ssim.mean << ", changed "
               << r.changed_px << " px";
     if (r.changed_area_m2) std::cout << " (" << *r.changed_area_m2 << " m2)";
+    std::cout << ", detected change " << r.detected.changed_px << " px in " << r.detected.regions
+              << " regions";
+    if (j.contains("transfer"))
+      std::cout << ", points " << j["transfer"]["inside"] << " inside / "
+                << j["transfer"]["outside"] << " outside / " << j["transfer"]["changed"]
+                << " changed (" << j["transfer"]["skipped"] << " skipped)";
     std::cout << ", overlap " << 100.0 * r.overlap_fraction << "% of the database image\n";
   }
   spdlog::debug("change: wrote {}", a.out);
@@ -185,6 +241,33 @@ CommandRegistrar reg(
                      "Classical segmenter: illumination flattening sigma as a fraction of the long "
                      "image side (0 = off)")
           ->capture_default_str();
+      app.add_option("--detect-threshold", a->detect_threshold,
+                     "Default change detector's threshold: noise (robust z-score) | otsu")
+          ->capture_default_str();
+      app.add_option("--detect-z-high", a->change.detect.z_high,
+                     "Default change detector: seed threshold, robust sigmas of unchanged pixels")
+          ->capture_default_str();
+      app.add_option("--detect-z-low", a->change.detect.z_low,
+                     "Default change detector: region-growing threshold, robust sigmas")
+          ->capture_default_str();
+      app.add_option("--min-region-px", a->change.detect.min_region_px,
+                     "Default change detector: smallest changed region kept, pixels")
+          ->capture_default_str();
+      app.add_option("--min-region-m2", a->change.detect.min_region_m2,
+                     "Default change detector: smallest changed region kept, m2 (used with "
+                     "--scale-m-per-px)")
+          ->capture_default_str();
+      app.add_option("--transfer-points", a->transfer_points,
+                     "CoralNet annotation CSV (Name, Row, Column, Label): carry the database "
+                     "image's points into the query image (OUT/annotations_transferred.csv)")
+          ->check(CLI::ExistingFile);
+      app.add_option("--transfer-from", a->transfer_from,
+                     "Whose points --transfer-points holds: db (carried into the query image) or "
+                     "query (carried into the database image)")
+          ->capture_default_str();
+      app.add_flag("--transfer-integer", a->transfer_integer,
+                   "Write transferred Row/Column rounded to integers (CoralNet upload) instead of "
+                   "3 decimals");
       app.add_flag("--json", a->json, "Print change.json to stdout");
       return [a]() { return Run(*a); };
     });
