@@ -233,6 +233,13 @@ void WriteBenchReport(const fs::path& dir, const BenchReportInput& in) {
           std::to_string(map->num_queries - n_true - n_false) + " unanswered.\n\n";
     md += "![Trajectory map](trajectory_map.png)\n\n";
   }
+  // Skipped methods, fallbacks and other notes of the run (results.json "notes").
+  if (in.extra.contains("notes") && in.extra["notes"].is_array() && !in.extra["notes"].empty()) {
+    md += "## Notes\n\n";
+    for (const auto& n : in.extra["notes"])
+      if (n.is_string()) md += "- " + n.get<std::string>() + "\n";
+    md += "\n";
+  }
   md += "## Time per query (paper Table III layout)\n\n";
   md += TimingTableMarkdown(in.results) + "\n";
   if (!in.hardware.empty()) md += "Hardware: " + in.hardware + ".\n\n";
