@@ -257,6 +257,39 @@ TEST(Cli, BadInputsGiveClearErrors) {
   EXPECT_NE(r.out.find("schema version 0"), std::string::npos) << r.out;
 }
 
+// Sharded indexing through the binary: two shards into one folder, then a plain run, give the
+// same global.bin and index.json as one run; --merge joins per-shard folders the same way.
+TEST(Cli, ShardedIndexMatchesOneRun) {
+  const fs::path root = Tmp("shards");
+  const auto survey = testing::WriteSyntheticSurvey(root / "survey", 6, {});
+  const std::string base =
+      "index --quiet --vlad-clusters 8 --threads 1 --images " + survey.db.string() + " --out ";
+  auto r = Cli(base + (root / "one").string());
+  ASSERT_EQ(r.code, 0) << r.out;
+  for (const char* s : {"0/2", "1/2"}) {
+    r = Cli(base + (root / "shared").string() + " --shard " + s);
+    ASSERT_EQ(r.code, 0) << r.out;
+    r = Cli(base + (root / ("part" + std::string(1, s[0]))).string() + " --shard " + s);
+    ASSERT_EQ(r.code, 0) << r.out;
+  }
+  EXPECT_FALSE(fs::exists(root / "shared" / "index.json"));
+  EXPECT_FALSE(fs::exists(root / "shared" / "index_summary.json"));
+  r = Cli(base + (root / "shared").string());
+  ASSERT_EQ(r.code, 0) << r.out;
+  r = Cli(base + (root / "merged").string() + " --merge " + (root / "part0").string() + "," +
+          (root / "part1").string());
+  ASSERT_EQ(r.code, 0) << r.out;
+  for (const char* f : {"index.json", "global.bin", "vocabulary.bin"}) {
+    EXPECT_EQ(ReadFileToString(root / "shared" / f), ReadFileToString(root / "one" / f)) << f;
+    EXPECT_EQ(ReadFileToString(root / "merged" / f), ReadFileToString(root / "one" / f)) << f;
+  }
+  r = Cli(base + (root / "merged2").string() + " --merge " + (root / "part0").string());
+  EXPECT_EQ(r.code, 2) << r.out;
+  EXPECT_NE(r.out.find("shard 1 of 2 is missing"), std::string::npos) << r.out;
+  r = Cli(base + (root / "bad").string() + " --shard 2/2");
+  EXPECT_EQ(r.code, 2) << r.out;
+}
+
 // The named protocols through the binary on a small simulated survey: the preset's settings reach
 // results.json, explicit flags win over it, and a protocol without a radius asks for one.
 TEST(Cli, BenchProtocolsSetTheirSettings) {

@@ -6,6 +6,7 @@
 #include "underloc/cli/command.h"
 #include "underloc/cli/flags.h"
 #include "underloc/cli/inputs.h"
+#include "underloc/core/error.h"
 #include "underloc/core/fs.h"
 
 namespace underloc::cli {
@@ -13,8 +14,28 @@ namespace {
 
 struct IndexArgs {
   std::string images, dataset, out;
+  std::string shard;               // "I/N"
+  std::vector<std::string> merge;  // shard folders of `index merge`
   IndexOptions options;
 };
+
+// "I/N" -> shard I of N (0-based I).
+void ParseShard(const std::string& text, IndexOptions* o) {
+  const auto slash = text.find('/');
+  try {
+    if (slash == std::string::npos) throw std::invalid_argument("no slash");
+    std::size_t used = 0;
+    o->shard = std::stoi(text.substr(0, slash), &used);
+    if (used != slash) throw std::invalid_argument("junk");
+    const std::string n = text.substr(slash + 1);
+    o->shards = std::stoi(n, &used);
+    if (used != n.size()) throw std::invalid_argument("junk");
+  } catch (const std::exception&) {
+    throw OptionError("--shard must be I/N (0 <= I < N), e.g. 0/4; got '" + text + "'");
+  }
+  o->features_only = true;
+  o->Check();
+}
 
 int Run(IndexArgs& a) {
   namespace fs = std::filesystem;
@@ -26,11 +47,16 @@ int Run(IndexArgs& a) {
   std::vector<std::filesystem::path> skipped;
   const auto items = CollectImages(a.images, a.dataset, &skipped, &a.options.preprocess);
   for (const auto& s : skipped) spdlog::warn("not an image, skipped: {}", s.string());
-  const auto summary = BuildIndex(items, a.out, a.options);
+  if (!a.shard.empty()) ParseShard(a.shard, &a.options);
+  std::vector<fs::path> shard_dirs(a.merge.begin(), a.merge.end());
+  const auto summary = shard_dirs.empty() ? BuildIndex(items, a.out, a.options)
+                                          : MergeShards(shard_dirs, items, a.out, a.options);
   nlohmann::json j = summary.ToJson();
   j["skipped_non_images"] = nlohmann::json::array();
   for (const auto& s : skipped) j["skipped_non_images"].push_back(s.string());
-  WriteJsonAtomic(std::filesystem::path(a.out) / "index_summary.json", j);
+  // A shard writes no file another shard writes (its report is in shards/).
+  if (!a.options.features_only)
+    WriteJsonAtomic(std::filesystem::path(a.out) / "index_summary.json", j);
   std::cout << "indexed " << (summary.extracted + summary.reused) << "/" << summary.total
             << " images into " << a.out << " (" << summary.extracted << " new, " << summary.reused
             << " reused, " << summary.failed << " failed) in " << summary.total_ms / 1000 << " s\n";
@@ -53,6 +79,16 @@ CommandRegistrar reg(
           ->default_val(a->options.threads);
       app.add_flag("--strict", a->options.strict, "Abort on the first bad image");
       app.add_flag("--quiet", a->options.quiet, "No progress output");
+      app.add_option("--shard", a->shard,
+                     "I/N: extract the local features of the I-th of N slices of the images only "
+                     "(no vocabulary or global descriptors; shards may share one --out folder); a "
+                     "plain `index` afterwards finishes the index");
+      app.add_flag("--features-only", a->options.features_only,
+                   "Stop after the local features (no vocabulary, global descriptors, index.json)");
+      app.add_option("--merge", a->merge,
+                     "Shard folders (each from --shard I/N --out DIR) to join into --out, then "
+                     "finish the index from the same images")
+          ->delimiter(',');
       AddPreprocessFlags(app, a->options.preprocess);
       AddFeatureFlags(app, a->options.features);
       AddGlobalFlags(app, a->options.global);

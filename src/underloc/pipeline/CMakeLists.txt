@@ -9,3 +9,5 @@ underloc_add_library(testsupport SOURCES synthetic_views.cc PUBLIC_DEPS ${OpenCV
 
 underloc_add_test(pipeline/pipeline_test SOURCES pipeline_test.cc
   DEPS underloc_pipeline underloc_testsupport OpenMP::OpenMP_CXX)
+underloc_add_test(pipeline/shard_test SOURCES shard_test.cc
+  DEPS underloc_pipeline underloc_testsupport)

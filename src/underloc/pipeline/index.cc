@@ -35,6 +35,10 @@ void IndexOptions::Check() const {
   global.Check();
   pca.Check();
   if (threads < 1 || threads > 1024) throw OptionError("threads must be in [1, 1024]");
+  if (shards < 1 || shards > 100000) throw OptionError("shards must be in [1, 100000]");
+  if (shard < 0 || shard >= shards)
+    throw OptionError("shard must be in [0, shards), got " + std::to_string(shard) + "/" +
+                      std::to_string(shards));
 }
 
 nlohmann::json IndexOptions::ToJson() const {
@@ -193,10 +197,15 @@ IndexSummary BuildIndex(const std::vector<ImageItem>& images, const fs::path& di
     files[i] = e != existing_files.end() ? e->second : FeatureFileName(images[i].key);
   }
 
+  // This run's slice of the images (all of them unless sharded).
+  const bool features_only = opt.features_only || opt.shards > 1;
+  const std::size_t lo = images.size() * static_cast<std::size_t>(opt.shard) / opt.shards;
+  const std::size_t hi = images.size() * static_cast<std::size_t>(opt.shard + 1) / opt.shards;
+
   // Stage 1, extract: one feature file per image (skipped per image when it exists).
   Stopwatch sw;
   {
-    Progress progress("index: features", images.size(), opt.quiet);
+    Progress progress("index: features", hi - lo, opt.quiet);
     std::atomic<bool> abort{false};
     std::string abort_msg;
     std::mutex mu;
@@ -205,7 +214,7 @@ IndexSummary BuildIndex(const std::vector<ImageItem>& images, const fs::path& di
     {
       std::unique_ptr<FeatureExtractor> extractor;
 #pragma omp for schedule(dynamic, 1)
-      for (std::size_t i = 0; i < images.size(); ++i) {
+      for (std::size_t i = lo; i < hi; ++i) {
         if (abort) continue;
         const fs::path fpath = dir / "features" / files[i];
         try {
@@ -263,6 +272,35 @@ IndexSummary BuildIndex(const std::vector<ImageItem>& images, const fs::path& di
     if (abort) throw Error("strict mode: " + abort_msg);
   }
   s.extract_ms = sw.ElapsedMs();
+  if (features_only) {
+    // A shard's own report: what it covered and what failed; no file another shard writes.
+    nlohmann::json done = nlohmann::json::array(), failed = nlohmann::json::array();
+    for (std::size_t i = lo; i < hi; ++i) {
+      if (ok[i]) {
+        (reused[i] ? s.reused : s.extracted)++;
+        done.push_back({{"key", images[i].key}, {"feature_file", files[i]}});
+      } else {
+        ++s.failed;
+        s.errors.push_back({images[i].key, images[i].path.string(), errors[i]});
+        failed.push_back({{"key", images[i].key}, {"error", errors[i]}});
+        spdlog::warn("skipped {}: {}", images[i].key, errors[i]);
+      }
+    }
+    s.total = static_cast<int>(hi - lo);
+    s.skipped_stages = {"train", "encode", "manifest"};
+    const nlohmann::json report = {
+        {"schema", "underloc.index_shard/1"}, {"shard", opt.shard}, {"shards", opt.shards},
+        {"images_total", images.size()},      {"first", lo},        {"end", hi},
+        {"features_tag", tags.features},      {"images", done},     {"errors", failed},
+        {"underloc_version", Version()}};
+    fs::create_directories(dir / "shards");
+    WriteJsonAtomic(
+        dir / "shards" /
+            ("shard-" + std::to_string(opt.shard) + "-of-" + std::to_string(opt.shards) + ".json"),
+        report);
+    s.total_ms = total.ElapsedMs();
+    return s;
+  }
 
   nlohmann::json manifest_images = nlohmann::json::array();
   nlohmann::json manifest_errors = nlohmann::json::array();
@@ -408,6 +446,73 @@ IndexSummary BuildIndex(const std::vector<ImageItem>& images, const fs::path& di
   WriteJsonAtomic(manifest_path, manifest);
   s.total_ms = total.ElapsedMs();
   return s;
+}
+
+IndexSummary MergeShards(const std::vector<fs::path>& shard_dirs,
+                         const std::vector<ImageItem>& images, const fs::path& dir,
+                         const IndexOptions& options) {
+  options.Check();
+  if (shard_dirs.empty()) throw OptionError("index merge: no shard folder given");
+  const auto descriptor = CreateGlobalDescriptor(options.global);
+  const auto extractor = CreateFeatureExtractor(options.features);
+  const std::string expected = MakeProducerTags(options, *extractor, *descriptor).features;
+  // Every folder holds exactly one shard report; together they are 0..N-1 of one N.
+  std::map<int, fs::path> by_shard;
+  int n = -1;
+  std::vector<std::pair<fs::path, nlohmann::json>> reports;
+  for (const auto& d : shard_dirs) {
+    std::vector<fs::path> found;
+    if (fs::is_directory(d / "shards"))
+      for (const auto& e : fs::directory_iterator(d / "shards"))
+        if (e.path().extension() == ".json") found.push_back(e.path());
+    if (found.size() != 1)
+      throw Error("index merge: " + d.string() + " holds " + std::to_string(found.size()) +
+                  " shard reports (shards/shard-<i>-of-<n>.json); expected one: is it the output "
+                  "of `underloc index --shard I/N`?");
+    const auto r = ReadJsonFile(found[0]);
+    const int shard = r.at("shard").get<int>(), shards = r.at("shards").get<int>();
+    if (n < 0) n = shards;
+    if (shards != n)
+      throw Error("index merge: " + d.string() + " is shard " + std::to_string(shard) + " of " +
+                  std::to_string(shards) + ", the others are of " + std::to_string(n));
+    if (by_shard.count(shard))
+      throw Error("index merge: shard " + std::to_string(shard) + " given twice (" +
+                  by_shard[shard].string() + " and " + d.string() + ")");
+    const std::string tag = r.value("features_tag", "");
+    if (tag != expected)
+      throw Error("index merge: shard " + std::to_string(shard) + " (" + d.string() +
+                  ") was made with other features or preprocessing (" +
+                  TagDifference(tag, expected) + " [shard vs this run])");
+    if (!images.empty() && r.value("images_total", std::size_t{0}) != images.size())
+      throw Error("index merge: shard " + std::to_string(shard) + " (" + d.string() +
+                  ") was made from " + std::to_string(r.value("images_total", 0)) +
+                  " images, this run lists " + std::to_string(images.size()));
+    by_shard[shard] = d;
+    reports.emplace_back(d, r);
+  }
+  for (int i = 0; i < n; ++i)
+    if (!by_shard.count(i))
+      throw Error("index merge: shard " + std::to_string(i) + " of " + std::to_string(n) +
+                  " is missing");
+  fs::create_directories(dir / "features");
+  for (const auto& [d, r] : reports) {
+    for (const auto& im : r.at("images")) {
+      const std::string file = im.at("feature_file").get<std::string>();
+      const fs::path src = d / "features" / file, dst = dir / "features" / file;
+      if (!fs::is_regular_file(src))
+        throw Error("index merge: " + src.string() + " is listed by its shard report but missing");
+      if (fs::exists(dst)) continue;
+      std::error_code ec;
+      fs::create_hard_link(src, dst, ec);
+      if (ec) {
+        const fs::path tmp = dst.string() + ".merge.tmp";
+        fs::copy_file(src, tmp, fs::copy_options::overwrite_existing);
+        fs::rename(tmp, dst);
+      }
+    }
+  }
+  if (images.empty()) return {};
+  return BuildIndex(images, dir, options);
 }
 
 IndexSummary Index::Build(const std::vector<ImageItem>& images, const fs::path& dir,

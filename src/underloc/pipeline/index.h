@@ -54,8 +54,17 @@ struct IndexOptions {
   int threads = 2;          // worker threads for extraction/encoding (>= 1)
   bool strict = false;      // a bad image aborts the run instead of being skipped and reported
   bool quiet = false;       // no progress output
+  // Scale-out (docs/scale.md): shard `shard` of `shards` extracts the local features of its
+  // deterministic slice of the image list only (images [shard·n/shards, (shard+1)·n/shards) in the
+  // given order) and writes features/ plus its own report shards/shard-<i>-of-<n>.json, no shared
+  // file; many shards may write into one folder at once. features_only (implied by shards > 1):
+  // stop after the extract stage. A plain BuildIndex afterwards reuses every feature file and
+  // gives the same bytes as a single-machine run.
+  int shard = 0;
+  int shards = 1;
+  bool features_only = false;
   void Check() const;
-  // The options that make an index (not threads/strict/quiet), as stored in index.json.
+  // The options that make an index (not threads/strict/quiet/sharding), as stored in index.json.
   nlohmann::json ToJson() const;
   // Inverse of ToJson (threads/strict/quiet keep their defaults); throws Error naming the field.
   static IndexOptions FromJson(const nlohmann::json& j);
@@ -93,6 +102,16 @@ struct IndexSummary {
 // mismatch, when no image could be indexed, or on the first bad image in strict mode.
 IndexSummary BuildIndex(const std::vector<ImageItem>& images, const std::filesystem::path& dir,
                         const IndexOptions& options);
+
+// Joins the feature files of shard folders (each made by BuildIndex with shards = N into its own
+// folder) into `dir`, after checking that the folders hold shards 0..N-1 of one N exactly once,
+// all made by the same producer (features and preprocessing) as `options` would make: a missing,
+// duplicated or mismatched shard throws Error naming it. Files are hard-linked (copied across
+// filesystems). Then BuildIndex(images, dir, options) finishes the index; MergeShards does that too
+// when `images` is not empty and returns its summary.
+IndexSummary MergeShards(const std::vector<std::filesystem::path>& shard_dirs,
+                         const std::vector<ImageItem>& images, const std::filesystem::path& dir,
+                         const IndexOptions& options);
 
 // Where an index finds model files when they are no longer where it was built (another machine).
 struct IndexOpenOptions {
