@@ -261,7 +261,7 @@ TEST(Cli, BadInputsGiveClearErrors) {
 // same global.bin and index.json as one run; --merge joins per-shard folders the same way.
 TEST(Cli, ShardedIndexMatchesOneRun) {
   const fs::path root = Tmp("shards");
-  const auto survey = testing::WriteSyntheticSurvey(root / "survey", 6, {});
+  const auto survey = testing::WriteSyntheticSurvey(root / "survey", 6, {1, 2, 4});
   const std::string base =
       "index --quiet --vlad-clusters 8 --threads 1 --images " + survey.db.string() + " --out ";
   auto r = Cli(base + (root / "one").string());
@@ -288,6 +288,20 @@ TEST(Cli, ShardedIndexMatchesOneRun) {
   EXPECT_NE(r.out.find("shard 1 of 2 is missing"), std::string::npos) << r.out;
   r = Cli(base + (root / "bad").string() + " --shard 2/2");
   EXPECT_EQ(r.code, 2) << r.out;
+  // Queries the same way: two shards joined give the unsharded matches and homographies.
+  const std::string q = "query --quiet --threads 1 --index " + (root / "one").string() +
+                        " --images " + survey.queries.string() + " --out ";
+  r = Cli(q + (root / "q_one").string());
+  ASSERT_EQ(r.code, 0) << r.out;
+  for (const char* s : {"0/2", "1/2"}) {
+    r = Cli(q + (root / ("q" + std::string(1, s[0]))).string() + " --shard " + s);
+    ASSERT_EQ(r.code, 0) << r.out;
+  }
+  r = Cli("query --merge " + (root / "q0").string() + "," + (root / "q1").string() + " --out " +
+          (root / "q_merged").string());
+  ASSERT_EQ(r.code, 0) << r.out;
+  for (const char* f : {"matches.csv", "homographies.json"})
+    EXPECT_EQ(ReadFileToString(root / "q_merged" / f), ReadFileToString(root / "q_one" / f)) << f;
 }
 
 // The named protocols through the binary on a small simulated survey: the preset's settings reach

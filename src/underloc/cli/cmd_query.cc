@@ -19,10 +19,36 @@ struct QueryArgs {
   QueryOptions options;
   bool change = false;
   std::string masks_dir;
+  std::string shard;               // "I/N"
+  std::vector<std::string> merge;  // shard output folders to join
 };
 
 int Run(QueryArgs& a) {
   namespace fs = std::filesystem;
+  if (!a.merge.empty()) {
+    if (!a.index.empty() || !a.images.empty() || !a.dataset.empty())
+      throw OptionError("query --merge joins finished shard outputs: give only --merge and --out");
+    std::vector<fs::path> parts(a.merge.begin(), a.merge.end());
+    MergeQueryOutputs(parts, a.out);
+    std::cout << "merged " << parts.size() << " query shards into " << a.out
+              << "/{matches.csv,homographies.json,summary.json}\n";
+    return 0;
+  }
+  if (a.index.empty()) throw OptionError("query needs --index (or --merge to join shards)");
+  if (a.images.empty() == a.dataset.empty())
+    throw OptionError("query needs exactly one of --images and --dataset");
+  int shard = 0, shards = 1;
+  if (!a.shard.empty()) {
+    const auto slash = a.shard.find('/');
+    try {
+      if (slash == std::string::npos) throw std::invalid_argument("no slash");
+      shard = std::stoi(a.shard.substr(0, slash));
+      shards = std::stoi(a.shard.substr(slash + 1));
+    } catch (const std::exception&) {
+      throw OptionError("--shard must be I/N (0 <= I < N), e.g. 0/4; got '" + a.shard + "'");
+    }
+    if (a.change) throw OptionError("--shard and --change together are not supported yet");
+  }
   if (!a.open.models_dir.empty()) a.open.models_dir = fs::absolute(a.open.models_dir).string();
   if (!a.open.global_model.empty())
     a.open.global_model = fs::absolute(a.open.global_model).string();
@@ -36,11 +62,13 @@ int Run(QueryArgs& a) {
     a.options.matcher.model_dir = index.options().features.model_dir;
   std::vector<std::filesystem::path> skipped;
   PreprocessOptions pre;  // receives the query dataset's own calibration
-  const auto items = CollectImages(a.images, a.dataset, &skipped, &pre);
+  const auto all_items = CollectImages(a.images, a.dataset, &skipped, &pre);
+  const auto items = QueryShardSlice(all_items, shard, shards);
   a.options.calibration = pre.calibration;
   for (const auto& s : skipped) spdlog::warn("not an image, skipped: {}", s.string());
   const auto run = RunQueries(index, items, a.options);
   WriteQueryOutputs(index, run, a.options, a.out);
+  if (!a.shard.empty()) WriteQueryShardMarker(a.out, shard, shards, all_items.size(), run);
   if (a.change) {
     workflows::QueryChangeOptions co;
     co.quiet = a.options.quiet;
@@ -74,14 +102,19 @@ CommandRegistrar reg(
     [](CLI::App& app) {
       auto a = std::make_shared<QueryArgs>();
       app.add_option("--index", a->index, "Index folder from `underloc index`")
-          ->required()
           ->check(CLI::ExistingDirectory);
       auto* g = app.add_option_group("input", "Query images");
       g->add_option("--images", a->images, "Folder of query images")->check(CLI::ExistingDirectory);
       g->add_option("--dataset", a->dataset, "VSLAM-LAB sequence folder")
           ->check(CLI::ExistingDirectory);
-      g->require_option(1);
+      g->require_option(0, 1);
       app.add_option("--out", a->out, "Output folder")->required();
+      app.add_option("--shard", a->shard,
+                     "I/N: query the I-th of N slices of the images only (outputs plus "
+                     "query_shard.json; join the shards with --merge)");
+      app.add_option("--merge", a->merge,
+                     "Shard output folders to join into --out (instead of --index and images)")
+          ->delimiter(',');
       app.add_option("--top-k", a->options.top_k, "Candidates from global retrieval")
           ->default_val(a->options.top_k);
       app.add_flag("--rerank,!--no-rerank", a->options.rerank, "Rerank candidates by inlier count")

@@ -406,4 +406,112 @@ void WriteQueryOutputs(const Index& index, const QueryRun& run, const QueryOptio
   WriteJsonAtomic(out / "summary.json", summary);
 }
 
+std::vector<ImageItem> QueryShardSlice(const std::vector<ImageItem>& queries, int shard,
+                                       int shards) {
+  if (shards < 1 || shard < 0 || shard >= shards)
+    throw OptionError("query shard must be I/N with 0 <= I < N, got " + std::to_string(shard) +
+                      "/" + std::to_string(shards));
+  const std::size_t lo = queries.size() * static_cast<std::size_t>(shard) / shards;
+  const std::size_t hi = queries.size() * static_cast<std::size_t>(shard + 1) / shards;
+  return {queries.begin() + lo, queries.begin() + hi};
+}
+
+void WriteQueryShardMarker(const fs::path& out, int shard, int shards, std::size_t queries_total,
+                           const QueryRun& run) {
+  nlohmann::json keys = nlohmann::json::array();
+  for (const auto& r : run.results) keys.push_back(r.query.key);
+  WriteJsonAtomic(out / "query_shard.json", {{"schema", "underloc.query_shard/1"},
+                                             {"shard", shard},
+                                             {"shards", shards},
+                                             {"queries_total", queries_total},
+                                             {"run_warnings", run.warnings.size()},
+                                             {"queries", keys}});
+}
+
+void MergeQueryOutputs(const std::vector<fs::path>& parts, const fs::path& out) {
+  if (parts.empty()) throw OptionError("query merge: no shard folder given");
+  std::map<int, fs::path> by_shard;
+  std::map<int, nlohmann::json> markers;
+  int n = -1;
+  std::size_t total = 0;
+  for (const auto& d : parts) {
+    if (!fs::is_regular_file(d / "query_shard.json"))
+      throw Error("query merge: " + d.string() +
+                  " has no query_shard.json: is it the output of `underloc query --shard I/N`?");
+    const auto m = ReadJsonFile(d / "query_shard.json");
+    const int shard = m.at("shard").get<int>(), shards = m.at("shards").get<int>();
+    if (n < 0) {
+      n = shards;
+      total = m.at("queries_total").get<std::size_t>();
+    }
+    if (shards != n || m.at("queries_total").get<std::size_t>() != total)
+      throw Error("query merge: " + d.string() + " is shard " + std::to_string(shard) + " of " +
+                  std::to_string(shards) + " over " + std::to_string(m.value("queries_total", 0)) +
+                  " queries; the others are of " + std::to_string(n) + " over " +
+                  std::to_string(total));
+    if (by_shard.count(shard))
+      throw Error("query merge: shard " + std::to_string(shard) + " given twice (" +
+                  by_shard[shard].string() + " and " + d.string() + ")");
+    by_shard[shard] = d;
+    markers[shard] = m;
+  }
+  for (int i = 0; i < n; ++i)
+    if (!by_shard.count(i))
+      throw Error("query merge: shard " + std::to_string(i) + " of " + std::to_string(n) +
+                  " is missing");
+  std::string csv;
+  nlohmann::json hom, summary;
+  double wall = 0, ok_total = 0;
+  nlohmann::json mean_sum = nlohmann::json::object();
+  for (int i = 0; i < n; ++i) {
+    const fs::path& d = by_shard[i];
+    const std::string m = ReadFileToString(d / "matches.csv");
+    const auto eol = m.find('\n');
+    if (eol == std::string::npos)
+      throw Error("query merge: " + (d / "matches.csv").string() + ": no header");
+    csv += i == 0 ? m : m.substr(eol + 1);
+    const auto h = ReadJsonFile(d / "homographies.json");
+    const auto sm = ReadJsonFile(d / "summary.json");
+    if (i == 0) {
+      hom = h;
+      summary = sm;
+      summary["errors"] = nlohmann::json::array();
+      summary["warnings"] = nlohmann::json::array();
+      for (const char* k : {"queries", "queries_ok", "queries_failed", "accepted"}) summary[k] = 0;
+    } else {
+      if (h.at("producer") != hom.at("producer") ||
+          sm.at("configuration") != summary.at("configuration") ||
+          sm.at("index") != summary.at("index"))
+        throw Error("query merge: shard " + std::to_string(i) + " (" + d.string() +
+                    ") ran against another index or with other options than shard 0");
+      for (const auto& p : h.at("pairs")) hom["pairs"].push_back(p);
+    }
+    for (const char* k : {"queries", "queries_ok", "queries_failed", "accepted"})
+      summary[k] = summary[k].get<long long>() + sm.at(k).get<long long>();
+    for (const auto& e : sm.at("errors")) summary["errors"].push_back(e);
+    // The run-level warnings (of the relocalizer) once; every shard's per-query ones.
+    const std::size_t run_warnings = markers[i].value("run_warnings", std::size_t{0});
+    const auto& w = sm.at("warnings");
+    for (std::size_t k = i == 0 ? 0 : run_warnings; k < w.size(); ++k)
+      summary["warnings"].push_back(w[k]);
+    const auto& t = sm.at("timing_ms");
+    wall += t.at("wall_total").get<double>();
+    const double ok = sm.at("queries_ok").get<double>();
+    ok_total += ok;
+    for (const auto& [k, v] : t.at("per_query_mean").items())
+      mean_sum[k] = mean_sum.value(k, 0.0) + v.get<double>() * ok;
+  }
+  summary["timing_ms"]["wall_total"] = wall;
+  summary["timing_ms"]["wall_per_query"] =
+      wall / std::max<double>(1, summary["queries"].get<double>());
+  for (const auto& [k, v] : mean_sum.items())
+    summary["timing_ms"]["per_query_mean"][k] = v.get<double>() / std::max(1.0, ok_total);
+  summary["parallel"] = "sharded";
+  summary["shards"] = n;
+  fs::create_directories(out);
+  WriteFileAtomic(out / "matches.csv", csv);
+  WriteJsonAtomic(out / "homographies.json", hom);
+  WriteJsonAtomic(out / "summary.json", summary);
+}
+
 }  // namespace underloc

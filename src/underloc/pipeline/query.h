@@ -124,4 +124,18 @@ QueryRun RunQueries(const Index& index, const std::vector<ImageItem>& queries,
 void WriteQueryOutputs(const Index& index, const QueryRun& run, const QueryOptions& options,
                        const std::filesystem::path& out);
 
+// Sharded queries (docs/scale.md). The I-th of N contiguous slices of `queries` (items
+// [I·n/N, (I+1)·n/N)); throws OptionError unless 0 <= I < N.
+std::vector<ImageItem> QueryShardSlice(const std::vector<ImageItem>& queries, int shard,
+                                       int shards);
+// Writes OUT/query_shard.json for the outputs of one shard's run (which queries it holds).
+void WriteQueryShardMarker(const std::filesystem::path& out, int shard, int shards,
+                           std::size_t queries_total, const QueryRun& run);
+// Joins the outputs of the shards 0..N-1 of one query set (each written by WriteQueryOutputs
+// and WriteQueryShardMarker) into `out`: matches.csv, homographies.json and summary.json equal
+// to those of an unsharded run but for the timings (summed) and the thread mode. A missing,
+// duplicated or mismatched shard (other index, options or query set) throws Error naming it.
+void MergeQueryOutputs(const std::vector<std::filesystem::path>& parts,
+                       const std::filesystem::path& out);
+
 }  // namespace underloc

@@ -7,6 +7,7 @@
 #include "underloc/core/error.h"
 #include "underloc/core/fs.h"
 #include "underloc/pipeline/index.h"
+#include "underloc/pipeline/query.h"
 #include "underloc/pipeline/synthetic_views.h"
 
 namespace underloc {
@@ -98,6 +99,47 @@ TEST(ShardedIndex, ByteIdenticalToOneMachine) {
   bad.shard = 3;
   bad.shards = 3;
   EXPECT_THROW(bad.Check(), OptionError);
+}
+
+TEST(ShardedQuery, MergedOutputsEqualOneRun) {
+  const auto survey = testing::WriteSyntheticSurvey(Tmp("qsurvey"), 8, {1, 2, 4, 6, 7});
+  const fs::path idx = Tmp("qindex");
+  BuildIndex(ImageItemsFromFolder(survey.db), idx, Options());
+  const Index index = Index::Open(idx);
+  const auto queries = ImageItemsFromFolder(survey.queries);
+  ASSERT_EQ(queries.size(), 5u);
+  QueryOptions qo;
+  qo.threads = 1;
+  qo.quiet = true;
+  const fs::path one = Tmp("qone");
+  WriteQueryOutputs(index, RunQueries(index, queries, qo), qo, one);
+  std::vector<fs::path> parts;
+  for (int i = 0; i < 3; ++i) {
+    parts.push_back(Tmp("qpart" + std::to_string(i)));
+    const auto slice = QueryShardSlice(queries, i, 3);
+    const auto run = RunQueries(index, slice, qo);
+    WriteQueryOutputs(index, run, qo, parts.back());
+    WriteQueryShardMarker(parts.back(), i, 3, queries.size(), run);
+  }
+  const fs::path merged = Tmp("qmerged");
+  MergeQueryOutputs({parts[2], parts[0], parts[1]}, merged);  // any order of folders
+  for (const char* f : {"matches.csv", "homographies.json"})
+    EXPECT_EQ(ReadFileToString(merged / f), ReadFileToString(one / f)) << f;
+  auto strip = [](nlohmann::json j) {
+    j.erase("timing_ms");
+    j.erase("parallel");
+    j.erase("shards");
+    return j;
+  };
+  EXPECT_EQ(strip(ReadJsonFile(merged / "summary.json")),
+            strip(ReadJsonFile(one / "summary.json")));
+  try {
+    MergeQueryOutputs({parts[0], parts[2]}, Tmp("qbad"));
+    ADD_FAILURE();
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("shard 1 of 3 is missing"), std::string::npos) << e.what();
+  }
+  EXPECT_THROW(QueryShardSlice(queries, 3, 3), OptionError);
 }
 
 }  // namespace
