@@ -59,6 +59,10 @@ TEST(Squidle, Iso8601AndMediaNames) {
   EXPECT_FALSE(ParseIso8601Ns("18/07/2018"));
   EXPECT_FALSE(ParseIso8601Ns("2018-13-01"));
   EXPECT_FALSE(ParseIso8601Ns("2018-07-18 03:12:45junk"));
+  // Outside int64 nanoseconds (1678-2261): unparsable, not an overflow (found by fuzzing).
+  EXPECT_FALSE(ParseIso8601Ns("0499-07-18 03:12:45.5"));
+  EXPECT_FALSE(ParseIso8601Ns("9999-12-31 23:59:59"));
+  EXPECT_TRUE(ParseIso8601Ns("2261-01-01 00:00:00"));
   EXPECT_EQ(MediaFileName("https://x.org/y/img%201.jpg?sig=a"), "img 1.jpg");
   EXPECT_EQ(MediaFileName("imgs/a.png"), "a.png");
 }
