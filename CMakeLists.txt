@@ -13,11 +13,15 @@ option(UNDERLOC_BUILD_TESTS "Build the GoogleTest suites" ON)
 option(UNDERLOC_BUILD_BENCHMARKS "Build the Google Benchmark programs" ON)
 option(UNDERLOC_WERROR "Treat warnings as errors" OFF)
 option(UNDERLOC_BUILD_PYTHON "Build the Python module (python/) when pybind11 is found" ON)
+option(UNDERLOC_BUILD_FUZZERS "Build the libFuzzer targets under fuzz/ (clang only)" OFF)
 
 add_compile_options(-Wall -Wextra -Wpedantic)
 if(UNDERLOC_WERROR)
   add_compile_options(-Werror)
 endif()
+# -DUNDERLOC_SANITIZE=address,undefined | thread (cmake/Sanitize.cmake), -DUNDERLOC_BUILD_FUZZERS=ON
+# (libFuzzer targets under fuzz/, clang only).
+include(${CMAKE_CURRENT_SOURCE_DIR}/cmake/Sanitize.cmake)
 
 find_package(OpenCV 4 REQUIRED COMPONENTS core imgproc imgcodecs features2d calib3d flann)
 find_package(Eigen3 3.3 REQUIRED NO_MODULE)
@@ -58,6 +62,9 @@ if(UNDERLOC_BUILD_BENCHMARKS)
 endif()
 if(UNDERLOC_BUILD_PYTHON)
   add_subdirectory(python)
+endif()
+if(UNDERLOC_BUILD_FUZZERS)
+  add_subdirectory(fuzz)
 endif()
 
 # Targets made without the underloc_add_* helpers (the CLI, benchmarks, the Python module) get the

@@ -155,6 +155,24 @@ TEST(VslamLab, MalformedFilesNameFileAndRow) {
   ExpectErrorWith([&] { ReadVslamLab(l); }, {"groundtruth.txt:1", "8 fields"});
 }
 
+// Image sizes that do not fit an int (their conversion was undefined behaviour) are refused with
+// the file and key, in both dialects.
+TEST(VslamLab, CalibrationImageSizeOutOfRangeIsRefused) {
+  const fs::path d = Fresh("calibration_size");
+  WriteFileAtomic(d / "a.yaml",
+                  "cameras:\n  - cam_name: rgb_0\n    focal_length: [500, 500]\n"
+                  "    principal_point: [320, 240]\n    image_dimension: [1e30, 480]\n");
+  ExpectErrorWith([&] { ReadCalibrationYaml(d / "a.yaml"); }, {"a.yaml", "image_dimension"});
+  WriteFileAtomic(d / "b.yaml",
+                  "%YAML:1.0\nCamera.fx: 400\nCamera.fy: 400\nCamera.cx: 320\nCamera.cy: 240\n"
+                  "Camera.w: .nan\nCamera.h: 480\n");
+  ExpectErrorWith([&] { ReadCalibrationYaml(d / "b.yaml"); }, {"b.yaml", "Camera.w"});
+  WriteFileAtomic(d / "c.yaml",
+                  "%YAML:1.0\nCamera.fx: 400\nCamera.fy: 400\nCamera.cx: 320\nCamera.cy: 240\n"
+                  "Camera.w: 640\nCamera.h: -480\n");
+  ExpectErrorWith([&] { ReadCalibrationYaml(d / "c.yaml"); }, {"c.yaml", "Camera.h"});
+}
+
 TEST(VslamLab, AssociationNearestWithinTolerance) {
   const std::vector<std::int64_t> img = {100, 200, 300, 1000};
   const std::vector<std::int64_t> gt = {310, 95, 190, 205};  // unsorted

@@ -135,6 +135,13 @@ std::optional<PinholeCalibration> ReadCalibrationYaml(const fs::path& path) {
     throw Error(path.string() + ": invalid YAML: " + e.what());
   }
   PinholeCalibration k;
+  // An image width or height: 0 (unknown) or a whole number of pixels up to 2^20, so that the
+  // conversion to int is defined.
+  auto side = [&](double v, const std::string& key) -> int {
+    if (!(v >= 0 && v <= (1 << 20) && v == std::floor(v)))
+      throw Error(path.string() + ": key '" + key + "' is not an image size in pixels");
+    return static_cast<int>(v);
+  };
   auto num = [&](const YAML::Node& n, const std::string& key, bool required) -> double {
     if (!n) {
       if (required) throw Error(path.string() + ": missing key '" + key + "'");
@@ -179,8 +186,8 @@ std::optional<PinholeCalibration> ReadCalibrationYaml(const fs::path& path) {
     for (std::size_t i = 0; i < d.size(); ++i) *dst[i] = d[i];
     const auto dim = YamlVector(cam["image_dimension"], path, "image_dimension");
     if (dim.size() == 2) {
-      k.width = static_cast<int>(dim[0]);
-      k.height = static_cast<int>(dim[1]);
+      k.width = side(dim[0], "image_dimension");
+      k.height = side(dim[1], "image_dimension");
     }
     k.fps = num(cam["fps"], "fps", false);
     return k;
@@ -195,10 +202,12 @@ std::optional<PinholeCalibration> ReadCalibrationYaml(const fs::path& path) {
     k.p1 = num(root["Camera.p1"], "Camera.p1", false);
     k.p2 = num(root["Camera.p2"], "Camera.p2", false);
     k.k3 = num(root["Camera.k3"], "Camera.k3", false);
-    k.width = static_cast<int>(
-        num(root["Camera.w"] ? root["Camera.w"] : root["Camera.width"], "Camera.w", false));
-    k.height = static_cast<int>(
-        num(root["Camera.h"] ? root["Camera.h"] : root["Camera.height"], "Camera.h", false));
+    k.width =
+        side(num(root["Camera.w"] ? root["Camera.w"] : root["Camera.width"], "Camera.w", false),
+             "Camera.w");
+    k.height =
+        side(num(root["Camera.h"] ? root["Camera.h"] : root["Camera.height"], "Camera.h", false),
+             "Camera.h");
     k.fps = num(root["Camera.fps"], "Camera.fps", false);
     return k;
   }

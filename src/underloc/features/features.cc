@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdint>
 #include <cstring>
 #include <map>
 #include <mutex>
@@ -227,6 +228,9 @@ std::unique_ptr<FeatureExtractor> CreateFeatureExtractor(const FeatureOptions& o
 
 namespace {
 constexpr char kMagic[8] = {'U', 'L', 'F', 'E', 'A', 'T', '\0', '\0'};
+// Largest counts a feature file header may claim; reading refuses more, naming the file.
+constexpr int64_t kMaxFeatureFileKeypoints = int64_t{1} << 24;
+constexpr int64_t kMaxFeatureFileDescriptorDim = int64_t{1} << 16;
 template <typename T>
 void Append(std::string& s, const T& v) {
   s.append(reinterpret_cast<const char*>(&v), sizeof(T));
@@ -268,15 +272,37 @@ LocalFeatures ReadFeatureFile(const std::filesystem::path& path, nlohmann::json*
   } catch (const std::exception& e) {
     throw fail(e.what());
   }
-  if (h.value("schema_version", -1) != kFeatureFileSchema)
-    throw Error("feature file " + path.string() + " has schema version " +
-                std::to_string(h.value("schema_version", -1)) + ", this build reads version " +
-                std::to_string(kFeatureFileSchema) + ": rebuild the index");
+  if (!h.is_object()) throw fail("header is not a JSON object");
+  const nlohmann::json version = h.value("schema_version", nlohmann::json(-1));
+  if (version != kFeatureFileSchema)
+    throw Error("feature file " + path.string() + " has schema version " + version.dump() +
+                ", this build reads version " + std::to_string(kFeatureFileSchema) +
+                ": rebuild the index");
   LocalFeatures f;
-  f.type = h.at("type");
-  f.frame = ImageFrame::FromJson(h.at("frame"));
-  const int n = h.at("num_keypoints"), d = h.at("descriptor_dim");
-  const bool binary = h.at("descriptor_dtype") == "uint8";
+  int64_t n = 0, d = 0;
+  bool binary = false;
+  try {
+    // Counts are range-checked and the file size is checked against them before anything is
+    // allocated, so a corrupt header cannot ask for more memory than the file holds.
+    const auto count = [&](const char* key, int64_t max) {
+      const nlohmann::json& v = h.at(key);
+      const int64_t x = v.is_number_integer() ? v.get<int64_t>() : -1;
+      if (x < 0 || x > max)
+        throw fail(std::string(key) + " " + v.dump() + " is not an integer in [0, " +
+                   std::to_string(max) + "]");
+      return x;
+    };
+    n = count("num_keypoints", kMaxFeatureFileKeypoints);
+    d = count("descriptor_dim", kMaxFeatureFileDescriptorDim);
+    const std::string dtype = h.at("descriptor_dtype");
+    if (dtype != "uint8" && dtype != "float32")
+      throw fail("descriptor_dtype \"" + dtype + "\" is neither uint8 nor float32");
+    binary = dtype == "uint8";
+    f.type = h.at("type");
+    f.frame = ImageFrame::FromJson(h.at("frame"));
+  } catch (const nlohmann::json::exception& e) {
+    throw fail(e.what());
+  }
   const std::size_t esz = binary ? 1 : 4;
   const std::size_t need = 12 + hlen + static_cast<std::size_t>(n) * (12 + d * esz);
   if (s.size() != need)

@@ -90,6 +90,59 @@ TEST(Features, FileRoundTripAndCorruption) {
   }
 }
 
+// A feature file with this header and `body_bytes` zero bytes after it.
+fs::path CraftedFeatureFile(const std::string& name, const nlohmann::json& header,
+                            std::size_t body_bytes) {
+  const fs::path d = fs::path(UNDERLOC_TEST_TMP) / "features";
+  fs::create_directories(d);
+  const std::string h = header.dump();
+  std::string s("ULFEAT\0\0", 8);
+  const uint32_t hlen = static_cast<uint32_t>(h.size());
+  s.append(reinterpret_cast<const char*>(&hlen), 4);
+  s += h;
+  s.append(body_bytes, '\0');
+  std::ofstream(d / name, std::ios::binary) << s;
+  return d / name;
+}
+
+nlohmann::json FeatureHeader(const nlohmann::json& num_keypoints,
+                             const nlohmann::json& descriptor_dim) {
+  return {{"schema_version", kFeatureFileSchema}, {"type", "rootsift"},
+          {"num_keypoints", num_keypoints},       {"descriptor_dim", descriptor_dim},
+          {"descriptor_dtype", "float32"},        {"frame", ImageFrame{}.ToJson()}};
+}
+
+void ExpectCorruptFeatureFile(const fs::path& p, const std::string& fragment) {
+  ExpectJsonError([&] { ReadFeatureFile(p); }, {p.filename().string(), fragment});
+}
+
+// Corrupt headers and the size limits (fuzz/ulf_fuzzer.cc fuzzes this reader): each is refused
+// with the file's name before anything is allocated or copied.
+TEST(Features, FileHeadersWithBadCountsAreRefused) {
+  // 5 keypoints of dimension -3: 5 * (12 + -3 * 4) = 0 bytes matched the empty body, and 40 bytes
+  // of keypoints were then copied from past the end of the file.
+  ExpectCorruptFeatureFile(CraftedFeatureFile("neg_dim.ulf", FeatureHeader(5, -3), 0),
+                           "descriptor_dim -3");
+  ExpectCorruptFeatureFile(CraftedFeatureFile("huge.ulf", FeatureHeader(1000000000000LL, 128), 0),
+                           "num_keypoints 1000000000000");
+  ExpectCorruptFeatureFile(CraftedFeatureFile("neg_n.ulf", FeatureHeader(-1, 128), 0),
+                           "num_keypoints -1");
+  ExpectCorruptFeatureFile(CraftedFeatureFile("str_n.ulf", FeatureHeader("7", 128), 0),
+                           "num_keypoints \"7\"");
+  ExpectCorruptFeatureFile(CraftedFeatureFile("big_dim.ulf", FeatureHeader(1, 1 << 20), 0),
+                           "descriptor_dim 1048576");
+  auto dtype = FeatureHeader(1, 2);
+  dtype["descriptor_dtype"] = "float64";
+  ExpectCorruptFeatureFile(CraftedFeatureFile("dtype.ulf", dtype, 20), "float64");
+  ExpectCorruptFeatureFile(CraftedFeatureFile("array.ulf", nlohmann::json::array({1, 2}), 0),
+                           "not a JSON object");
+  auto no_type = FeatureHeader(0, 0);
+  no_type.erase("type");
+  ExpectCorruptFeatureFile(CraftedFeatureFile("no_type.ulf", no_type, 0), "type");
+  // The limits themselves are accepted: a well-formed empty file reads back.
+  EXPECT_EQ(ReadFeatureFile(CraftedFeatureFile("empty.ulf", FeatureHeader(0, 128), 0)).size(), 0);
+}
+
 // ---- options <-> JSON -------------------------------------------------------------------------
 
 FeatureOptions NonDefaultFeatures() {

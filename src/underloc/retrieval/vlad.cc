@@ -213,7 +213,9 @@ Eigen::VectorXf VladVocabulary::Encode(const cv::Mat& descriptors) const {
 
 namespace {
 constexpr char kMatMagic[8] = {'U', 'L', 'M', 'A', 'T', '\0', '\0', '\0'};
-}
+// Largest rows or cols a matrix file header may claim; reading refuses more, naming the file.
+constexpr int64_t kMaxMatrixFileDimension = int64_t{1} << 31;
+}  // namespace
 
 void WriteMatrixFile(const std::filesystem::path& path, const RowMatrixXf& m,
                      const std::vector<std::string>& row_names, const nlohmann::json& provenance) {
@@ -239,15 +241,37 @@ RowMatrixXf ReadMatrixFile(const std::filesystem::path& path, std::vector<std::s
     throw Error("not an UnderLoc matrix file: " + path.string());
   uint64_t hl;
   std::memcpy(&hl, s.data() + 8, 8);
-  if (16 + hl > s.size()) throw Error("corrupt matrix file (header): " + path.string());
+  if (hl > s.size() - 16) throw Error("corrupt matrix file (header): " + path.string());
   const auto h = nlohmann::json::parse(s.substr(16, hl), nullptr, false);
-  if (h.is_discarded()) throw Error("corrupt matrix file (header JSON): " + path.string());
-  const Eigen::Index rows = h.at("rows"), cols = h.at("cols");
-  if (s.size() != 16 + hl + static_cast<std::size_t>(rows * cols) * sizeof(float))
+  if (h.is_discarded() || !h.is_object())
+    throw Error("corrupt matrix file (header JSON): " + path.string());
+  // Dimensions are range-checked and the data size checked against them before anything is
+  // allocated, so a corrupt header cannot ask for more memory than the file holds.
+  const auto dimension = [&](const char* key) {
+    const auto it = h.find(key);
+    const int64_t x = it != h.end() && it->is_number_integer() ? it->get<int64_t>() : int64_t{-1};
+    if (x < 0 || x > kMaxMatrixFileDimension)
+      throw Error("corrupt matrix file (" + std::string(key) + " is not an integer in [0, " +
+                  std::to_string(kMaxMatrixFileDimension) + "]): " + path.string());
+    return static_cast<Eigen::Index>(x);
+  };
+  const Eigen::Index rows = dimension("rows"), cols = dimension("cols");
+  if ((s.size() - 16 - hl) / sizeof(float) != static_cast<std::size_t>(rows * cols) ||
+      (s.size() - 16 - hl) % sizeof(float) != 0)
     throw Error("corrupt matrix file (size): " + path.string());
+  std::vector<std::string> names;
+  if (row_names) {
+    const auto it = h.find("row_names");
+    if (it == h.end() || !it->is_array())
+      throw Error("corrupt matrix file (row_names): " + path.string());
+    for (const auto& name : *it) {
+      if (!name.is_string()) throw Error("corrupt matrix file (row_names): " + path.string());
+      names.push_back(name.get<std::string>());
+    }
+  }
   RowMatrixXf m(rows, cols);
-  std::memcpy(m.data(), s.data() + 16 + hl, m.size() * sizeof(float));
-  if (row_names) *row_names = h.at("row_names").get<std::vector<std::string>>();
+  if (m.size() > 0) std::memcpy(m.data(), s.data() + 16 + hl, m.size() * sizeof(float));
+  if (row_names) *row_names = std::move(names);
   if (provenance) *provenance = h.value("provenance", nlohmann::json::object());
   return m;
 }

@@ -3,6 +3,7 @@
 #include <gtest/gtest.h>
 #include <omp.h>
 
+#include <fstream>
 #include <random>
 
 #include "underloc/core/error.h"
@@ -127,6 +128,50 @@ TEST(MatrixFile, RoundTrip) {
   EXPECT_EQ(ReadMatrixFile(p, &names, &prov), m);
   EXPECT_EQ(names[1], "b");
   EXPECT_EQ(prov["x"], 1);
+}
+
+// A matrix file with this header (its length field `header_length` unless 0) and `body_bytes`
+// zero bytes after it.
+std::filesystem::path CraftedMatrixFile(const std::string& name, const nlohmann::json& header,
+                                        std::size_t body_bytes, uint64_t header_length = 0) {
+  const auto p = std::filesystem::path(UNDERLOC_TEST_TMP) / "retrieval" / name;
+  std::filesystem::create_directories(p.parent_path());
+  const std::string h = header.dump();
+  std::string s("ULMAT\0\0\0", 8);
+  const uint64_t hl = header_length ? header_length : h.size();
+  s.append(reinterpret_cast<const char*>(&hl), 8);
+  s += h;
+  s.append(body_bytes, '\0');
+  std::ofstream(p, std::ios::binary) << s;
+  return p;
+}
+
+void ExpectCorruptMatrixFile(const std::filesystem::path& p, const std::string& fragment) {
+  std::vector<std::string> names;
+  ExpectJsonError([&] { ReadMatrixFile(p, &names, nullptr); }, {p.filename().string(), fragment});
+}
+
+// Corrupt headers and the size limits (fuzz/matrix_fuzzer.cc fuzzes this reader): each is
+// refused with the file's name before anything is allocated.
+TEST(MatrixFile, HeadersWithBadDimensionsAreRefused) {
+  const auto header = [](const nlohmann::json& rows, const nlohmann::json& cols) {
+    return nlohmann::json{{"rows", rows}, {"cols", cols}, {"row_names", nlohmann::json::array()}};
+  };
+  // -1 x -1 = 1 element matched a 4-byte body; Eigen was then asked for a -1 x -1 matrix.
+  ExpectCorruptMatrixFile(CraftedMatrixFile("neg.bin", header(-1, -1), 4), "rows is not");
+  ExpectCorruptMatrixFile(CraftedMatrixFile("huge.bin", header(1000000000000LL, 8), 0),
+                          "rows is not");
+  ExpectCorruptMatrixFile(CraftedMatrixFile("str.bin", header(1, "2"), 8), "cols is not");
+  ExpectCorruptMatrixFile(CraftedMatrixFile("size.bin", header(2, 2), 12), "size");
+  // A header length near 2^64 made 16 + length wrap around and pass the bounds check.
+  ExpectCorruptMatrixFile(CraftedMatrixFile("hl.bin", header(0, 0), 0, ~uint64_t{0}), "header");
+  auto names = header(1, 1);
+  names["row_names"] = {1};
+  ExpectCorruptMatrixFile(CraftedMatrixFile("names.bin", names, 4), "row_names");
+  ExpectCorruptMatrixFile(CraftedMatrixFile("array.bin", nlohmann::json::array(), 0),
+                          "header JSON");
+  EXPECT_EQ(
+      ReadMatrixFile(CraftedMatrixFile("empty.bin", header(0, 3), 0), nullptr, nullptr).cols(), 3);
 }
 
 // ---- options <-> JSON -------------------------------------------------------------------------

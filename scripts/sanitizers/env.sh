@@ -1,0 +1,13 @@
+# Sourced by scripts/run-sanitizers.sh and scripts/run-fuzzers.sh: the sanitizer runtimes'
+# options (every finding fails; suppressions in this folder, each with its reason) and
+# llvm-symbolizer for stacks with file:line (GCC's and clang's runtimes both use it when given).
+sup=$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)
+if [ -x /usr/lib/llvm-14/bin/llvm-symbolizer ]; then
+  export ASAN_SYMBOLIZER_PATH=/usr/lib/llvm-14/bin/llvm-symbolizer
+  export UBSAN_SYMBOLIZER_PATH=$ASAN_SYMBOLIZER_PATH TSAN_SYMBOLIZER_PATH=$ASAN_SYMBOLIZER_PATH
+fi
+export ASAN_OPTIONS="detect_leaks=1:check_initialization_order=1:strict_init_order=1"
+export LSAN_OPTIONS="suppressions=$sup/lsan.supp:print_suppressions=0"
+export UBSAN_OPTIONS="print_stacktrace=1:halt_on_error=1:suppressions=$sup/ubsan.supp"
+export TSAN_OPTIONS="halt_on_error=1:second_deadlock_stack=1:suppressions=$sup/tsan.supp"
+unset sup
