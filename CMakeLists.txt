@@ -63,9 +63,8 @@ endif()
 if(UNDERLOC_BUILD_PYTHON)
   add_subdirectory(python)
 endif()
-if(UNDERLOC_BUILD_FUZZERS)
-  add_subdirectory(fuzz)
-endif()
+# The fuzzers' seed writer (every build), and with UNDERLOC_BUILD_FUZZERS the fuzz targets.
+add_subdirectory(fuzz)
 
 # Targets made without the underloc_add_* helpers (the CLI, benchmarks, the Python module) get the
 # same private definitions as the libraries they link.
