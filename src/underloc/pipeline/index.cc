@@ -80,6 +80,16 @@ nlohmann::json IndexSummary::ToJson() const {
 
 namespace {
 
+// The content_hash of an index.json image or a feature file's provenance (0 when absent). Read
+// only as what the index writes, an unsigned integer: converting another number to uint64_t is
+// undefined when it is out of range.
+uint64_t StoredContentHash(const nlohmann::json& j, const std::string& what) {
+  const nlohmann::json hash = j.value("content_hash", nlohmann::json(uint64_t{0}));
+  if (!hash.is_number_unsigned())
+    throw Error(what + ": content_hash " + hash.dump() + " is not an unsigned integer");
+  return hash.get<uint64_t>();
+}
+
 // Deterministic from the key alone (sanitised key + hash of the key), so a killed first run that
 // never wrote index.json still finds its finished files on rerun, whatever the listing order.
 std::string FeatureFileName(const std::string& key) {
@@ -176,7 +186,8 @@ IndexSummary BuildIndex(const std::vector<ImageItem>& images, const fs::path& di
                   "folder or the same options");
     for (const auto& im : m.at("images")) {
       existing_files[im.at("key")] = im.at("feature_file");
-      existing_hashes[im.at("key")] = im.value("content_hash", uint64_t{0});
+      existing_hashes[im.at("key")] = StoredContentHash(
+          im, manifest_path.string() + ": image \"" + im.at("key").get<std::string>() + "\"");
     }
   }
   // Unique keys, deterministic feature file names.
@@ -220,7 +231,7 @@ IndexSummary BuildIndex(const std::vector<ImageItem>& images, const fs::path& di
               throw Error("feature file " + fpath.string() + " was made by [" + have +
                           "], expected [" + tags.features + "]");
             // An image replaced under the same key is extracted again.
-            uint64_t was = prov.value("content_hash", uint64_t{0});
+            uint64_t was = StoredContentHash(prov, "feature file " + fpath.string());
             if (auto e = existing_hashes.find(images[i].key); e != existing_hashes.end())
               was = e->second;
             reuse = was == 0 || was == hashes[i];
@@ -434,7 +445,7 @@ Index Index::Open(const fs::path& dir, const IndexOpenOptions& open) {
       idx.keys_.push_back(im.at("key"));
       idx.paths_.push_back(im.at("path"));
       idx.feature_files_.push_back(im.at("feature_file"));
-      idx.hashes_.push_back(im.value("content_hash", uint64_t{0}));
+      idx.hashes_.push_back(StoredContentHash(im, "image \"" + idx.keys_.back() + "\""));
     }
   } catch (const nlohmann::json::exception& e) {
     throw Error("index " + dir.string() + ": malformed index.json: " + e.what());

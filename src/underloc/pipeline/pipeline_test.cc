@@ -268,6 +268,18 @@ TEST(Pipeline, RefusesMixingAndOldSchemas) {
     EXPECT_NE(std::string(e.what()).find("orb"), std::string::npos) << e.what();
   }
   auto m = ReadJsonFile(idx / "index.json");
+  // A content_hash that is not an unsigned integer (fuzz/index_json_fuzzer.cc: 1.3e53 was
+  // converted to uint64_t, undefined behaviour) is refused with the image's key.
+  auto bad_hash = m;
+  bad_hash["images"][0]["content_hash"] = 1.28889e53;
+  WriteJsonAtomic(idx / "index.json", bad_hash);
+  try {
+    Index::Open(idx);
+    FAIL();
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("content_hash 1.28889e+53"), std::string::npos)
+        << e.what();
+  }
   m["schema_version"] = 0;
   WriteJsonAtomic(idx / "index.json", m);
   try {
