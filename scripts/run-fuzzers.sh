@@ -40,7 +40,7 @@ fi
 # Targets left out of a run without arguments (space-separated), each for an open finding in code
 # this change does not own: squidle, a signed overflow in datasets/squidle.cc ParseIso8601Ns on a
 # date before 1678 or after 2261 (docs/reliability.md); name it to run it anyway.
-skip=" ${FUZZ_SKIP-squidle} "
+skip=" ${FUZZ_SKIP-} "
 targets=("$@")
 if [ ${#targets[@]} -eq 0 ]; then
   for f in "$dir"/fuzz/fuzz_*; do
