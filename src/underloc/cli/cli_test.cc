@@ -333,8 +333,9 @@ TEST(Cli, BenchProtocolsSetTheirSettings) {
     if (m["name"] == "global") {
       // 100 evenly spaced thresholds over the whole 1/L2² matrix, those accepting nothing
       // dropped: at most 100 points (few when one near-identical pair stretches the range).
-      EXPECT_LE(m["pr"].size(), 100u);
-      EXPECT_GE(m["pr"].size(), 1u);
+      ASSERT_TRUE(m.contains("pr_curve"));
+      EXPECT_LE(m.at("pr_curve").size(), 100u);
+      EXPECT_GE(m.at("pr_curve").size(), 1u);
     }
   }
   // An explicit flag wins over the preset.

@@ -309,11 +309,13 @@ LocalFeatures ReadFeatureFile(const std::filesystem::path& path, nlohmann::json*
     throw fail("size " + std::to_string(s.size()) + " != " + std::to_string(need));
   const char* p = s.data() + 12 + hlen;
   f.keypoints.resize(n);
-  std::memcpy(f.keypoints.data(), p, n * 8);
-  p += n * 8;
   f.scores.resize(n);
-  std::memcpy(f.scores.data(), p, n * 4);
-  p += n * 4;
+  if (n > 0) {  // memcpy from/to the null data() of an empty vector is undefined
+    std::memcpy(f.keypoints.data(), p, n * 8);
+    p += n * 8;
+    std::memcpy(f.scores.data(), p, n * 4);
+    p += n * 4;
+  }
   f.descriptors.create(n, d, binary ? CV_8U : CV_32F);
   if (n > 0) std::memcpy(f.descriptors.data, p, n * d * esz);
   if (provenance) *provenance = h.value("provenance", nlohmann::json::object());
