@@ -75,31 +75,40 @@ Polygon CounterClockwise(const Polygon& p) {
 
 double PolygonArea(const Polygon& p) { return p.size() < 3 ? 0.0 : std::abs(SignedArea(p)); }
 
-Polygon ConvexIntersection(const Polygon& a_in, const Polygon& b_in) {
-  if (a_in.size() < 3 || b_in.size() < 3) return {};
-  Polygon out = CounterClockwise(a_in);
-  const Polygon clip = CounterClockwise(b_in);
-  for (std::size_t e = 0; e < clip.size() && !out.empty(); ++e) {
+namespace {
+// Sutherland–Hodgman: convex counter-clockwise `a` clipped by convex counter-clockwise `clip` into
+// `out` (empty when they do not overlap), `tmp` the scratch; both keep their capacity, so a loop
+// that reuses them allocates nothing once warm.
+void ClipConvex(const Polygon& a, const Polygon& clip, Polygon& out, Polygon& tmp) {
+  out.assign(a.begin(), a.end());
+  for (std::size_t e = 0; e < clip.size() && out.size() >= 3; ++e) {
     const Point2& p0 = clip[e];
     const Point2& p1 = clip[(e + 1) % clip.size()];
+    const double ex = p1.x_m - p0.x_m, ey = p1.y_m - p0.y_m;
     // Inside = left of (or on) the directed edge p0 -> p1.
-    auto side = [&](const Point2& q) {
-      return (p1.x_m - p0.x_m) * (q.y_m - p0.y_m) - (p1.y_m - p0.y_m) * (q.x_m - p0.x_m);
-    };
-    Polygon in = std::move(out);
-    out.clear();
-    for (std::size_t i = 0; i < in.size(); ++i) {
-      const Point2& cur = in[i];
-      const Point2& nxt = in[(i + 1) % in.size()];
+    auto side = [&](const Point2& q) { return ex * (q.y_m - p0.y_m) - ey * (q.x_m - p0.x_m); };
+    tmp.clear();
+    for (std::size_t i = 0; i < out.size(); ++i) {
+      const Point2& cur = out[i];
+      const Point2& nxt = out[(i + 1) % out.size()];
       const double sc = side(cur), sn = side(nxt);
-      if (sc >= 0) out.push_back(cur);
+      if (sc >= 0) tmp.push_back(cur);
       if ((sc >= 0) != (sn >= 0)) {
         const double t = sc / (sc - sn);
-        out.push_back({cur.x_m + t * (nxt.x_m - cur.x_m), cur.y_m + t * (nxt.y_m - cur.y_m)});
+        tmp.push_back({cur.x_m + t * (nxt.x_m - cur.x_m), cur.y_m + t * (nxt.y_m - cur.y_m)});
       }
     }
+    out.swap(tmp);
   }
-  return out.size() < 3 ? Polygon{} : out;
+  if (out.size() < 3) out.clear();
+}
+}  // namespace
+
+Polygon ConvexIntersection(const Polygon& a, const Polygon& b) {
+  if (a.size() < 3 || b.size() < 3) return {};
+  Polygon out, tmp;
+  ClipConvex(CounterClockwise(a), CounterClockwise(b), out, tmp);
+  return out;
 }
 
 FootprintOverlap Overlap(const Polygon& a, const Polygon& b) {
@@ -113,45 +122,6 @@ FootprintOverlap Overlap(const Polygon& a, const Polygon& b) {
 }
 
 namespace {
-// Area of the intersection of two convex counter-clockwise polygons of at most 8 vertices each,
-// clipping in fixed stack buffers (the hot loop of the ground truth: no allocation).
-double SmallIntersectionArea(const Polygon& a, const Polygon& clip) {
-  constexpr std::size_t kMax = 24;
-  Point2 buf[2][kMax];
-  std::size_t n = a.size();
-  std::copy(a.begin(), a.end(), buf[0]);
-  int cur = 0;
-  for (std::size_t e = 0; e < clip.size() && n >= 3; ++e) {
-    const Point2& p0 = clip[e];
-    const Point2& p1 = clip[(e + 1) % clip.size()];
-    const double ex = p1.x_m - p0.x_m, ey = p1.y_m - p0.y_m;
-    const Point2* in = buf[cur];
-    Point2* out = buf[1 - cur];
-    std::size_t m = 0;
-    for (std::size_t i = 0; i < n; ++i) {
-      const Point2& c = in[i];
-      const Point2& d = in[(i + 1) % n];
-      const double sc = ex * (c.y_m - p0.y_m) - ey * (c.x_m - p0.x_m);
-      const double sd = ex * (d.y_m - p0.y_m) - ey * (d.x_m - p0.x_m);
-      if (sc >= 0) out[m++] = c;
-      if ((sc >= 0) != (sd >= 0)) {
-        const double t = sc / (sc - sd);
-        out[m++] = {c.x_m + t * (d.x_m - c.x_m), c.y_m + t * (d.y_m - c.y_m)};
-      }
-    }
-    n = m;
-    cur = 1 - cur;
-  }
-  if (n < 3) return 0.0;
-  double area = 0;
-  for (std::size_t i = 0; i < n; ++i) {
-    const Point2& u = buf[cur][i];
-    const Point2& v = buf[cur][(i + 1) % n];
-    area += u.x_m * v.y_m - v.x_m * u.y_m;
-  }
-  return std::abs(area) / 2;
-}
-
 struct Box {
   double x0, y0, x1, y1;
 };
@@ -209,6 +179,7 @@ FootprintGroundTruth BuildFootprintGroundTruth(const std::vector<std::optional<P
           grid[key(cx, cy)].push_back(static_cast<int>(i));
     }
     std::vector<std::size_t> seen(db.size(), static_cast<std::size_t>(-1));
+    Polygon clipped, scratch;  // reused by every pair
     for (std::size_t q = 0; q < queries.size(); ++q) {
       if (!queries[q]) continue;
       const Box b = Bounds(*queries[q]);
@@ -231,9 +202,8 @@ FootprintGroundTruth BuildFootprintGroundTruth(const std::vector<std::optional<P
       for (int d : candidates) {
         if (!(qa > 0 && db_area[d] > 0)) continue;
         const double smaller = std::min(qa, db_area[d]);
-        const double inter = qp.size() <= 8 && db_ccw[d].size() <= 8
-                                 ? SmallIntersectionArea(qp, db_ccw[d])
-                                 : PolygonArea(ConvexIntersection(qp, db_ccw[d]));
+        ClipConvex(qp, db_ccw[d], clipped, scratch);
+        const double inter = PolygonArea(clipped);
         FootprintOverlap ov;
         ov.overlap = inter / smaller;
         ov.iou = inter / (qa + db_area[d] - inter);
