@@ -108,10 +108,9 @@ int RunSquidle(const ImportArgs& a) {
   SquidleImportResult r;
   try {
     r = ImportSquidle(a.input, out, o, split, w);
-  } catch (const Error&) {
+  } catch (const SquidleImportError& e) {
     // Every row rejected: say why, in one line per kind, before the error.
-    const SquidleImport imp = ReadSquidleExport(a.input, o);
-    for (const auto& line : SummarizeIssues(imp.issues)) spdlog::warn("  {}", line);
+    for (const auto& line : SummarizeIssues(e.issues)) spdlog::warn("  {}", line);
     throw;
   }
   const SquidleImport& imp = r.import;

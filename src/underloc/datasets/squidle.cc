@@ -463,8 +463,9 @@ SquidleImportResult ImportSquidle(const fs::path& csv, const fs::path& out,
   if (imp.sequence.images.empty()) {
     fs::create_directories(out);
     WriteFileAtomic(out / "import_issues.csv", issues);
-    throw Error(csv.string() + ": no valid row to import (every row's reason in " +
-                (out / "import_issues.csv").string() + ")");
+    throw SquidleImportError(csv.string() + ": no valid row to import (every row's reason in " +
+                                 (out / "import_issues.csv").string() + ")",
+                             imp.issues);
   }
   for (const auto& part : SplitImport(imp, split)) {
     const fs::path dir = split == SplitBy::kNone ? out : out / part.key;

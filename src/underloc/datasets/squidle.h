@@ -20,6 +20,7 @@
 #include <string>
 #include <vector>
 
+#include "underloc/core/error.h"
 #include "underloc/datasets/sequence.h"
 
 namespace underloc::datasets {
@@ -87,10 +88,17 @@ struct SquidleImportResult {
   std::vector<std::size_t> images;               // images per sequence
 };
 
+// No row of an export could be imported; carries every row's issue for the caller's report.
+struct SquidleImportError : Error {
+  SquidleImportError(const std::string& what, std::vector<ImportIssue> rows)
+      : Error(what), issues(std::move(rows)) {}
+  std::vector<ImportIssue> issues;
+};
+
 // `underloc import squidle` as a function: reads the export, splits it, writes each part with
 // WriteSequence (into `out`, or `out/<name>/` when split) with its import_map.csv
 // (path_rgb_0,source_row,source_path), and out/import_issues.csv (row,kind,reason). Throws Error
-// naming the export when no row is valid (import_issues.csv is written first).
+// SquidleImportError naming the export when no row is valid (import_issues.csv is written first).
 SquidleImportResult ImportSquidle(const std::filesystem::path& csv,
                                   const std::filesystem::path& out, const SquidleOptions& options,
                                   SplitBy split, const WriteSequenceOptions& write);

@@ -1,5 +1,6 @@
 #include "underloc/workflows/bench.h"
 
+#include <Eigen/Geometry>
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
@@ -406,19 +407,16 @@ std::vector<std::optional<eval::Polygon>> Footprints(const datasets::Sequence& s
       pose.R_world_camera = eval::NadirCameraRotation(*im.heading_rad, im.pitch_rad.value_or(0.0),
                                                       im.roll_rad.value_or(0.0));
     } else if (im.orientation_xyzw) {
-      const auto& q = *im.orientation_xyzw;
-      const double x = q[0], y = q[1], z = q[2], w = q[3];
-      const double n = std::sqrt(x * x + y * y + z * z + w * w);
-      if (!(n > 0)) {
+      const auto& q = *im.orientation_xyzw;  // x, y, z, w
+      const Eigen::Quaterniond quat(q[3], q[0], q[1], q[2]);
+      if (!(quat.norm() > 0)) {
         ++(*missing)["no heading"];
         out.emplace_back();
         continue;
       }
-      const double a = x / n, b = y / n, c = z / n, d = w / n;
-      pose.R_world_camera = {
-          1 - 2 * (b * b + c * c), 2 * (a * b - c * d),     2 * (a * c + b * d),
-          2 * (a * b + c * d),     1 - 2 * (a * a + c * c), 2 * (b * c - a * d),
-          2 * (a * c - b * d),     2 * (b * c + a * d),     1 - 2 * (a * a + b * b)};
+      const Eigen::Matrix3d R = quat.normalized().toRotationMatrix();
+      for (int r = 0; r < 3; ++r)
+        for (int c = 0; c < 3; ++c) pose.R_world_camera[r * 3 + c] = R(r, c);
     } else {
       ++(*missing)["no heading"];
       out.emplace_back();
