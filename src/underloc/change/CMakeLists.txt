@@ -3,7 +3,7 @@
 # SAM2's ONNX models plug in through sam2_masks.cc when ONNX Runtime is built (target
 # underloc_onnx); without it the stage builds the same minus that file.
 set(_change_sources masks.cc amg.cc classical.cc mask_source.cc compare.cc change_map.cc
-                    accuracy.cc detect.cc coralnet.cc cover.cc)
+                    accuracy.cc detect.cc coralnet.cc cover.cc regions.cc)
 set(_change_deps underloc_core underloc_geometry ${OpenCV_LIBS})
 if(TARGET underloc_onnx)
   list(APPEND _change_sources sam2_masks.cc)
@@ -26,6 +26,7 @@ underloc_add_test(change/change_map_test SOURCES change_map_test.cc DEPS underlo
 underloc_add_test(change/detect_test SOURCES detect_test.cc DEPS underloc_change)
 underloc_add_test(change/coralnet_test SOURCES coralnet_test.cc DEPS underloc_change)
 underloc_add_test(change/cover_test SOURCES cover_test.cc DEPS underloc_change)
+underloc_add_test(change/regions_test SOURCES regions_test.cc DEPS underloc_change)
 underloc_add_test(change/accuracy_test SOURCES accuracy_test.cc DEPS underloc_change)
 underloc_add_test(change/cli_change_test SOURCES cli_change_test.cc DEPS underloc_core ${OpenCV_LIBS})
 underloc_add_test(change/demo_change_test SOURCES demo_change_test.cc DEPS underloc_core)

@@ -176,3 +176,69 @@ TEST_F(CliChange, ErrorsNameTheProblem) {
 }
 
 }  // namespace
+
+// Region tracking over three visits of one place, from exact label masks (identity homographies):
+// colony A grows then stays, B dies, C is born then grows; A keeps its track id throughout.
+TEST_F(CliChange, TrackRegionsOverThreeVisits) {
+  const fs::path d = dir_ / "track";
+  fs::create_directories(d / "masks");
+  cv::Mat img(120, 160, CV_8UC3);
+  cv::randu(img, 0, 255);
+  cv::GaussianBlur(img, img, {5, 5}, 1.5);
+  for (const char* n : {"v1.png", "v2.png", "v3.png"}) cv::imwrite((d / n).string(), img);
+  auto labels = [&](const char* name, int ra, int rb, int rc) {
+    cv::Mat m = cv::Mat::zeros(img.size(), CV_8U);
+    if (ra) cv::circle(m, {40, 40}, ra, cv::Scalar(1), -1);
+    if (rb) cv::circle(m, {110, 40}, rb, cv::Scalar(1), -1);
+    if (rc) cv::circle(m, {110, 90}, rc, cv::Scalar(1), -1);
+    cv::imwrite((d / "masks" / name).string(), m);
+  };
+  labels("v1.png", 12, 10, 0);
+  labels("v2.png", 15, 0, 10);
+  labels("v3.png", 15, 0, 13);
+  underloc::WriteFileAtomic(d / "classes.csv",
+                            "id,name,r,g,b,background\n0,sand,0,0,0,1\n1,coral,255,0,0,0\n");
+  underloc::WriteFileAtomic(d / "I.json", R"({"H": [1, 0, 0, 0, 1, 0, 0, 0, 1]})");
+  const std::string common = " --masks " + (d / "masks").string() +
+                             " --mask-kind labels --classes " + (d / "classes.csv").string() +
+                             " --H " + (d / "I.json").string();
+  const fs::path out = d / "out";
+  ASSERT_EQ(RunCli("--db " + (d / "v1.png").string() + " --query " + (d / "v2.png").string() +
+                   common + " --track --later-query " + (d / "v3.png").string() + " --later-H " +
+                   (d / "I.json").string() +
+                   " --scale-m-per-px 0.002 --map-pose 500000,4000000,90 --crs EPSG:32652"
+                   " --cover-points 64 --cover-sampling grid --out " +
+                   out.string()),
+            0)
+      << underloc::ReadFileToString(dir_ / "stderr.txt");
+  const std::string t = underloc::ReadFileToString(out / "transitions.csv");
+  EXPECT_NE(t.find("v1,v2,grow,coral,1,1,1,"), std::string::npos) << t;
+  EXPECT_NE(t.find("v1,v2,dead,coral,2,2,,"), std::string::npos) << t;
+  EXPECT_NE(t.find("v1,v2,born,coral,3,,2,"), std::string::npos) << t;
+  EXPECT_NE(t.find("v2,v3,same,coral,1,1,1,"), std::string::npos) << t;
+  EXPECT_NE(t.find("v2,v3,grow,coral,3,2,2,"), std::string::npos) << t;
+  const std::string r = underloc::ReadFileToString(out / "regions.csv");
+  EXPECT_EQ(std::count(r.begin(), r.end(), '\n'), 1 + 2 + 2 + 2) << r;
+  EXPECT_NE(r.find("v3,1,1,0,coral,same,,"), std::string::npos) << r;
+  const auto j = underloc::ReadJsonFile(out / "change.json");
+  EXPECT_EQ(j["tracking"]["tracks"], 3);
+  EXPECT_EQ(j["tracking"]["labels"]["grow"], 2);
+  EXPECT_EQ(j["cover_points"]["db"]["total"], j["cover_points"]["query"]["total"]);
+  EXPECT_GT(j["cover_points"]["db"]["total"].get<int>(), 50);
+  const auto g = underloc::ReadJsonFile(out / "regions.geojson");
+  EXPECT_EQ(g["features"].size(), 6u);
+  EXPECT_EQ(g["crs"]["properties"]["name"], "EPSG:32652");
+  // Areas in cm^2 from the ground sampling: 2 mm per pixel = 0.04 cm^2 per pixel.
+  EXPECT_NEAR(g["features"][0]["properties"]["area_cm2"].get<double>(),
+              0.04 * g["features"][0]["properties"]["area_px"].get<double>(), 1e-9);
+
+  // Tracking without class labels is a clear error, and --later-query needs --track.
+  EXPECT_NE(RunCli(Base() + " --masks " + (dir_ / "masks").string() + " --track --out " +
+                   (d / "o2").string()),
+            0);
+  EXPECT_NE(underloc::ReadFileToString(dir_ / "stderr.txt").find("class label maps"),
+            std::string::npos);
+  EXPECT_NE(RunCli(Base() + " --later-query " + (d / "v3.png").string() + " --later-H " +
+                   (d / "I.json").string() + " --out " + (d / "o3").string()),
+            0);
+}

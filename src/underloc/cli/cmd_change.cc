@@ -13,6 +13,7 @@
 #include "underloc/change/coralnet.h"
 #include "underloc/change/cover.h"
 #include "underloc/change/mask_source.h"
+#include "underloc/change/regions.h"
 #include "underloc/cli/command.h"
 #include "underloc/core/error.h"
 #include "underloc/core/fs.h"
@@ -41,10 +42,19 @@ struct ChangeArgs {
   std::string transfer_points;       // CoralNet annotations to carry to the other image
   std::string transfer_from = "db";  // whose annotations they are: db | query
   bool transfer_integer = false;
+  bool track = false;                             // region tracking outputs
+  std::vector<std::string> later_query, later_h;  // further visits registered to --db
+  std::vector<double> map_pose;  // easting, northing, heading of the database image
+  std::string crs;
+  int cover_points = 0;  // point-count cover with N points per image (0 = off)
+  std::string cover_sampling = CoverSamplingName(CoverPointOptions{}.sampling);
   bool json = false;
   ChangeOptions change;
   ClassicalOptions classical;
+  TrackOptions tracking;
 };
+
+std::string Stem(const std::string& path) { return fs::path(path).stem().string(); }
 
 cv::Mat LoadBgr(const std::string& path) {
   cv::Mat img = cv::imread(path, cv::IMREAD_COLOR);
@@ -76,6 +86,25 @@ int Run(ChangeArgs a) {
       throw OptionError("--segmenter sam2 needs --sam2-encoder FILE and --sam2-decoder FILE");
   } else if (segmenter != "classical") {
     throw OptionError("--segmenter '" + segmenter + "' unknown; allowed: classical, files, sam2");
+  }
+  if (a.later_query.size() != a.later_h.size())
+    throw OptionError("--later-query and --later-H come in pairs (" +
+                      std::to_string(a.later_query.size()) + " vs " +
+                      std::to_string(a.later_h.size()) + ")");
+  if (!a.later_query.empty() && !a.track)
+    throw OptionError("--later-query is for region tracking over visits: add --track");
+  if (!a.map_pose.empty()) {
+    if (a.map_pose.size() != 3) throw OptionError("--map-pose takes EASTING,NORTHING,HEADING_DEG");
+    if (!(a.change.scale_m_per_px > 0))
+      throw OptionError("--map-pose needs --scale-m-per-px (the outlines are drawn in metres)");
+  }
+  a.tracking.gsd_m_per_px = a.change.scale_m_per_px;
+  if (a.track) a.tracking.Check();
+  CoverPointOptions cover_opts;
+  if (a.cover_points > 0) {
+    cover_opts.points = a.cover_points;
+    cover_opts.sampling = ParseCoverSampling(a.cover_sampling);
+    cover_opts.Check();
   }
   const cv::Mat query = LoadBgr(a.query), db = LoadBgr(a.db);
   cv::Matx33d H;
@@ -138,6 +167,44 @@ int Run(ChangeArgs a) {
                        {"query_fraction", c.query_fraction},
                        {"change", c.change}});
     j["cover_in_overlap"] = cover;
+    if (a.cover_points > 0) {
+      // CoralNet / CPCe point count over the overlap: the same points in both visits.
+      const auto pts = SampleCoverPoints(r.db_labels.size(), r.overlap, cover_opts);
+      j["cover_points"] = {
+          {"options", cover_opts.ToJson()},
+          {"db", CoverFromPoints(r.db_labels, pts, r.classes).ToJson()},
+          {"query", CoverFromPoints(r.query_labels_warped, pts, r.classes).ToJson()}};
+    }
+  } else if (a.cover_points > 0 || a.track) {
+    throw Error("--cover-points and --track need class label maps on both sides (" +
+                masks.query.source + " gave none)");
+  }
+  if (a.track) {
+    // Later visits of the same place, each registered to the database image with its own H.
+    std::vector<ChangeResult> visits = {r};
+    std::vector<std::string> names = {Stem(a.db), Stem(a.query)};
+    for (std::size_t k = 0; k < a.later_query.size(); ++k) {
+      const cv::Mat later = LoadBgr(a.later_query[k]);
+      MaskPair lm{source->Masks(later, a.later_query[k]), masks.db};
+      lm.query.source = source->Name();
+      visits.push_back(
+          CompareRegisteredPair(later, db, ReadHomographyFile(a.later_h[k]), lm, a.change));
+      names.push_back(Stem(a.later_query[k]));
+    }
+    const TrackResult t = TrackRegisteredVisits(visits, a.tracking);
+    const fs::path out(a.out);
+    WriteFileAtomic(out / "regions.csv", RegionsCsv(t, r.classes, names));
+    WriteFileAtomic(out / "transitions.csv", TransitionsCsv(t, r.classes, names));
+    j["tracking"] = {{"options", a.tracking.ToJson()}, {"visits", names},
+                     {"regions_file", "regions.csv"},  {"transitions_file", "transitions.csv"},
+                     {"tracks", t.num_tracks},         {"labels", t.Counts()}};
+    if (!a.map_pose.empty()) {
+      const cv::Matx33d px_to_map = NadirPixelToMap(db.size(), a.map_pose[0], a.map_pose[1],
+                                                    a.map_pose[2], a.change.scale_m_per_px);
+      WriteJsonAtomic(out / "regions.geojson",
+                      RegionsGeoJson(t, r.classes, px_to_map, a.crs, names));
+      j["tracking"]["geojson_file"] = "regions.geojson";
+    }
   }
   if (!a.transfer_points.empty()) {
     // CoralNet points carried from one image into the other and marked inside / outside the
@@ -268,6 +335,36 @@ CommandRegistrar reg(
       app.add_flag("--transfer-integer", a->transfer_integer,
                    "Write transferred Row/Column rounded to integers (CoralNet upload) instead of "
                    "3 decimals");
+      app.add_flag("--track", a->track,
+                   "Region tracking (TagLab's model): OUT/regions.csv and OUT/transitions.csv "
+                   "with born/dead/grow/shrink/same/split/fuse per region (needs class labels)");
+      app.add_option("--later-query", a->later_query,
+                     "A later visit's image of the same place (repeatable, in visit order; with "
+                     "--later-H each), tracked with --track")
+          ->check(CLI::ExistingFile);
+      app.add_option("--later-H", a->later_h,
+                     "Homography of the matching --later-query into the database image")
+          ->check(CLI::ExistingFile);
+      app.add_option("--track-min-overlap", a->tracking.min_overlap,
+                     "Regions match when they share this fraction of the smaller one's area")
+          ->capture_default_str();
+      app.add_option("--track-same-ratio", a->tracking.same_ratio,
+                     "Area ratios within [1/r, r] are 'same', outside grow/shrink")
+          ->capture_default_str();
+      app.add_option("--track-min-px", a->tracking.min_region_px, "Smallest region tracked, pixels")
+          ->capture_default_str();
+      app.add_option("--map-pose", a->map_pose,
+                     "EASTING,NORTHING,HEADING_DEG of the database image's centre (nadir camera): "
+                     "writes OUT/regions.geojson in those map coordinates (with --scale-m-per-px)")
+          ->delimiter(',');
+      app.add_option("--crs", a->crs, "Name of the --map-pose coordinates, e.g. EPSG:32652");
+      app.add_option("--cover-points", a->cover_points,
+                     "Percent cover by point count over the overlap with N points (CoralNet / "
+                     "CPCe), with confidence intervals, in change.json (0 = off)")
+          ->capture_default_str();
+      app.add_option("--cover-sampling", a->cover_sampling,
+                     "Point layout of --cover-points: stratified | random | grid")
+          ->capture_default_str();
       app.add_flag("--json", a->json, "Print change.json to stdout");
       return [a]() { return Run(*a); };
     });

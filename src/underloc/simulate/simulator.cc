@@ -206,6 +206,7 @@ SimulateStats Simulate(const SimulatorOptions& o, const fs::path& out_dir, bool 
     }
     const double changed_fraction = cv::countNonZero(change) / static_cast<double>(change.total());
     WriteImage(tvdir / "labels.png", labels, 0);
+    WriteImage(tvdir / "objects.png", ids, 0);
     WriteImage(tvdir / "change_mask.png", change, 0);
     {
       const double s = std::min(
@@ -344,6 +345,7 @@ SimulateStats Simulate(const SimulatorOptions& o, const fs::path& out_dir, bool 
           {"algae_new", cc.algae_new}}},
         {"changed_fraction_since_visit_1", changed_fraction},
         {"labels", "truth/" + vname + "/labels.png"},
+        {"objects", "truth/" + vname + "/objects.png"},
         {"change_mask", "truth/" + vname + "/change_mask.png"},
         {"map_preview", "truth/" + vname + "/map_preview.jpg"},
         {"map", o.output.write_full_maps ? nlohmann::json("truth/" + vname + "/map.png")

@@ -18,6 +18,8 @@
 //                                        camera, label table, per-visit plan/optics/changes
 //   DIR/truth/homographies.json          per image: exact H map pixel -> image pixel, pose, nav
 //   DIR/truth/visit_<v>/labels.png       class map in map pixels (Label values, seafloor.h)
+//   DIR/truth/visit_<v>/objects.png      object ids in map pixels (16-bit PNG, 0 = sand; one id
+//                                         per rock, algae patch or colony, the same in every visit)
 //   DIR/truth/visit_<v>/change_mask.png  255 where the seafloor changed since visit 1 (map pixels)
 //   DIR/truth/visit_<v>/map_preview.jpg  downscaled map (map.png at full size if write_full_maps)
 // Deterministic: the same options (seed included) give byte-identical files for the same build,

@@ -29,21 +29,23 @@ cv::Matx33d ReadMat(const nlohmann::json& j, const std::string& what) {
   return M;
 }
 
-const cv::Mat& LoadMask(const SurveyTruth& t, const fs::path& path) {
+const cv::Mat& LoadMask(const SurveyTruth& t, const fs::path& path, int type = CV_8U) {
   if (!t.cache) throw Error("SurveyTruth was not made by LoadSurveyTruth");
   std::lock_guard<std::mutex> lock(t.cache->mu);
   auto it = t.cache->masks.find(path);
   if (it != t.cache->masks.end()) return it->second;
   cv::Mat m = cv::imread(path.string(), cv::IMREAD_UNCHANGED);
   if (m.empty()) throw Error("cannot read truth mask " + path.string());
-  if (m.type() != CV_8U || m.size() != t.map_size)
-    throw Error("truth mask " + path.string() + " is not an 8-bit map-sized image");
+  if (m.type() != type || m.size() != t.map_size)
+    throw Error("truth mask " + path.string() + " is not a map-sized " +
+                (type == CV_8U ? "8-bit" : "16-bit") + " image");
   return t.cache->masks.emplace(path, std::move(m)).first->second;
 }
 
-cv::Mat WarpToImage(const SurveyTruth& t, const fs::path& mask_path, const std::string& image) {
+cv::Mat WarpToImage(const SurveyTruth& t, const fs::path& mask_path, const std::string& image,
+                    int type = CV_8U) {
   const TruthImage& im = t.Image(image);
-  const cv::Mat& mask = LoadMask(t, mask_path);
+  const cv::Mat& mask = LoadMask(t, mask_path, type);
   cv::Mat out;
   cv::warpPerspective(mask, out, cv::Mat(im.H_map_to_image), t.image_size, cv::INTER_NEAREST,
                       cv::BORDER_CONSTANT, cv::Scalar(0));
@@ -112,6 +114,7 @@ SurveyTruth LoadSurveyTruth(const fs::path& dir) {
       tv.folder = dir / v.at("folder").get<std::string>();
       tv.change_mask = dir / v.at("change_mask").get<std::string>();
       tv.labels = dir / v.at("labels").get<std::string>();
+      if (v.contains("objects")) tv.objects = dir / v.at("objects").get<std::string>();
       t.visits.push_back(tv);
     }
   } catch (const nlohmann::json::exception& e) {
@@ -166,6 +169,14 @@ cv::Mat TrueChangeMaskInImage(const SurveyTruth& truth, const std::string& image
 
 cv::Mat TrueLabelsInImage(const SurveyTruth& truth, const std::string& image, int visit) {
   return WarpToImage(truth, Visit(truth, visit).labels, image);
+}
+
+cv::Mat TrueObjectsInImage(const SurveyTruth& truth, const std::string& image, int visit) {
+  const TruthVisit& v = Visit(truth, visit);
+  if (v.objects.empty())
+    throw Error("survey " + truth.root.string() + " has no object ids for visit " +
+                std::to_string(visit) + " (simulated by an older UnderLoc; simulate it again)");
+  return WarpToImage(truth, v.objects, image, CV_16U);
 }
 
 }  // namespace underloc::simulate

@@ -44,6 +44,7 @@ struct TruthVisit {
   std::filesystem::path folder;       // root / "visit_<v>"
   std::filesystem::path change_mask;  // 8-bit PNG in map pixels, 255 = changed since visit 1
   std::filesystem::path labels;       // 8-bit PNG in map pixels, Label values (seafloor.h)
+  std::filesystem::path objects;      // 16-bit PNG in map pixels, object ids (empty: not written)
 };
 
 struct SurveyTruth {
@@ -85,5 +86,8 @@ cv::Matx33d TrueHomography(const SurveyTruth& truth, const std::string& image_a,
 cv::Mat TrueChangeMaskInImage(const SurveyTruth& truth, const std::string& image, int visit);
 // The class map (Label values) of `visit` seen in `image`, CV_8U of the image size.
 cv::Mat TrueLabelsInImage(const SurveyTruth& truth, const std::string& image, int visit);
+// The object ids of `visit` seen in `image`, CV_16U of the image size (0 = sand; an object keeps
+// its id in every visit). Throws underloc::Error when the survey has no objects.png.
+cv::Mat TrueObjectsInImage(const SurveyTruth& truth, const std::string& image, int visit);
 
 }  // namespace underloc::simulate

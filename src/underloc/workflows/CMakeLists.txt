@@ -6,7 +6,7 @@ endif()
 set(_sources bench.cc plan.cc query_change.cc)
 set(_deps underloc_pipeline underloc_eval underloc_report underloc_datasets underloc_change)
 if(TARGET underloc_simulate)
-  list(APPEND _sources demo.cc)
+  list(APPEND _sources demo.cc track_eval.cc)
   list(APPEND _deps underloc_simulate)
 endif()
 underloc_add_library(workflows

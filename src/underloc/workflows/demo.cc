@@ -10,6 +10,7 @@
 #include "underloc/change/change_map.h"
 #include "underloc/change/compare.h"
 #include "underloc/change/mask_source.h"
+#include "underloc/change/regions.h"
 #include "underloc/core/error.h"
 #include "underloc/core/fs.h"
 #include "underloc/core/progress.h"
@@ -18,6 +19,7 @@
 #include "underloc/simulate/simulator.h"
 #include "underloc/simulate/truth.h"
 #include "underloc/workflows/bench.h"
+#include "underloc/workflows/track_eval.h"
 
 namespace underloc::workflows {
 namespace fs = std::filesystem;
@@ -42,6 +44,11 @@ double Quantile(std::vector<double> v, double q) {
   const std::size_t i = static_cast<std::size_t>(pos);
   const double f = pos - i;
   return i + 1 < v.size() ? v[i] * (1 - f) + v[i + 1] * f : v[i];
+}
+std::string Fixed2(double v) {
+  char b[32];
+  std::snprintf(b, sizeof b, "%.2f", v);
+  return b;
 }
 nlohmann::json Num(double v) {
   return std::isfinite(v) ? nlohmann::json(v) : nlohmann::json(nullptr);
@@ -130,6 +137,7 @@ nlohmann::json RunDemo(const DemoOptions& opt) {
   csv << change::ChangeCsvHeader();
   std::vector<double> ious;
   std::map<std::string, change::DetectionScores> pooled;
+  TrackingVsTruth tracking;  // pooled over the pairs
   const int n_change = std::min<int>(opt.change_pairs, static_cast<int>(accepted_pairs.size()));
   Progress progress("demo: change", n_change, opt.quiet);
   for (int p = 0; p < n_change; ++p) {
@@ -145,10 +153,21 @@ nlohmann::json RunDemo(const DemoOptions& opt) {
     const cv::Mat true_change = simulate::TrueChangeMaskInImage(truth, dim.path.string(), 2);
     for (const auto& ms : change::ScoreChangeMethods(cr, true_change))
       pooled[ms.method].Add(ms.scores);
+    const TrackingVsTruth t = ScoreTrackingVsSimulator(
+        truth, dim.path.string(), 1, {{qim.path.string(), 2}}, {cr}, change::TrackOptions{});
+    tracking.segmentation.Add(t.segmentation);
+    tracking.true_labels.Add(t.true_labels);
+    tracking.true_classes.Add(t.true_classes);
     if (p < opt.pairs_to_draw) {
       std::vector<change::KeypointPair> none;
-      change::WriteChangeArtefacts(opt.out / "pairs" / ("pair_" + std::to_string(p)), dbb, cr, co,
-                                   none);
+      const fs::path pdir = opt.out / "pairs" / ("pair_" + std::to_string(p));
+      change::WriteChangeArtefacts(pdir, dbb, cr, co, none);
+      // Region tracking of the classical masks (TagLab's labels) for the drawn pairs.
+      const change::TrackResult tr = change::TrackRegisteredVisits({cr}, change::TrackOptions{});
+      WriteFileAtomic(pdir / "regions.csv", change::RegionsCsv(tr, cr.classes, {"db", "query"}));
+      WriteFileAtomic(pdir / "transitions.csv",
+                      change::TransitionsCsv(tr, cr.classes, {"db", "query"}));
+      change::WritePngAtomic(pdir / "region_labels.png", change::DrawRegionLabels(dbb, tr, 1));
     }
     progress.Tick();
   }
@@ -190,6 +209,7 @@ nlohmann::json RunDemo(const DemoOptions& opt) {
       {"mask_iou_classical_median", Num(Quantile(ious, 0.5))},
       {"change_detection_vs_truth", change_j},
       {"change_pairs", n_change},
+      {"region_tracking_vs_truth", tracking.ToJson()},
       {"timing_s",
        {{"simulate", sim_ms / 1000},
         {"index_query_evaluate", bench_ms / 1000},
@@ -222,6 +242,23 @@ nlohmann::json RunDemo(const DemoOptions& opt) {
   for (const auto& [name, s] : pooled) {
     std::snprintf(buf, sizeof buf, "P %.2f R %.2f F1 %.2f", s.precision, s.recall, s.f1);
     row("change detection vs truth: " + name, buf);
+  }
+  for (const auto& [what, sc] : {std::pair<const char*, const change::TrackingScores*>{
+                                     "classical masks", &tracking.segmentation},
+                                 {"true structure maps", &tracking.true_labels},
+                                 {"true class maps", &tracking.true_classes}}) {
+    std::string cells;
+    for (const auto& [label, ls] : sc->labels) {
+      if (ls.truth == 0 && ls.predicted == 0) continue;
+      char cell[96];
+      const std::string p = ls.predicted ? Fixed2(ls.precision) : "-";
+      const std::string r = ls.truth ? Fixed2(ls.recall) : "-";
+      std::snprintf(cell, sizeof cell, "%s%s P %s R %s (%lld)", cells.empty() ? "" : "; ",
+                    change::RegionLabelName(label).c_str(), p.c_str(), r.c_str(),
+                    static_cast<long long>(ls.truth));
+      cells += cell;
+    }
+    row(std::string("region labels vs known objects, ") + what, cells.empty() ? "none" : cells);
   }
   std::snprintf(buf, sizeof buf, "%.0f s (simulate %.0f, index+query+evaluate %.0f, change %.0f)",
                 total.ElapsedMs() / 1000, sim_ms / 1000, bench_ms / 1000, change_ms / 1000);

@@ -33,6 +33,17 @@ TEST(Demo, TinyEndToEndThroughTheCli) {
         "report/query/matches.csv", "change.csv", "summary.md", "survey/truth/manifest.json"})
     EXPECT_TRUE(fs::exists(out / f)) << f;
   EXPECT_TRUE(fs::exists(out / "pairs" / "pair_0"));
+  for (const char* f : {"regions.csv", "transitions.csv", "region_labels.png"})
+    EXPECT_TRUE(fs::exists(out / "pairs" / "pair_0" / f)) << f;
+  // Region tracking on the true class maps (with our registration) finds a region on nearly every
+  // known object; every count is consistent.
+  const auto& t = s.at("region_tracking_vs_truth").at("true_labels");
+  EXPECT_GT(t["truth_events"].get<int>(), 0);
+  EXPECT_GE(t["truth_covered"].get<double>(), 0.9 * t["truth_events"].get<double>());
+  for (const auto& [label, ls] : t["labels"].items()) {
+    EXPECT_LE(ls["predicted_correct"].get<int>(), ls["predicted"].get<int>()) << label;
+    EXPECT_LE(ls["truth_found"].get<int>(), ls["truth"].get<int>()) << label;
+  }
 }
 
 }  // namespace
