@@ -21,6 +21,7 @@
 #include <utility>
 #include <vector>
 
+#include "underloc/change/regions.h"
 #include "underloc/core/fs.h"
 #include "underloc/datasets/open_dataset.h"
 #include "underloc/datasets/squidle.h"
@@ -552,6 +553,56 @@ PYBIND11_MODULE(underloc, m) {
           py::arg("images_dir"),
           "run(images_dir) -> list of QueryResult: every image of a folder (key = file name); a "
           "bad image gives a result with ok False unless strict");
+
+  // ---- change --------------------------------------------------------------------------------
+  m.def(
+      "track_regions",
+      [](const std::vector<py::array>& labels, std::optional<py::array> valid,
+         const std::map<int, std::string>& classes, int background, double min_overlap,
+         double same_ratio, int64_t min_region_px, double gsd_m_per_px,
+         const std::vector<std::string>& visit_names) {
+        auto to_mat = [](const py::array& a, const std::string& what) {
+          if (a.ndim() != 2 || a.dtype().kind() != 'u' || (a.itemsize() != 1 && a.itemsize() != 2))
+            throw py::value_error(what + ": expected a 2-D uint8 or uint16 array of class ids");
+          const int type = a.itemsize() == 1 ? CV_8U : CV_16U;
+          const py::array c = py::array::ensure(a, py::array::c_style);
+          return cv::Mat(static_cast<int>(c.shape(0)), static_cast<int>(c.shape(1)), type,
+                         const_cast<void*>(c.data()))
+              .clone();
+        };
+        std::vector<cv::Mat> maps;
+        for (std::size_t i = 0; i < labels.size(); ++i)
+          maps.push_back(to_mat(labels[i], "labels[" + std::to_string(i) + "]"));
+        cv::Mat v;
+        if (valid) {
+          v = to_mat(*valid, "valid");
+          if (v.type() != CV_8U) throw py::value_error("valid: expected a uint8 array");
+        }
+        underloc::change::ClassTable table;
+        for (const auto& [id, name] : classes) table.classes.push_back({id, name, {0, 0, 0}});
+        table.background_id = background;
+        table.Validate("track_regions classes");
+        underloc::change::TrackOptions o;
+        o.min_overlap = min_overlap;
+        o.same_ratio = same_ratio;
+        o.min_region_px = min_region_px;
+        o.gsd_m_per_px = gsd_m_per_px;
+        const auto t = underloc::change::TrackRegions(maps, v, table, o);
+        py::dict out;
+        out["regions_csv"] = underloc::change::RegionsCsv(t, table, visit_names);
+        out["transitions_csv"] = underloc::change::TransitionsCsv(t, table, visit_names);
+        out["tracks"] = t.num_tracks;
+        out["counts"] = JsonToPython(t.Counts());
+        return out;
+      },
+      py::arg("labels"), py::kw_only(), py::arg("valid") = py::none(), py::arg("classes"),
+      py::arg("background") = 0, py::arg("min_overlap") = 0.6, py::arg("same_ratio") = 1.05,
+      py::arg("min_region_px") = 50, py::arg("gsd_m_per_px") = 0.0,
+      py::arg("visit_names") = std::vector<std::string>{},
+      "track_regions(labels, *, valid=None, classes, background=0, min_overlap=0.6, "
+      "same_ratio=1.05, min_region_px=50, gsd_m_per_px=0, visit_names=[]) -> dict with "
+      "regions_csv, transitions_csv, tracks, counts: TagLab-style region tracking over the "
+      "visits' class maps (2-D uint8/uint16, one pixel frame; classes = {id: name})");
 
   // ---- benchmark -------------------------------------------------------------------------------
   m.def(

@@ -208,3 +208,23 @@ def test_import_plan_and_bench_on_positions(tmp_path):
     with pytest.raises(underloc.OptionError):
         underloc.bench(seqs[0], seqs[1], str(tmp_path / "bench2"), protocol="underloc-code")
 
+
+
+def test_track_regions_labels_every_kind_of_change():
+    a = np.zeros((120, 200), np.uint8)
+    b = np.zeros_like(a)
+    cv2.circle(a, (40, 60), 15, 1, -1)  # grows
+    cv2.circle(b, (40, 60), 20, 1, -1)
+    cv2.circle(a, (120, 60), 15, 1, -1)  # dies
+    cv2.circle(b, (170, 60), 15, 1, -1)  # is born
+    t = underloc.track_regions([a, b], classes={0: "sand", 1: "coral"},
+                               visit_names=["2016", "2017"])
+    assert t["counts"]["grow"] == 1
+    assert t["counts"]["dead"] == 1
+    assert t["counts"]["born"] == 1
+    assert t["tracks"] == 3
+    assert "2016,2017,grow,coral,1,1,1," in t["transitions_csv"]
+    with pytest.raises(ValueError):
+        underloc.track_regions([a.astype(np.float32), b], classes={0: "sand", 1: "coral"})
+    with pytest.raises(underloc.Error):
+        underloc.track_regions([a], classes={0: "sand", 1: "coral"})
