@@ -22,6 +22,7 @@ PACKAGES=(
   python3-opencv python3-numpy # the Python module's tests, the Python baseline in bench/
   pybind11-dev python3-dev # the Python module `underloc` (python/), for Debian's python3
   python3-pytest           # the Python module's tests (ctest -R python/)
+  chromium                 # the HTML reports' tests open report.html in headless Chromium
   # Sanitizer and fuzzer builds (scripts/run-sanitizers.sh with GCC's own runtimes,
   # scripts/run-fuzzers.sh with clang): libFuzzer and clang's sanitizer runtimes, clang's OpenMP
   # runtime, llvm-symbolizer for readable stacks.

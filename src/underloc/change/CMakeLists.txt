@@ -4,7 +4,7 @@
 # underloc_onnx); without it the stage builds the same minus that file.
 set(_change_sources masks.cc amg.cc classical.cc mask_source.cc compare.cc change_map.cc
                     accuracy.cc detect.cc coralnet.cc cover.cc regions.cc)
-set(_change_deps underloc_core underloc_geometry ${OpenCV_LIBS})
+set(_change_deps underloc_core underloc_geometry underloc_report ${OpenCV_LIBS})
 if(TARGET underloc_onnx)
   list(APPEND _change_sources sam2_masks.cc)
   list(APPEND _change_deps underloc_onnx)

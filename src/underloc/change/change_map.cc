@@ -149,4 +149,70 @@ nlohmann::json WriteChangeArtefacts(const std::filesystem::path& dir, const cv::
   return j;
 }
 
+cv::Mat RenderDetectedChange(const cv::Mat& db_bgr, const ChangeResult& r,
+                             const ChangeMapOptions& o) {
+  o.Check();
+  cv::Mat out = db_bgr.clone();
+  for (int y = 0; y < out.rows; ++y) {
+    auto* px = out.ptr<cv::Vec3b>(y);
+    const uchar* ov = r.overlap.empty() ? nullptr : r.overlap.ptr<uchar>(y);
+    const uchar* ch = r.detected.changed.empty() ? nullptr : r.detected.changed.ptr<uchar>(y);
+    for (int x = 0; x < out.cols; ++x) {
+      if (ov && !ov[x]) {
+        px[x] = px[x] * o.outside_dim;
+      } else if (ch && ch[x]) {
+        px[x] = px[x] * (1 - o.alpha) + cv::Vec3b(30, 30, 230) * o.alpha;
+      }
+    }
+  }
+  return out;
+}
+
+report::HtmlPair HtmlPairOf(const std::string& title, const cv::Mat& query_bgr,
+                            const cv::Mat& db_bgr, const ChangeResult& r,
+                            const TrackResult* tracking, const ChangeMapOptions& o) {
+  report::HtmlPair p;
+  p.title = title;
+  p.query = query_bgr;
+  p.db = db_bgr;
+  p.query_warped = r.query_bgr_warped;
+  p.change_map = RenderChangeMap(db_bgr, r, o);
+  p.extra.push_back({"detected change (default detector)", RenderDetectedChange(db_bgr, r, o)});
+  if (tracking && tracking->visits.size() > 1)
+    p.region_labels = DrawRegionLabels(db_bgr, *tracking, 1);
+  char buf[96];
+  auto num = [&](double v, const char* fmt) {
+    std::snprintf(buf, sizeof buf, fmt, v);
+    return std::string(buf);
+  };
+  p.facts = {{"overlap of the database image", num(100 * r.overlap_fraction, "%.1f %%")},
+             {"mask IoU (paper)", num(r.iou.iou, "%.3f")},
+             {"mask IoU inside the overlap", num(r.overlap_iou.iou, "%.3f")},
+             {"SSIM inside the overlap", num(r.ssim.mean, "%.3f")},
+             {"detected change", std::to_string(r.detected.changed_px) + " px in " +
+                                     std::to_string(r.detected.regions) + " regions"}};
+  if (r.changed_area_m2)
+    p.facts.push_back({"mask change area", num(*r.changed_area_m2, "%.4f m²")});
+  std::string legend =
+      "Change map: green both masks, orange query only, blue database only, yellow the query's "
+      "frame; detected change in red.";
+  if (tracking) {
+    std::string counts;
+    const nlohmann::json c = tracking->Counts();
+    for (const auto& [label, n] : c.items()) {
+      if (n.get<int>() == 0) continue;
+      if (!counts.empty()) counts += ", ";
+      counts += label;
+      counts += ' ';
+      counts += std::to_string(n.get<int>());
+    }
+    p.facts.push_back({"region transitions", counts.empty() ? "none" : counts});
+    legend +=
+        " Region labels: green born, red dead, blue grow, orange shrink, grey same, magenta "
+        "split, yellow fuse.";
+  }
+  p.legend = legend;
+  return p;
+}
+
 }  // namespace underloc::change

@@ -10,6 +10,8 @@
 #include <vector>
 
 #include "underloc/change/compare.h"
+#include "underloc/change/regions.h"
+#include "underloc/report/html.h"
 
 namespace underloc::change {
 
@@ -40,6 +42,19 @@ cv::Mat RenderChangeMap(const cv::Mat& db_bgr, const ChangeResult& r,
 cv::Mat RenderWarpOverlay(const cv::Mat& db_bgr, const ChangeResult& r,
                           const std::vector<KeypointPair>& keypoints = {},
                           const ChangeMapOptions& options = {});
+
+// The default detector's change (ChangeResult::detected) in red over the database image, outside
+// the overlap dimmed.
+cv::Mat RenderDetectedChange(const cv::Mat& db_bgr, const ChangeResult& r,
+                             const ChangeMapOptions& options = {});
+
+// One compared pair as an HTML report shows it (report/html.h): both images, the warped query
+// over the database image (opacity slider), the change map, the detected change, the region
+// labels of `tracking` (visit 1, when given) and the main measures.
+report::HtmlPair HtmlPairOf(const std::string& title, const cv::Mat& query_bgr,
+                            const cv::Mat& db_bgr, const ChangeResult& r,
+                            const TrackResult* tracking = nullptr,
+                            const ChangeMapOptions& options = {});
 
 // A class label map (CV_16U) in its class-table colours (unknown ids black).
 cv::Mat RenderLabels(const cv::Mat& labels, const ClassTable& table);

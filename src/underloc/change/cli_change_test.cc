@@ -8,6 +8,7 @@
 #include <opencv2/imgproc.hpp>
 
 #include "underloc/core/fs.h"
+#include "underloc/report/browser_check.h"
 
 namespace {
 namespace fs = std::filesystem;
@@ -231,6 +232,16 @@ TEST_F(CliChange, TrackRegionsOverThreeVisits) {
   // Areas in cm^2 from the ground sampling: 2 mm per pixel = 0.04 cm^2 per pixel.
   EXPECT_NEAR(g["features"][0]["properties"]["area_cm2"].get<double>(),
               0.04 * g["features"][0]["properties"]["area_px"].get<double>(), 1e-9);
+
+  // The pair's page renders in a real browser (skipped without Chromium).
+  const underloc::report::BrowserCheck c = underloc::report::RenderInChromium(
+      out / "report.html", out / "shot.png", {1000, 1600}, false);
+  if (c.available) {
+    EXPECT_EQ(c.status, "ok") << c.status_text << c.console << c.message;
+    EXPECT_TRUE(c.console.empty()) << c.console;
+  }
+  EXPECT_NE(underloc::ReadFileToString(out / "report.html").find("<td>grow</td>"),
+            std::string::npos);
 
   // Tracking without class labels is a clear error, and --later-query needs --track.
   EXPECT_NE(RunCli(Base() + " --masks " + (dir_ / "masks").string() + " --track --out " +

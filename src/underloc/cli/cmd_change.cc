@@ -7,6 +7,7 @@
 #include <iostream>
 #include <memory>
 #include <opencv2/imgcodecs.hpp>
+#include <optional>
 
 #include "underloc/change/change_map.h"
 #include "underloc/change/compare.h"
@@ -19,6 +20,7 @@
 #include "underloc/core/fs.h"
 #include "underloc/geometry/homography.h"
 #include "underloc/pipeline/registration.h"
+#include "underloc/report/html.h"
 #ifdef UNDERLOC_CHANGE_SAM2
 #include "underloc/change/sam2_masks.h"
 #endif
@@ -179,6 +181,7 @@ int Run(ChangeArgs a) {
     throw Error("--cover-points and --track need class label maps on both sides (" +
                 masks.query.source + " gave none)");
   }
+  std::optional<TrackResult> tracked;
   if (a.track) {
     // Later visits of the same place, each registered to the database image with its own H.
     std::vector<ChangeResult> visits = {r};
@@ -191,7 +194,8 @@ int Run(ChangeArgs a) {
           CompareRegisteredPair(later, db, ReadHomographyFile(a.later_h[k]), lm, a.change));
       names.push_back(Stem(a.later_query[k]));
     }
-    const TrackResult t = TrackRegisteredVisits(visits, a.tracking);
+    tracked = TrackRegisteredVisits(visits, a.tracking);
+    const TrackResult& t = *tracked;
     const fs::path out(a.out);
     WriteFileAtomic(out / "regions.csv", RegionsCsv(t, r.classes, names));
     WriteFileAtomic(out / "transitions.csv", TransitionsCsv(t, r.classes, names));
@@ -236,6 +240,30 @@ int Run(ChangeArgs a) {
                      {"changed", t.changed},
                      {"skipped", t.problems.size()},
                      {"problems", t.problems}};
+  }
+  {
+    // One self-contained page of the pair (and its region labels when tracked).
+    report::HtmlReport html("UnderLoc change: " + fs::path(a.query).filename().string() + " -> " +
+                            fs::path(a.db).filename().string());
+    report::HtmlPair hp = HtmlPairOf(
+        fs::path(a.query).filename().string() + " -> " + fs::path(a.db).filename().string(), query,
+        db, r, tracked ? &*tracked : nullptr);
+    if (j.contains("transfer"))
+      hp.facts.push_back({"CoralNet points (inside / outside / changed)",
+                          j["transfer"]["inside"].dump() + " / " + j["transfer"]["outside"].dump() +
+                              " / " + j["transfer"]["changed"].dump()});
+    html.Pair(hp);
+    if (tracked) {
+      html.Heading("Region transitions");
+      std::vector<std::vector<std::string>> rows;
+      for (const auto& t : tracked->transitions)
+        rows.push_back({j["tracking"]["visits"][t.from_visit].get<std::string>() + " → " +
+                            j["tracking"]["visits"][t.to_visit].get<std::string>(),
+                        RegionLabelName(t.label), std::to_string(t.track),
+                        std::to_string(t.area_before_px), std::to_string(t.area_after_px)});
+      html.Table({"visits", "label", "track", "area before (px)", "area after (px)"}, rows);
+    }
+    html.Write(fs::path(a.out) / "report.html");
   }
   WriteJsonAtomic(fs::path(a.out) / "change.json", j);
   WriteFileAtomic(fs::path(a.out) / "change.csv",

@@ -10,6 +10,7 @@
 #include "underloc/core/error.h"
 #include "underloc/core/fs.h"
 #include "underloc/core/version.h"
+#include "underloc/report/html.h"
 #include "underloc/report/markdown.h"
 #include "underloc/report/plot.h"
 
@@ -248,6 +249,10 @@ void WriteBenchReport(const fs::path& dir, const BenchReportInput& in) {
       "`results.json` (every number and the configuration), `recall.csv`, `timing.csv`, "
       "`pr_<method>.csv`, `best_<method>.csv`, plots as PNG and SVG.\n";
   WriteFileAtomic(dir / "report.md", md);
+  // The same as one self-contained page (plots embedded), for a browser.
+  HtmlReport html(in.title);
+  html.Markdown(md.substr(md.find('\n') + 1), dir);  // the title is the page's own heading
+  html.Write(dir / "report.html");
 }
 
 }  // namespace underloc::report

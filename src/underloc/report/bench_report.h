@@ -6,6 +6,7 @@
 //   trajectory_map.{png,svg} DB/query positions, best matches true/false (paper Fig. 3 bottom)
 //   report.md               Table II (R@K, AP, filtered precision) and Table III (ms/query per
 //                           stage) layouts with the plots embedded.
+//   report.html             the same as one self-contained page (report/html.h)
 // `bench` is then a thin loop:
 //   GroundTruth gt = GroundTruth::Build(db_xy, query_xy, radius_m);
 //   for each method: MethodRun run = ...; results.push_back(EvaluateMethod(gt, run, eval_opts));

@@ -13,6 +13,12 @@
 
 namespace underloc::report {
 namespace {
+
+int CountOf(const std::string& s, const std::string& what) {
+  int n = 0;
+  for (std::size_t p = s.find(what); p != std::string::npos; p = s.find(what, p + 1)) ++n;
+  return n;
+}
 namespace fs = std::filesystem;
 using namespace underloc::eval;
 
@@ -76,6 +82,11 @@ TEST(BenchReport, SyntheticEndToEnd) {
     EXPECT_TRUE(fs::exists(dir / f)) << f;
     EXPECT_GT(fs::file_size(dir / f), 10u) << f;
   }
+  // report.html: the same content with the three plots embedded, nothing left to fetch.
+  const std::string html = ReadFileToString(dir / "report.html");
+  EXPECT_EQ(CountOf(html, "src=\"data:image/png;base64,"), 3);
+  EXPECT_EQ(html.find("is missing"), std::string::npos);
+  EXPECT_NE(html.find("<th>Method</th>"), std::string::npos);
   const auto j = ReadJsonFile(dir / "results.json");
   EXPECT_EQ(j["seed"], 9);
   EXPECT_FALSE(j["machine"].get<std::string>().empty());

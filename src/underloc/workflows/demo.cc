@@ -16,6 +16,7 @@
 #include "underloc/core/progress.h"
 #include "underloc/datasets/open_dataset.h"
 #include "underloc/geometry/homography.h"
+#include "underloc/report/html.h"
 #include "underloc/simulate/simulator.h"
 #include "underloc/simulate/truth.h"
 #include "underloc/workflows/bench.h"
@@ -138,6 +139,7 @@ nlohmann::json RunDemo(const DemoOptions& opt) {
   std::vector<double> ious;
   std::map<std::string, change::DetectionScores> pooled;
   TrackingVsTruth tracking;  // pooled over the pairs
+  std::vector<report::HtmlPair> html_pairs;
   const int n_change = std::min<int>(opt.change_pairs, static_cast<int>(accepted_pairs.size()));
   Progress progress("demo: change", n_change, opt.quiet);
   for (int p = 0; p < n_change; ++p) {
@@ -168,6 +170,15 @@ nlohmann::json RunDemo(const DemoOptions& opt) {
       WriteFileAtomic(pdir / "transitions.csv",
                       change::TransitionsCsv(tr, cr.classes, {"db", "query"}));
       change::WritePngAtomic(pdir / "region_labels.png", change::DrawRegionLabels(dbb, tr, 1));
+      report::HtmlPair hp = change::HtmlPairOf(
+          "visit 2 " + qim.name + " -> visit 1 " + dim.name, qb, dbb, cr, &tr);
+      char reg[160];
+      std::snprintf(reg, sizeof reg,
+                    "%d inliers of %d matches, %.2f px (corner error vs truth %.2f px)",
+                    b.registration.num_inliers, b.registration.num_matches,
+                    b.registration.error.bidirectional_px, corner_err[p]);
+      hp.facts.insert(hp.facts.begin(), {"registration", reg});
+      html_pairs.push_back(std::move(hp));
     }
     progress.Tick();
   }
@@ -263,10 +274,24 @@ nlohmann::json RunDemo(const DemoOptions& opt) {
   std::snprintf(buf, sizeof buf, "%.0f s (simulate %.0f, index+query+evaluate %.0f, change %.0f)",
                 total.ElapsedMs() / 1000, sim_ms / 1000, bench_ms / 1000, change_ms / 1000);
   row("time", buf);
-  md << "\nFiles: `report/report.md` (Recall@K, PR, trajectory map), `report/query/matches.csv`, "
-        "`change.csv`, `pairs/pair_*/` (change maps, warped-query overlays), `survey/` (the "
-        "simulated VSLAM-LAB sequences and truth).\n";
+  md << "\nFiles: `report.html` (everything below in one page, for a browser), "
+        "`report/report.md` (Recall@K, PR, trajectory map), `report/query/matches.csv`, "
+        "`change.csv`, `pairs/pair_*/` (change maps, warped-query overlays, region labels), "
+        "`survey/` (the simulated VSLAM-LAB sequences and truth).\n";
   WriteFileAtomic(opt.out / "summary.md", md.str());
+  {
+    // One self-contained page: the summary, the benchmark report and the drawn pairs.
+    report::HtmlReport html("UnderLoc demo (" + opt.preset + " preset, seed " +
+                            std::to_string(opt.seed) + ")");
+    const std::string m = md.str();
+    html.Markdown(m.substr(m.find('\n') + 1), opt.out);
+    const std::string bench_md = ReadFileToString(opt.out / "report" / "report.md");
+    html.Heading("Benchmark", 1);
+    html.Markdown(bench_md.substr(bench_md.find('\n') + 1), opt.out / "report");
+    html.Heading("Registered pairs", 1);
+    for (const auto& hp : html_pairs) html.Pair(hp);
+    html.Write(opt.out / "report.html");
+  }
   summary["markdown"] = md.str();
   return summary;
 }

@@ -4,6 +4,7 @@
 #include <cstdio>
 
 #include "underloc/core/fs.h"
+#include "underloc/report/browser_check.h"
 
 namespace underloc {
 namespace {
@@ -33,6 +34,25 @@ TEST(Demo, TinyEndToEndThroughTheCli) {
         "report/query/matches.csv", "change.csv", "summary.md", "survey/truth/manifest.json"})
     EXPECT_TRUE(fs::exists(out / f)) << f;
   EXPECT_TRUE(fs::exists(out / "pairs" / "pair_0"));
+  // report.html renders in a real browser: its script ran without error, every image decoded,
+  // one overlay slider per drawn pair, and the page is not blank.
+  const report::BrowserCheck c =
+      report::RenderInChromium(out / "report.html", out / "report-shot.png", {1280, 2400});
+  if (c.available) {
+    ASSERT_TRUE(c.message.empty()) << c.message;
+    EXPECT_EQ(c.status, "ok") << c.status_text << "\n" << c.console;
+    int drawn = 0;
+    for (const auto& e : fs::directory_iterator(out / "pairs")) drawn += e.is_directory();
+    EXPECT_NE(c.status_text.find(" " + std::to_string(drawn) + " sliders"), std::string::npos)
+        << c.status_text;
+    EXPECT_TRUE(c.console.empty()) << c.console;
+    ASSERT_EQ(c.screenshot.size(), cv::Size(1280, 2400));
+    cv::Scalar mean, sd;
+    cv::meanStdDev(c.screenshot, mean, sd);
+    EXPECT_GT(sd[0] + sd[1] + sd[2], 30.0) << "blank screenshot";
+  } else {
+    std::printf("report.html not opened in a browser: %s\n", c.message.c_str());
+  }
   for (const char* f : {"regions.csv", "transitions.csv", "region_labels.png"})
     EXPECT_TRUE(fs::exists(out / "pairs" / "pair_0" / f)) << f;
   // Region tracking on the true class maps (with our registration) finds a region on nearly every
