@@ -18,6 +18,7 @@ PACKAGES=(
   libcairo2-dev            # plots (PNG and SVG)
   libgeographiclib-dev     # WGS84 -> UTM for SQUIDLE+ imports
   libcurl4-openssl-dev     # `underloc import squidle --download`
+  libfaiss-dev             # approximate search of global descriptors (--search ivfpq|hnsw)
   python3-onnx             # writes the small ONNX models the onnx tests use (no weights)
   python3-opencv python3-numpy # the Python module's tests, the Python baseline in bench/
   pybind11-dev python3-dev # the Python module `underloc` (python/), for Debian's python3

@@ -200,6 +200,7 @@ CommandRegistrar reg(
       AddFeatureFlags(app, o.index.features);
       AddGlobalFlags(app, o.index.global);
       AddPcaFlags(app, o.index.pca);
+      AddSearchFlags(app, o.index.search);
       AddMatcherFlags(app, o.query.matcher);
       AddRerankFlags(app, o.query);
       AddRegistrationFlags(app, o.query.registration);

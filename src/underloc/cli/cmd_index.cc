@@ -93,6 +93,7 @@ CommandRegistrar reg(
       AddFeatureFlags(app, a->options.features);
       AddGlobalFlags(app, a->options.global);
       AddPcaFlags(app, a->options.pca);
+      AddSearchFlags(app, a->options.search);
       return [a]() { return Run(*a); };
     });
 

@@ -126,6 +126,7 @@ CommandRegistrar reg(
                      "Folder with the index's ONNX model files, when they moved since indexing");
       app.add_option("--global-model", a->open.global_model,
                      "The index's global model file, when it moved since indexing");
+      AddSearchQueryFlags(app, a->open);
       app.add_option("--threads", a->options.threads, "Worker threads")
           ->default_val(a->options.threads);
       app.add_option("--parallel", a->options.parallel,

@@ -111,6 +111,35 @@ void AddGlobalFlags(CLI::App& app, GlobalOptions& o) {
       ->default_val(m.threads);
 }
 
+void AddSearchFlags(CLI::App& app, SearchOptions& o) {
+  app.add_option("--search", o.backend,
+                 "Search of the global descriptors: exact | ivfpq | hnsw (FAISS, trained on the "
+                 "database and stored in the index as search.faiss)")
+      ->capture_default_str();
+  app.add_option("--search-pca-dim", o.pca_dim,
+                 "ivfpq/hnsw: PCA inside the search index to this many dimensions when the "
+                 "descriptor is longer (0 = none)")
+      ->capture_default_str();
+  app.add_option("--ivf-lists", o.ivf_lists, "ivfpq: inverted lists (0 = 4 sqrt(N))")
+      ->capture_default_str();
+  app.add_option("--pq-m", o.pq_m, "ivfpq: PQ sub-quantisers (0 = dimension / 8, at most 64)")
+      ->capture_default_str();
+  app.add_option("--hnsw-m", o.hnsw_m, "hnsw: neighbours per node")->capture_default_str();
+  app.add_option("--search-factory", o.factory,
+                 "ivfpq/hnsw: a FAISS index_factory string instead of the settings above")
+      ->capture_default_str();
+}
+
+void AddSearchQueryFlags(CLI::App& app, IndexOpenOptions& o) {
+  app.add_option("--nprobe", o.nprobe, "ivfpq index: inverted lists visited (0 = the index's)")
+      ->capture_default_str();
+  app.add_option("--ef-search", o.ef_search, "hnsw index: search breadth (0 = the index's)")
+      ->capture_default_str();
+  app.add_option("--refine", o.refine,
+                 "approximate index: candidates re-scored exactly per result (0 = the index's)")
+      ->capture_default_str();
+}
+
 void AddPcaFlags(CLI::App& app, PcaWhiteningOptions& o) {
   app.add_option("--pca-dim", o.dim,
                  "PCA-whitening of the global descriptors to this many dimensions, learned on "

@@ -17,5 +17,9 @@ void AddVladFlags(CLI::App& app, VladOptions& o);
 // --global NAME and the options of learned global models (--global-model, --global-width, ...).
 void AddGlobalFlags(CLI::App& app, GlobalOptions& o);
 void AddPcaFlags(CLI::App& app, PcaWhiteningOptions& o);
+// How an index searches its global descriptors (index, bench): --search and its build settings.
+void AddSearchFlags(CLI::App& app, SearchOptions& o);
+// Query-time settings of an approximate search index (query, bench).
+void AddSearchQueryFlags(CLI::App& app, IndexOpenOptions& o);
 
 }  // namespace underloc::cli

@@ -34,6 +34,7 @@ void IndexOptions::Check() const {
   features.Check();
   global.Check();
   pca.Check();
+  search.Check();
   if (threads < 1 || threads > 1024) throw OptionError("threads must be in [1, 1024]");
   if (shards < 1 || shards > 100000) throw OptionError("shards must be in [1, 100000]");
   if (shard < 0 || shard >= shards)
@@ -45,7 +46,8 @@ nlohmann::json IndexOptions::ToJson() const {
   return {{"preprocess", preprocess.ToJson()},
           {"features", features.ToJson()},
           {"global", global.ToJson()},
-          {"pca", pca.ToJson()}};
+          {"pca", pca.ToJson()},
+          {"search", search.ToJson()}};
 }
 
 IndexOptions IndexOptions::FromJson(const nlohmann::json& j) {
@@ -55,6 +57,7 @@ IndexOptions IndexOptions::FromJson(const nlohmann::json& j) {
   if (const auto* v = f.Find("features")) o.features = FeatureOptions::FromJson(*v);
   if (const auto* v = f.Find("global")) o.global = GlobalOptions::FromJson(*v);
   if (const auto* v = f.Find("pca")) o.pca = PcaWhiteningOptions::FromJson(*v);
+  if (const auto* v = f.Find("search")) o.search = SearchOptions::FromJson(*v);
   o.Check();
   return o;
 }
@@ -440,6 +443,37 @@ IndexSummary BuildIndex(const std::vector<ImageItem>& images, const fs::path& di
     }
     WriteMatrixFile(dir / "global.bin", global, names, prov);
   }
+  // The approximate search index of global.bin's rows, when asked for; kept when it was made
+  // from these rows with these options.
+  const fs::path search_path = dir / "search.faiss";
+  if (opt.search.backend == "exact") {
+    fs::remove(search_path);
+  } else {
+    nlohmann::json want = {{"producer", tags.producer},
+                           {"training_set", training_set},
+                           {"rows", names.size()},
+                           {"options", opt.search.ToJson()}};
+    bool have = false;
+    if (encoded && fs::exists(search_path)) {
+      try {
+        nlohmann::json h = AnnIndex::ReadHeader(ReadFileToString(search_path));
+        h.erase("description");
+        h.erase("kind");
+        have = h == want;
+      } catch (const Error&) {
+        have = false;
+      }
+    }
+    if (have) {
+      s.skipped_stages.push_back("search");
+    } else {
+      std::vector<std::string> gnames;
+      nlohmann::json gprov;
+      const RowMatrixXf global = ReadMatrixFile(dir / "global.bin", &gnames, &gprov);
+      const ThreadScope threads(opt.threads, opt.threads);
+      WriteFileAtomic(search_path, AnnIndex::Train(global, opt.search).Serialize(want));
+    }
+  }
   s.encode_ms = sw.ElapsedMs();
 
   // Stage 4, manifest: the index is complete once index.json exists.
@@ -600,8 +634,30 @@ Index Index::Open(const fs::path& dir, const IndexOpenOptions& open) {
         (idx.descriptor_->Dim() > 0 && idx.pca_.input_dim() != idx.descriptor_->Dim()))
       throw Error("index " + dir.string() + ": pca.bin does not belong to index.json (rebuild)");
   }
+  if (idx.options_.search.backend != "exact") {
+    const fs::path sp = dir / "search.faiss";
+    if (!fs::exists(sp))
+      throw Error("index " + dir.string() + " was built with --search " +
+                  idx.options_.search.backend + " but search.faiss is missing (rebuild)");
+    SearchOptions so = idx.options_.search;
+    if (open.nprobe > 0) so.nprobe = open.nprobe;
+    if (open.ef_search > 0) so.hnsw_ef_search = open.ef_search;
+    if (open.refine > 0) so.refine = open.refine;
+    nlohmann::json h;
+    auto ann = std::make_shared<AnnIndex>(AnnIndex::Deserialize(ReadFileToString(sp), so, &h));
+    if (h.value("producer", "") != idx.tags_.producer || ann->size() != idx.global_.rows())
+      throw Error("index " + dir.string() +
+                  ": search.faiss does not belong to index.json (rebuild)");
+    idx.ann_ = std::move(ann);
+  }
   return idx;
 }
+
+std::vector<std::vector<Neighbour>> Index::Search(const RowMatrixXf& queries, int k) const {
+  return ann_ ? ann_->Search(global_, queries, k) : ExactTopK(global_, queries, k);
+}
+
+std::string Index::SearchDescription() const { return ann_ ? ann_->Description() : "exact"; }
 
 Eigen::VectorXf Index::Describe(const PreparedImage& image, const LocalFeatures& features) const {
   const Eigen::VectorXf v = descriptor_->Describe(image, features);

@@ -12,11 +12,14 @@
 //                     PCA-whitening when the index has it)
 //   pca.bin           only with PCA-whitening (--pca-dim): mean and projection learned on the
 //                     database's global descriptors (retrieval/pca.h)
+//   search.faiss      only with an approximate search (--search ivfpq|hnsw): the FAISS index of
+//                     global.bin's rows, after a one-line JSON header (producer, options, rows)
 // BuildIndex runs four stages: extract (local features) -> train (the global descriptor, then
-// PCA) -> encode (global.bin) -> manifest (index.json, last: an index is complete once it
-// exists). Each stage is skipped when its artefact exists and was made by the same producer from
-// the same images. Every artefact records its producer tag; opening or extending an index with
-// other features, preprocessing or models is refused with an error that says what differs.
+// PCA) -> encode (global.bin, then search.faiss) -> manifest (index.json, last: an index is
+// complete once it exists). Each stage is skipped when its artefact exists and was made by the same
+// producer from the same images. Every artefact records its producer tag; opening or extending an
+// index with other features, preprocessing or models is refused with an error that says what
+// differs.
 #include <filesystem>
 #include <list>
 #include <memory>
@@ -29,6 +32,7 @@
 
 #include "underloc/features/features.h"
 #include "underloc/io/image.h"
+#include "underloc/retrieval/ann.h"
 #include "underloc/retrieval/global_descriptor.h"
 #include "underloc/retrieval/pca.h"
 #include "underloc/retrieval/vlad.h"
@@ -51,9 +55,12 @@ struct IndexOptions {
   FeatureOptions features;
   GlobalOptions global;     // the global descriptor (default VLAD)
   PcaWhiteningOptions pca;  // dim 0 (default): global descriptors as the descriptor gives them
-  int threads = 2;          // worker threads for extraction/encoding (>= 1)
-  bool strict = false;      // a bad image aborts the run instead of being skipped and reported
-  bool quiet = false;       // no progress output
+  // The search of the global descriptors: exact (default) or an approximate FAISS index trained
+  // on the database and stored as search.faiss (retrieval/ann.h).
+  SearchOptions search;
+  int threads = 2;      // worker threads for extraction/encoding (>= 1)
+  bool strict = false;  // a bad image aborts the run instead of being skipped and reported
+  bool quiet = false;   // no progress output
   // Scale-out (docs/scale.md): shard `shard` of `shards` extracts the local features of its
   // deterministic slice of the image list only (images [shard·n/shards, (shard+1)·n/shards) in the
   // given order) and writes features/ plus its own report shards/shard-<i>-of-<n>.json, no shared
@@ -118,6 +125,8 @@ struct IndexOpenOptions {
   std::string models_dir;    // replaces the stored folder of learned features/matchers/models
   std::string global_model;  // replaces the stored global model file
   int model_threads = 0;     // > 0: ONNX Runtime intra-op threads of the global model
+  // Query-time settings of an approximate search index (0: as stored in the index).
+  int nprobe = 0, ef_search = 0, refine = 0;
 };
 
 // A built index opened for querying.
@@ -137,6 +146,11 @@ class Index {
   const std::string& path(int i) const { return paths_[i]; }
   uint64_t content_hash(int i) const { return hashes_[i]; }
   const RowMatrixXf& global() const { return global_; }
+  // Top-k database images of each query descriptor row: exact, or through the index's approximate
+  // search (then re-scored exactly; retrieval/ann.h). Same contract as ExactTopK.
+  std::vector<std::vector<Neighbour>> Search(const RowMatrixXf& queries, int k) const;
+  // The search in use: "exact" or the FAISS factory string.
+  std::string SearchDescription() const;
   // The global descriptor of a preprocessed image and its local features made exactly as the
   // database's were: the index's descriptor (trained state loaded), then its PCA-whitening.
   Eigen::VectorXf Describe(const PreparedImage& image, const LocalFeatures& features) const;
@@ -159,7 +173,8 @@ class Index {
   std::vector<uint64_t> hashes_;
   RowMatrixXf global_;
   std::shared_ptr<GlobalDescriptor> descriptor_;
-  PcaWhitening pca_;  // dim() == 0: none
+  PcaWhitening pca_;                     // dim() == 0: none
+  std::shared_ptr<const AnnIndex> ann_;  // null: exact search
   struct Cache {
     std::mutex mu;
     std::list<int> order;

@@ -185,6 +185,60 @@ TEST(Pipeline, IndexQueryFindsTheRightPlace) {
   EXPECT_EQ(sj["accepted"], 3);
 }
 
+TEST(Pipeline, ApproximateSearchIsStoredReusedAndQueried) {
+  const auto s = MakeSurvey("ann");
+  const fs::path idx = Tmp("ann_idx");
+  IndexOptions o = SmallIndex();
+  o.search.backend = "hnsw";
+  o.search.refine = 1;  // the HNSW graph answers alone (k x refine < the database)
+  BuildIndex(ImageItemsFromFolder(s.db), idx, o);
+  ASSERT_TRUE(fs::exists(idx / "search.faiss"));
+  const Index index = Index::Open(idx);
+  EXPECT_EQ(index.SearchDescription(), "HNSW32");  // 8 rows: no PCA
+  EXPECT_EQ(index.options().search.backend, "hnsw");
+  // Every database descriptor finds itself first, scored exactly.
+  const auto self = index.Search(index.global(), 1);
+  for (int i = 0; i < index.size(); ++i) {
+    ASSERT_EQ(self[i].size(), 1u);
+    EXPECT_EQ(self[i][0].index, i);
+    EXPECT_NEAR(self[i][0].similarity, 1.0f, 1e-5f);
+  }
+  QueryOptions q;
+  q.top_k = 1;
+  q.quiet = true;
+  const auto run = RunQueries(index, ImageItemsFromFolder(s.queries), q);
+  const char* expect[] = {"db_01.jpg", "db_04.jpg", "db_06.jpg"};
+  for (int i = 0; i < 3; ++i) {
+    ASSERT_TRUE(run.results[i].ok) << run.results[i].error;
+    EXPECT_EQ(index.key(run.results[i].candidates[0].db), expect[i]);
+  }
+  // Rebuilt with the same options: reused; with others: made again.
+  const std::string bytes = ReadFileToString(idx / "search.faiss");
+  auto again = BuildIndex(ImageItemsFromFolder(s.db), idx, o);
+  EXPECT_NE(std::find(again.skipped_stages.begin(), again.skipped_stages.end(), "search"),
+            again.skipped_stages.end());
+  o.search.hnsw_m = 16;
+  again = BuildIndex(ImageItemsFromFolder(s.db), idx, o);
+  EXPECT_EQ(std::find(again.skipped_stages.begin(), again.skipped_stages.end(), "search"),
+            again.skipped_stages.end());
+  EXPECT_NE(ReadFileToString(idx / "search.faiss"), bytes);
+  EXPECT_EQ(Index::Open(idx).SearchDescription(), "HNSW16");
+  // A missing search index is an error naming it; ivfpq refuses a database too small for it.
+  fs::remove(idx / "search.faiss");
+  try {
+    Index::Open(idx);
+    ADD_FAILURE() << "opened without search.faiss";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("search.faiss"), std::string::npos) << e.what();
+  }
+  o.search.backend = "ivfpq";
+  EXPECT_THROW(BuildIndex(ImageItemsFromFolder(s.db), idx, o), Error);
+  // Back to exact: the search index is removed.
+  BuildIndex(ImageItemsFromFolder(s.db), idx, SmallIndex());
+  EXPECT_FALSE(fs::exists(idx / "search.faiss"));
+  EXPECT_EQ(Index::Open(idx).SearchDescription(), "exact");
+}
+
 TEST(Pipeline, PcaWhitenedIndexStoresTheModelAndQueriesThroughIt) {
   const auto s = MakeSurvey("pca");
   const fs::path idx = Tmp("pca_idx");

@@ -156,7 +156,7 @@ void Relocalizer::State::Process(const cv::Mat& bgr, uint64_t hash, bool has_has
   r.times.global_ms = sw.ElapsedMs();
   sw.Reset();
   const RowMatrixXf gq = g.transpose();
-  const auto nn = ExactTopK(index.global(), gq, std::max(k, opt.retrieve_k))[0];
+  const auto nn = index.Search(gq, std::max(k, opt.retrieve_k))[0];
   if (opt.global_score_range) {
     // The farthest database image is the nearest one of the negated descriptor.
     const RowMatrixXf neg = -gq;
