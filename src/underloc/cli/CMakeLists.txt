@@ -36,8 +36,12 @@ install(TARGETS underloc_cli RUNTIME DESTINATION bin)
 
 underloc_add_test(cli/cli_test SOURCES cli_test.cc
   DEPS underloc_core underloc_geometry underloc_testsupport nlohmann_json::nlohmann_json)
+# Fault injection through the binary: kills at every artefact boundary, failing writes, the lock.
+underloc_add_test(cli/crash_test SOURCES crash_test.cc
+  DEPS underloc_core underloc_testsupport nlohmann_json::nlohmann_json)
 if(UNDERLOC_BUILD_TESTS)
   add_dependencies(cli_cli_test underloc_cli)
+  add_dependencies(cli_crash_test underloc_cli)
 endif()
 
 # Learned global descriptors through the binary, with the onnx stage's small test models.

@@ -1,16 +1,13 @@
 // Integration tests through the `underloc` binary.
 #include <gtest/gtest.h>
-#include <signal.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
 #include <algorithm>
-#include <chrono>
 #include <cstdio>
 #include <fstream>
 #include <nlohmann/json.hpp>
 #include <opencv2/imgcodecs.hpp>
-#include <thread>
 
 #include "underloc/core/fs.h"
 #include "underloc/geometry/homography.h"
@@ -121,39 +118,17 @@ TEST(CliGraf, RetrievalOfGraf1AmongUnrelatedImages) {
   EXPECT_TRUE(best == "graf2.png" || best == "graf3.png") << best;
 }
 
-TEST(Cli, IndexQueryAndResumeAfterKill) {
+// Kills and resumes are tested with the fault-injection hook in crash_test.cc.
+TEST(Cli, IndexAndQuery) {
   const auto s = testing::WriteSyntheticSurvey(Tmp("survey"), 10, {2, 7});
-  const fs::path clean = Tmp("idx_clean"), killed = Tmp("idx_killed");
+  const fs::path clean = Tmp("idx_clean");
   auto r = Cli("index --quiet --vlad-clusters 16 --images " + s.db.string() + " --out " +
                clean.string());
   ASSERT_EQ(r.code, 0) << r.out;
-  // Start an index run, kill it hard once it has written a feature file, then rerun it.
-  const pid_t pid = fork();
-  if (pid == 0) {
-    execl(UNDERLOC_CLI_PATH, UNDERLOC_CLI_PATH, "index", "--quiet", "--threads", "1",
-          "--vlad-clusters", "16", "--images", s.db.c_str(), "--out", killed.c_str(),
-          static_cast<char*>(nullptr));
-    _exit(127);
-  }
-  const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(60);
-  auto count = [&] {
-    int n = 0;
-    if (fs::exists(killed / "features"))
-      for (const auto& e : fs::directory_iterator(killed / "features"))
-        n += e.path().extension() == ".ulf";
-    return n;
-  };
-  while (count() < 2 && std::chrono::steady_clock::now() < deadline)
-    std::this_thread::sleep_for(std::chrono::milliseconds(5));
-  kill(pid, SIGKILL);
-  int st = 0;
-  waitpid(pid, &st, 0);
-  EXPECT_FALSE(fs::exists(killed / "index.json")) << "the run finished before it was killed";
   r = Cli("index --quiet --vlad-clusters 16 --images " + s.db.string() + " --out " +
-          killed.string());
+          clean.string());
   ASSERT_EQ(r.code, 0) << r.out;
-  EXPECT_NE(r.out.find("reused"), std::string::npos);
-  EXPECT_EQ(ReadFileToString(clean / "global.bin"), ReadFileToString(killed / "global.bin"));
+  EXPECT_NE(r.out.find("(0 new, 10 reused, 0 failed)"), std::string::npos) << r.out;
 
   const fs::path out = Tmp("query_out");
   r = Cli("query --quiet --top-k 3 --index " + clean.string() + " --images " + s.queries.string() +

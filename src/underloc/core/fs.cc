@@ -1,38 +1,109 @@
 #include "underloc/core/fs.h"
 
+#include <fcntl.h>
 #include <unistd.h>
 
 #include <atomic>
+#include <cerrno>
 #include <cstdio>
+#include <cstring>
 #include <fstream>
 #include <sstream>
 
+#include "underloc/core/atomic_file.h"
 #include "underloc/core/error.h"
+#include "underloc/core/fault.h"
 
 namespace underloc {
 namespace fs = std::filesystem;
 
+namespace {
+
+constexpr std::string_view kTempMarker = ".tmp.";
+
+[[noreturn]] void ThrowWriteError(const fs::path& path, const char* step, int err) {
+  std::string m = "cannot write ";
+  m.append(path.string()).append(" (").append(step).append("): ").append(std::strerror(err));
+  throw Error(m);
+}
+
+// Writes all of `data` to `fd`; false with errno set on failure.
+bool WriteAll(int fd, std::string_view data) {
+  while (!data.empty()) {
+    const ssize_t n = ::write(fd, data.data(), data.size());
+    if (n < 0) {
+      if (errno == EINTR) continue;
+      return false;
+    }
+    data.remove_prefix(static_cast<std::size_t>(n));
+  }
+  return true;
+}
+
+// Applies a fault of fault::At(site, path): kills the process, or sets errno and says "fail".
+bool Faulted(std::string_view site, const fs::path& path) {
+  const fault::Hit h = fault::At(site, path);
+  if (h.action == fault::Action::kAbort) fault::Kill();
+  if (h.action == fault::Action::kFail) {
+    errno = h.error;
+    return true;
+  }
+  return false;
+}
+
+}  // namespace
+
 void WriteFileAtomic(const fs::path& path, std::string_view data) {
   static std::atomic<unsigned> counter{0};
-  if (path.has_parent_path()) fs::create_directories(path.parent_path());
-  fs::path tmp = path;
-  tmp += ".tmp." + std::to_string(::getpid()) + "." + std::to_string(counter++);
-  {
-    std::FILE* f = std::fopen(tmp.c_str(), "wb");
-    if (!f) throw Error("cannot open for writing: " + tmp.string());
-    const bool ok = std::fwrite(data.data(), 1, data.size(), f) == data.size() &&
-                    std::fflush(f) == 0 && ::fsync(::fileno(f)) == 0;
-    std::fclose(f);
-    if (!ok) {
-      fs::remove(tmp);
-      throw Error("failed writing " + path.string());
+  if (path.has_parent_path()) {
+    std::error_code ec;
+    fs::create_directories(path.parent_path(), ec);
+    if (ec) {
+      std::string m = "cannot write ";
+      m.append(path.string())
+          .append(": cannot create its folder ")
+          .append(path.parent_path().string())
+          .append(": ")
+          .append(ec.message());
+      throw Error(m);
     }
   }
-  std::error_code ec;
-  fs::rename(tmp, path, ec);
-  if (ec) {
-    fs::remove(tmp);
-    throw Error("cannot rename " + tmp.string() + " to " + path.string() + ": " + ec.message());
+  fs::path tmp = path;
+  tmp += std::string(kTempMarker) + std::to_string(::getpid()) + "." + std::to_string(counter++);
+  const int fd = ::open(tmp.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
+  if (fd < 0) ThrowWriteError(path, "open", errno);
+  auto fail = [&](const char* step) {
+    const int err = errno;
+    ::close(fd);
+    std::error_code ec;
+    fs::remove(tmp, ec);
+    ThrowWriteError(path, step, err);
+  };
+  {
+    const fault::Hit h = fault::At("write", path);
+    if (h.action == fault::Action::kAbort) {
+      // Killed in the middle of the write: half of the data reaches the temporary file.
+      WriteAll(fd, data.substr(0, data.size() / 2));
+      fault::Kill();
+    }
+    if (h.action == fault::Action::kFail) {
+      errno = h.error;
+      fail("write");
+    }
+  }
+  if (!WriteAll(fd, data)) fail("write");
+  if (Faulted("fsync", path) || ::fsync(fd) != 0) fail("fsync");
+  if (::close(fd) != 0) {
+    const int err = errno;
+    std::error_code ec;
+    fs::remove(tmp, ec);
+    ThrowWriteError(path, "close", err);
+  }
+  if (Faulted("rename", path) || ::rename(tmp.c_str(), path.c_str()) != 0) {
+    const int err = errno;
+    std::error_code ec;
+    fs::remove(tmp, ec);
+    ThrowWriteError(path, "rename", err);
   }
 }
 
@@ -40,11 +111,34 @@ void WriteJsonAtomic(const fs::path& path, const nlohmann::json& j) {
   WriteFileAtomic(path, j.dump(2) + "\n");
 }
 
+void CopyFileAtomic(const fs::path& from, const fs::path& to) {
+  WriteFileAtomic(to, ReadFileToString(from));
+}
+
+bool IsAtomicWriteTemporary(const fs::path& path) {
+  // <name>.tmp.<pid>.<n>: the two last dot-separated parts are numbers.
+  const std::string n = path.filename().string();
+  const auto at = n.rfind(kTempMarker);
+  if (at == std::string::npos || at == 0) return false;
+  const std::string rest = n.substr(at + kTempMarker.size());
+  const auto dot = rest.find('.');
+  if (dot == std::string::npos || dot == 0 || dot + 1 == rest.size()) return false;
+  for (std::size_t i = 0; i < rest.size(); ++i)
+    if (i != dot && (rest[i] < '0' || rest[i] > '9')) return false;
+  return true;
+}
+
 std::string ReadFileToString(const fs::path& path) {
+  if (Faulted("read", path)) {
+    std::string m = "cannot read file: ";
+    m.append(path.string()).append(": ").append(std::strerror(errno));
+    throw Error(m);
+  }
   std::ifstream in(path, std::ios::binary);
   if (!in) throw Error("cannot read file: " + path.string());
   std::ostringstream ss;
   ss << in.rdbuf();
+  if (in.bad()) throw Error("cannot read file: " + path.string());
   return ss.str();
 }
 

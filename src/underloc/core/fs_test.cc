@@ -2,6 +2,7 @@
 
 #include <gtest/gtest.h>
 
+#include "underloc/core/atomic_file.h"
 #include "underloc/core/error.h"
 
 namespace underloc {
@@ -25,6 +26,32 @@ TEST(Fs, MissingFileNamesThePath) {
     FAIL();
   } catch (const Error& e) {
     EXPECT_NE(std::string(e.what()).find("/nonexistent/x.json"), std::string::npos);
+  }
+}
+
+TEST(Fs, CopyFileAtomicAndTemporaryNames) {
+  const fs::path dir = fs::path(UNDERLOC_TEST_TMP) / "fs_test_copy";
+  fs::remove_all(dir);
+  WriteFileAtomic(dir / "a.bin", std::string("x\0y", 3));
+  CopyFileAtomic(dir / "a.bin", dir / "sub" / "b.bin");
+  EXPECT_EQ(ReadFileToString(dir / "sub" / "b.bin"), std::string("x\0y", 3));
+  EXPECT_TRUE(IsAtomicWriteTemporary("idx/index.json.tmp.123.0"));
+  EXPECT_FALSE(IsAtomicWriteTemporary("idx/index.json"));
+  EXPECT_FALSE(IsAtomicWriteTemporary("idx/a.tmp.x.1"));
+  EXPECT_FALSE(IsAtomicWriteTemporary(".tmp.1.2"));
+}
+
+// A parent that is a file: the error names the path and the reason.
+TEST(Fs, WriteUnderAFileNamesThePath) {
+  const fs::path dir = fs::path(UNDERLOC_TEST_TMP) / "fs_test_notdir";
+  fs::remove_all(dir);
+  WriteFileAtomic(dir / "f", "x");
+  try {
+    WriteFileAtomic(dir / "f" / "g.json", "{}");
+    FAIL();
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find((dir / "f" / "g.json").string()), std::string::npos);
+    EXPECT_NE(std::string(e.what()).find("Not a directory"), std::string::npos) << e.what();
   }
 }
 

@@ -11,6 +11,7 @@
 #include <thread>
 
 #include "underloc/core/error.h"
+#include "underloc/core/fault.h"
 #include "underloc/core/progress.h"
 #include "underloc/datasets/csv.h"
 #include "underloc/datasets/squidle.h"
@@ -78,6 +79,15 @@ size_t WriteCallback(char* data, size_t size, size_t nmemb, void* user) {
     }
   }
   const size_t n = size * nmemb;
+  if (const fault::Hit h = fault::At("download", s->part)) {
+    if (h.action == fault::Action::kAbort) {  // killed mid-body: half of this chunk lands
+      std::fwrite(data, 1, n / 2, s->f);
+      std::fflush(s->f);
+      fault::Kill();
+    }
+    s->failed_write = true;
+    return 0;
+  }
   if (std::fwrite(data, 1, n, s->f) != n) {
     s->failed_write = true;
     return 0;
@@ -197,7 +207,12 @@ DownloadReport DownloadFiles(const std::vector<DownloadItem>& items_in,
       std::lock_guard<std::mutex> lock(mu);
       if (reason.empty()) {
         std::error_code ec;
-        fs::rename(part, final_path, ec);
+        if (const fault::Hit h = fault::At("download-rename", final_path)) {
+          if (h.action == fault::Action::kAbort) fault::Kill();
+          ec = std::error_code(h.error, std::generic_category());
+        } else {
+          fs::rename(part, final_path, ec);
+        }
         if (ec) {
           failures.push_back({i, {item.row, item.url, "cannot rename: " + ec.message()}});
         } else {

@@ -6,7 +6,9 @@
 #include <arpa/inet.h>
 #include <gtest/gtest.h>
 #include <netinet/in.h>
+#include <signal.h>
 #include <sys/socket.h>
+#include <sys/wait.h>
 #include <unistd.h>
 
 #include <atomic>
@@ -18,6 +20,7 @@
 
 #include "underloc/core/error.h"
 #include "underloc/core/fs.h"
+#include "underloc/core/shell_for_tests.h"
 #include "underloc/datasets/vslamlab.h"
 
 namespace underloc::datasets {
@@ -225,6 +228,81 @@ TEST(Download, BadOptionsAndNames) {
 int RunCli(const std::string& cmd) {
   const int rc = std::system((cmd + " > /dev/null 2>&1").c_str());
   return WIFEXITED(rc) ? WEXITSTATUS(rc) : -1;
+}
+
+using Ran = underloc::testing::ShellResult;
+Ran RunCapture(const std::string& cmd) { return underloc::testing::RunShell(cmd); }
+
+std::map<std::string, std::string> TreeOf(const fs::path& root) {
+  std::map<std::string, std::string> files;
+  for (const auto& e : fs::recursive_directory_iterator(root))
+    if (e.is_regular_file())
+      files[fs::relative(e.path(), root).generic_string()] = ReadFileToString(e.path());
+  return files;
+}
+
+// `import squidle --download` killed in the middle of every body chunk and at every rename of a
+// finished download: the rerun resumes (a Range request for what the .part holds) and gives the
+// files and the sequence of an uninterrupted run; a .part is never taken for a finished file.
+TEST(Download, ImportDownloadKilledAnywhereResumes) {
+  if (!HaveDownloadSupport()) GTEST_SKIP() << "built without libcurl";
+  const fs::path cli = UNDERLOC_CLI_PATH;
+  if (!fs::exists(cli)) GTEST_SKIP() << "underloc binary not built: " << cli;
+  TestServer srv;
+  srv.files["/m/a.jpg"] = "\xFF\xD8\xFF" + Body(40000, 'a');  // several write chunks
+  srv.files["/m/b.jpg"] = "\xFF\xD8\xFF" + Body(30000, 'b');
+  srv.Start();
+  const fs::path root = Fresh("kill");
+  WriteFileAtomic(root / "export.csv",
+                  "path_best,timestamp_start,pose.lat,pose.lon,pose.dep\n" + srv.Url("/m/a.jpg") +
+                      ",2018-07-18 03:00:00,26.6361,127.8653,37\n" + srv.Url("/m/b.jpg") +
+                      ",2018-07-18 03:00:01,26.6362,127.8654,37\n");
+  auto cmd = [&](const std::string& run, const std::string& fault) {
+    std::string c = fault.empty() ? "unset UNDERLOC_FAULT; " : "UNDERLOC_FAULT=" + fault + " ";
+    c.append("exec '").append(cli.string()).append("' import squidle '");
+    c.append((root / "export.csv").string()).append("' --images '");
+    c.append((root / run / "imgs").string()).append("' --out '");
+    c.append((root / run / "seq").string()).append("' --download --downloads 1 --retries 0");
+    return c;
+  };
+  ASSERT_EQ(RunCapture(cmd("clean", "")).code, 0);
+  const auto want = TreeOf(root / "clean" / "seq");
+  int kills = 0;
+  for (const char* site : {"download", "download-rename"}) {
+    for (int n = 1; n < 100; ++n) {
+      fs::remove_all(root / "killed");
+      const std::string fault = std::string(site) + ":" + std::to_string(n) + ":abort";
+      const Ran k = RunCapture(cmd("killed", fault));
+      if (!k.killed) {
+        EXPECT_EQ(k.code, 0) << fault << ": " << k.out;
+        break;
+      }
+      ++kills;
+      for (const char* f : {"a.jpg", "b.jpg"}) {  // only a finished file carries its name
+        if (fs::exists(root / "killed" / "imgs" / f)) {
+          EXPECT_EQ(ReadFileToString(root / "killed" / "imgs" / f),
+                    srv.files[std::string("/m/") + f]);
+        }
+      }
+      const Ran r = RunCapture(cmd("killed", ""));
+      ASSERT_EQ(r.code, 0) << fault << ", rerun: " << r.out;
+      EXPECT_EQ(ReadFileToString(root / "killed" / "imgs" / "a.jpg"), srv.files["/m/a.jpg"]);
+      EXPECT_EQ(ReadFileToString(root / "killed" / "imgs" / "b.jpg"), srv.files["/m/b.jpg"]);
+      EXPECT_FALSE(fs::exists(root / "killed" / "imgs" / "a.jpg.part"));
+      auto got = TreeOf(root / "killed" / "seq");
+      ASSERT_EQ(got.size(), want.size()) << fault;
+      for (const auto& [rel, bytes] : want) {
+        // The sequence's files name the folder they were written in; compare with it replaced.
+        std::string g = got[rel];
+        const std::string from = (root / "killed").string(), to = (root / "clean").string();
+        for (std::size_t p; (p = g.find(from)) != std::string::npos;) g.replace(p, from.size(), to);
+        EXPECT_TRUE(g == bytes) << fault << ": " << rel;
+      }
+    }
+  }
+  EXPECT_GE(kills, 4);  // a.jpg in >= 3 chunks, b.jpg in >= 2, and 2 renames
+  EXPECT_GE(srv.Requests("/m/a.jpg"), 3);
+  srv.Stop();
 }
 
 TEST(Download, ImportSquidleDownloadEndToEnd) {

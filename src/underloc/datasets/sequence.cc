@@ -10,6 +10,7 @@
 #include <set>
 #include <sstream>
 
+#include "underloc/core/atomic_file.h"
 #include "underloc/core/error.h"
 #include "underloc/core/fs.h"
 #include "underloc/core/version.h"
@@ -179,12 +180,9 @@ Sequence WriteSequence(const Sequence& seq, const fs::path& out_dir,
       std::error_code ec;
       fs::remove(dst, ec);
       switch (options.copy_mode) {
-        case ImageCopyMode::kCopy: {
-          const fs::path tmp = dst.string() + ".tmp";
-          fs::copy_file(im.path, tmp, fs::copy_options::overwrite_existing, ec);
-          if (!ec) fs::rename(tmp, dst, ec);
+        case ImageCopyMode::kCopy:
+          CopyFileAtomic(im.path, dst);
           break;
-        }
         case ImageCopyMode::kSymlink:
           fs::create_symlink(fs::absolute(im.path), dst, ec);
           break;

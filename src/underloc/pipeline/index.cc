@@ -11,7 +11,9 @@
 #include <map>
 #include <opencv2/core/utility.hpp>
 
+#include "underloc/core/atomic_file.h"
 #include "underloc/core/error.h"
+#include "underloc/core/file_lock.h"
 #include "underloc/core/fs.h"
 #include "underloc/core/json_fields.h"
 #include "underloc/core/progress.h"
@@ -156,11 +158,43 @@ void CheckSchema(const nlohmann::json& m, const fs::path& dir) {
                 ": rebuild it with `underloc index`");
 }
 
+// Takes the index folder's lock (IDX/index.lock): exclusive for a run that writes the shared
+// artefacts, shared for runs that write only their own feature files (shards). Under the
+// exclusive lock the temporaries of killed runs are removed: nothing reads them, and no other
+// writer can own one.
+std::unique_ptr<FileLock> LockIndexFolder(const fs::path& dir, bool shared) {
+  std::error_code ec;
+  fs::create_directories(dir, ec);
+  if (ec) throw Error("cannot create index folder " + dir.string() + ": " + ec.message());
+  auto lock = std::make_unique<FileLock>(
+      dir / "index.lock", shared ? FileLock::Mode::kShared : FileLock::Mode::kExclusive, "index");
+  if (!shared) {
+    for (const fs::path& d : {dir, dir / "features", dir / "shards"}) {
+      if (!fs::is_directory(d)) continue;
+      for (const auto& e : fs::directory_iterator(d))
+        if (IsAtomicWriteTemporary(e.path()) || e.path().extension() == ".tmp")
+          fs::remove(e.path(), ec);
+    }
+  }
+  return lock;
+}
+
+IndexSummary BuildIndexUnlocked(const std::vector<ImageItem>& images, const fs::path& dir,
+                                const IndexOptions& opt);
+
 }  // namespace
 
 IndexSummary BuildIndex(const std::vector<ImageItem>& images, const fs::path& dir,
                         const IndexOptions& opt) {
   opt.Check();
+  if (images.empty()) throw Error("no images to index");
+  const auto lock = LockIndexFolder(dir, opt.features_only || opt.shards > 1);
+  return BuildIndexUnlocked(images, dir, opt);
+}
+
+namespace {
+IndexSummary BuildIndexUnlocked(const std::vector<ImageItem>& images, const fs::path& dir,
+                                const IndexOptions& opt) {
   Stopwatch total;
   IndexSummary s;
   s.total = static_cast<int>(images.size());
@@ -458,6 +492,7 @@ IndexSummary BuildIndex(const std::vector<ImageItem>& images, const fs::path& di
   s.total_ms = total.ElapsedMs();
   return s;
 }
+}  // namespace
 
 IndexSummary MergeShards(const std::vector<fs::path>& shard_dirs,
                          const std::vector<ImageItem>& images, const fs::path& dir,
@@ -505,6 +540,7 @@ IndexSummary MergeShards(const std::vector<fs::path>& shard_dirs,
     if (!by_shard.count(i))
       throw Error("index merge: shard " + std::to_string(i) + " of " + std::to_string(n) +
                   " is missing");
+  const auto lock = LockIndexFolder(dir, false);
   fs::create_directories(dir / "features");
   for (const auto& [d, r] : reports) {
     for (const auto& im : r.at("images")) {
@@ -515,15 +551,11 @@ IndexSummary MergeShards(const std::vector<fs::path>& shard_dirs,
       if (fs::exists(dst)) continue;
       std::error_code ec;
       fs::create_hard_link(src, dst, ec);
-      if (ec) {
-        const fs::path tmp = dst.string() + ".merge.tmp";
-        fs::copy_file(src, tmp, fs::copy_options::overwrite_existing);
-        fs::rename(tmp, dst);
-      }
+      if (ec) CopyFileAtomic(src, dst);
     }
   }
   if (images.empty()) return {};
-  return BuildIndex(images, dir, options);
+  return BuildIndexUnlocked(images, dir, options);
 }
 
 IndexSummary Index::Build(const std::vector<ImageItem>& images, const fs::path& dir,

@@ -11,6 +11,7 @@
 #include <string>
 #include <vector>
 
+#include "underloc/core/atomic_file.h"
 #include "underloc/core/error.h"
 #include "underloc/core/fs.h"
 #include "underloc/core/progress.h"
@@ -61,17 +62,23 @@ void WriteImage(const fs::path& path, const cv::Mat& img, int jpeg_quality) {
   WriteFileAtomic(path, std::string_view(reinterpret_cast<const char*>(buf.data()), buf.size()));
 }
 
-// Refuses to write over anything that is not an earlier simulator output.
+// Refuses to write over anything that is not an earlier simulator output, finished or killed: a
+// marker file, written before anything else, claims the folder.
 void PrepareOutput(const fs::path& out) {
-  if (!fs::exists(out)) {
-    fs::create_directories(out);
+  const fs::path marker = out / ".underloc-simulate";
+  bool empty = !fs::exists(out);
+  if (!empty && fs::is_directory(out)) {  // the marker's own temporary counts as nothing
+    empty = true;
+    for (const auto& e : fs::directory_iterator(out)) empty &= IsAtomicWriteTemporary(e.path());
+  }
+  if (empty) {
+    WriteFileAtomic(marker, "written by underloc simulate\n");
     return;
   }
   if (!fs::is_directory(out)) throw Error("simulate: output is not a folder: " + out.string());
-  if (fs::is_empty(out)) return;
   const fs::path manifest = out / "truth" / "manifest.json";
-  bool ours = false;
-  if (fs::exists(manifest)) {
+  bool ours = fs::exists(marker);
+  if (!ours && fs::exists(manifest)) {
     try {
       ours = ReadJsonFile(manifest).value("schema", "") == kTruthSchema;
     } catch (const Error&) {
