@@ -93,8 +93,14 @@ int RunSquidle(const ImportArgs& a) {
     if (a.images.empty()) throw OptionError("--download needs --images DIR (the destination)");
     DownloadOptions d = a.download_options;
     d.dir = a.images;
+    d.require_image = true;
     const auto items = SquidleDownloadItems(a.input);
     const DownloadReport r = DownloadFiles(items, d);
+    if (a.strict && !r.failures.empty()) {
+      const auto& f = r.failures.front();
+      throw Error(a.input + ":" + std::to_string(f.row) + ": download failed: " + f.url + " (" +
+                  f.reason + ") (--strict)");
+    }
     download_failures = "row,url,reason\n";
     for (const auto& f : r.failures) {
       spdlog::warn("{}:{}: download failed: {} ({})", a.input, f.row, f.url, f.reason);
@@ -181,6 +187,10 @@ underloc::cli::CommandRegistrar reg(
       sq->add_option("--retries", a->download_options.retries, "Extra attempts per failed download")
           ->capture_default_str();
       sq->add_option("--timeout", a->download_options.timeout_s, "Seconds per download attempt")
+          ->capture_default_str();
+      sq->add_option("--max-bytes", a->download_options.max_bytes,
+                     "Size cap per downloaded file in bytes (a larger one is refused)")
+          ->check(CLI::PositiveNumber)
           ->capture_default_str();
       AddWriteFlags(sq, *a);
       sq->callback([mode] { *mode = "squidle"; });

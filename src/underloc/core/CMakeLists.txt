@@ -4,7 +4,7 @@ if(NOT UNDERLOC_GIT_REV)
   set(UNDERLOC_GIT_REV unknown)
 endif()
 underloc_add_library(core
-  SOURCES allocator.cc fault.cc file_lock.cc fs.cc progress.cc version.cc thread_scope.cc
+  SOURCES allocator.cc fault.cc file_lock.cc fs.cc progress.cc safe_path.cc version.cc thread_scope.cc
   PUBLIC_DEPS nlohmann_json::nlohmann_json BLAS::BLAS
   PRIVATE_DEPS opencv_core OpenMP::OpenMP_CXX)
 target_compile_definitions(underloc_core PRIVATE

@@ -4,6 +4,7 @@
 
 #include "underloc/core/atomic_file.h"
 #include "underloc/core/error.h"
+#include "underloc/core/safe_path.h"
 
 namespace underloc {
 namespace {
@@ -53,6 +54,38 @@ TEST(Fs, WriteUnderAFileNamesThePath) {
     EXPECT_NE(std::string(e.what()).find((dir / "f" / "g.json").string()), std::string::npos);
     EXPECT_NE(std::string(e.what()).find("Not a directory"), std::string::npos) << e.what();
   }
+}
+
+TEST(SafePath, OneRuleForEveryUntrustedName) {
+  for (const char* ok : {"a.jpg", "img 1.jpg", "..a.jpg", "a..jpg", "é.jpg"})
+    EXPECT_EQ(UnsafePathReason(ok, PathShape::kFlat), "") << ok;
+  EXPECT_EQ(UnsafePathReason("2015/images/q.jpg", PathShape::kSubfolders), "");
+  const std::pair<std::string, std::string> bad[] = {
+      {"", "empty"},
+      {"..", "'..' component"},
+      {".", "'.' component"},
+      {"../x.jpg", "folder separator"},
+      {"/etc/passwd", "absolute path"},
+      {"a\\b.jpg", "backslash"},
+      {std::string("a\0b", 3), "NUL"},
+      {"a\nb", "control character"},
+      {"a\x7f", "control character"},
+  };
+  for (const auto& [name, why] : bad)
+    EXPECT_NE(UnsafePathReason(name, PathShape::kFlat).find(why), std::string::npos) << name;
+  EXPECT_NE(UnsafePathReason("a/../../b", PathShape::kSubfolders).find("'..'"), std::string::npos);
+  EXPECT_NE(UnsafePathReason("a//b", PathShape::kSubfolders).find("empty"), std::string::npos);
+  EXPECT_THROW(SafeJoin("/out", "../x", PathShape::kSubfolders), UnsafePathError);
+  EXPECT_EQ(SafeJoin("/out", "a/b.jpg", PathShape::kSubfolders), fs::path("/out/a/b.jpg"));
+  // A symbolic link inside the output tree.
+  const fs::path dir = fs::path(UNDERLOC_TEST_TMP) / "fs_test_symlink";
+  fs::remove_all(dir);
+  fs::create_directories(dir / "out");
+  fs::create_symlink("/tmp", dir / "out" / "sub");
+  EXPECT_THROW(SafeJoinForWriting(dir / "out", "sub/x.jpg", PathShape::kSubfolders),
+               UnsafePathError);
+  EXPECT_EQ(SafeJoinForWriting(dir / "out", "new/x.jpg", PathShape::kSubfolders),
+            dir / "out" / "new" / "x.jpg");
 }
 
 TEST(Fs, CsvEscape) {

@@ -26,14 +26,18 @@ struct DownloadOptions {
   long connect_timeout_s = 15;   // per attempt
   long timeout_s = 300;          // whole transfer, per attempt
   long low_speed_bytes_s = 100;  // abort an attempt slower than this (B/s) for timeout_s/10 s
-  bool quiet = false;            // no progress line
-  void Check() const;            // throws OptionError
+  // Size cap per file: a body (or a Content-Length) above it is refused and not retried.
+  long long max_bytes = 256LL << 20;
+  // Refuse a text/* Content-Type and a body that starts like no image format OpenCV reads.
+  bool require_image = false;
+  bool quiet = false;  // no progress line
+  void Check() const;  // throws OptionError
 };
 
 struct DownloadFailure {
   std::size_t row = 0;
   std::string url;
-  std::string reason;  // "HTTP 404", "Timeout was reached", ...
+  std::string reason;  // "HTTP 404", "Timeout was reached", "refused: file name ...", ...
 };
 
 struct DownloadReport {
@@ -44,8 +48,14 @@ struct DownloadReport {
 };
 
 bool HaveDownloadSupport();
-// Downloads every item (duplicate file names are fetched once). Never throws for a failed file:
-// failures are listed in the report; throws only for bad options or missing libcurl.
+// Downloads every item (duplicate file names are fetched once) into `<name>.part`, renamed to
+// `<name>` only once complete (and, with require_image, an image): nothing partial ever carries
+// the final name. A transient failure (timeout, stall, dropped connection, 5xx) is retried and
+// its .part kept, so a later run resumes it with a Range request; a permanent one (4xx, HTML,
+// over the size cap, a redirect loop) removes the .part. A name that could write outside `dir`
+// (core/safe_path.h; also a symbolic link at `<name>.part`) is refused for its row alone. Never
+// throws for a failed file: failures are listed in the report with their rows; throws only for
+// bad options or missing libcurl.
 DownloadReport DownloadFiles(const std::vector<DownloadItem>& items,
                              const DownloadOptions& options);
 

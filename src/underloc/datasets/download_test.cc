@@ -6,6 +6,7 @@
 #include <arpa/inet.h>
 #include <gtest/gtest.h>
 #include <netinet/in.h>
+#include <poll.h>
 #include <signal.h>
 #include <sys/socket.h>
 #include <sys/wait.h>
@@ -32,6 +33,11 @@ class TestServer {
   std::map<std::string, std::string> files;  // path → body
   std::map<std::string, int> fail_first;     // path → 500 responses before success
   std::set<std::string> ignore_range;        // paths that answer 200 to a Range request
+  // Misbehaviour per path: "stall" (headers and 10 bytes, then nothing), "drop" (the first
+  // response closes half-way through the body), "long" (Content-Length 1000 above the body),
+  // "loop" (a redirect to itself), "html" (Content-Type text/html), "endless" (a body that
+  // never ends).
+  std::map<std::string, std::string> mode;
 
   void Start() {
     fd_ = ::socket(AF_INET, SOCK_STREAM, 0);
@@ -96,13 +102,31 @@ class TestServer {
       const auto e = req.find("\r\n", r + 2);
       range = req.substr(r + 15, e - r - 15);
     }
-    std::string head, body;
+    std::string head, body, how;
+    std::size_t send_only = std::string::npos;  // "drop": bytes sent before closing
     {
       std::lock_guard<std::mutex> l(mu_);
       ++requests_[path];
       ranges_[path] = range;
       auto f = files.find(path);
-      if (f == files.end()) {
+      how = mode.count(path) ? mode[path] : "";
+      if (how == "drop" && requests_[path] > 1) how.clear();
+      if (how == "loop") {
+        head = "HTTP/1.1 302 Found\r\nLocation: " + path + "\r\nContent-Length: 0\r\n";
+      } else if (how == "stall" || how == "endless") {
+        head = "HTTP/1.1 200 OK\r\nContent-Type: image/jpeg\r\n";
+      } else if (f != files.end() && how == "drop") {
+        body = f->second;
+        send_only = body.size() / 2;
+        head = "HTTP/1.1 200 OK\r\nContent-Length: " + std::to_string(body.size()) + "\r\n";
+      } else if (f != files.end() && how == "long") {
+        body = f->second;
+        head = "HTTP/1.1 200 OK\r\nContent-Length: " + std::to_string(body.size() + 1000) + "\r\n";
+      } else if (f != files.end() && how == "html") {
+        body = f->second;
+        head = "HTTP/1.1 200 OK\r\nContent-Type: text/html\r\nContent-Length: " +
+               std::to_string(body.size()) + "\r\n";
+      } else if (f == files.end()) {
         head = "HTTP/1.1 404 Not Found\r\nContent-Length: 0\r\n";
       } else if (fail_first[path] > 0) {
         --fail_first[path];
@@ -123,13 +147,30 @@ class TestServer {
         head = "HTTP/1.1 200 OK\r\nContent-Length: " + std::to_string(body.size()) + "\r\n";
       }
     }
-    const std::string resp = head + "Connection: close\r\n\r\n" + body;
-    for (std::size_t sent = 0; sent < resp.size();) {
-      const ssize_t n = ::send(c, resp.data() + sent, resp.size() - sent, MSG_NOSIGNAL);
-      if (n <= 0) break;
-      sent += n;
+    std::string resp = head;
+    resp.append("Connection: close\r\n\r\n").append(body.substr(0, send_only));
+    if (how == "stall") resp.append("\xFF\xD8\xFF stall");
+    bool ok = SendAll(c, resp);
+    if (how == "endless") {
+      const std::string chunk(1 << 16, 'x');
+      while (ok && !stop_) ok = SendAll(c, chunk);
+    }
+    if (how == "stall") {
+      // Hold the connection open, sending nothing, until the client gives up (or the test ends).
+      pollfd p{c, POLLIN, 0};
+      char b[256];
+      while (!stop_ && ::poll(&p, 1, 20) >= 0)
+        if ((p.revents & (POLLIN | POLLHUP | POLLERR)) && ::recv(c, b, sizeof b, 0) <= 0) break;
     }
     ::close(c);
+  }
+  static bool SendAll(int c, const std::string& s) {
+    for (std::size_t sent = 0; sent < s.size();) {
+      const ssize_t n = ::send(c, s.data() + sent, s.size() - sent, MSG_NOSIGNAL);
+      if (n <= 0) return false;
+      sent += n;
+    }
+    return true;
   }
   int fd_ = -1;
   int port_ = 0;
@@ -220,9 +261,102 @@ TEST(Download, BadOptionsAndNames) {
   o.dir = Fresh("bad");
   o.parallel = 0;
   EXPECT_THROW(DownloadFiles({}, o), OptionError);
-  if (!HaveDownloadSupport()) return;
-  o.parallel = 1;
-  EXPECT_THROW(DownloadFiles({{"http://127.0.0.1:1/x", "../x", 3}}, o), Error);
+}
+
+// Every way a server can misbehave, one row each: each row is retried (when it may succeed) or
+// not, and reported; the size cap and the timeouts hold; nothing partial or refused is left under
+// a final name.
+TEST(Download, MisbehavingServer) {
+  if (!HaveDownloadSupport()) GTEST_SKIP() << "built without libcurl";
+  TestServer srv;
+  const std::string jpeg = "\xFF\xD8\xFF" + Body(30000, 'j');
+  for (const char* p : {"/ok.jpg", "/drop.jpg", "/long.jpg", "/html.jpg", "/fake.jpg"})
+    srv.files[p] = jpeg;
+  srv.files["/fake.jpg"] = "<html><body>login</body></html>";
+  srv.files["/e500.jpg"] = jpeg;
+  srv.fail_first["/e500.jpg"] = 100;  // always 500
+  srv.mode["/drop.jpg"] = "drop";
+  srv.mode["/long.jpg"] = "long";
+  srv.mode["/html.jpg"] = "html";
+  srv.mode["/stall.jpg"] = "stall";
+  srv.mode["/loop.jpg"] = "loop";
+  srv.mode["/endless.jpg"] = "endless";
+  srv.Start();
+  const fs::path dir = Fresh("misbehaving");
+  std::vector<DownloadItem> items;
+  std::size_t row = 2;
+  for (const char* n :
+       {"ok", "drop", "long", "html", "fake", "e500", "e404", "stall", "loop", "endless"})
+    items.push_back({srv.Url("/" + std::string(n) + ".jpg"), std::string(n) + ".jpg", row++});
+  DownloadOptions o = Fast(dir);
+  o.retries = 1;
+  o.timeout_s = 2;  // the stall is cut after max(1, 2/10) s below 100 B/s
+  o.max_bytes = 200000;
+  o.require_image = true;
+  const DownloadReport r = DownloadFiles(items, o);
+  srv.Stop();
+  std::map<std::string, std::string> failed;  // file name -> reason
+  for (const auto& f : r.failures) failed[items[f.row - 2].file_name] = f.reason;
+  EXPECT_EQ(r.downloaded, 2u);  // ok, and drop on its second try (resumed)
+  EXPECT_EQ(r.resumed, 1u);
+  EXPECT_EQ(ReadFileToString(dir / "ok.jpg"), jpeg);
+  EXPECT_EQ(ReadFileToString(dir / "drop.jpg"), jpeg);
+  EXPECT_EQ(srv.LastRange("/drop.jpg"), std::to_string(jpeg.size() / 2) + "-");
+  EXPECT_EQ(failed.size(), 8u);
+  EXPECT_NE(failed["html.jpg"].find("text/html, not an image"), std::string::npos);
+  EXPECT_NE(failed["fake.jpg"].find("not an image"), std::string::npos);
+  EXPECT_EQ(failed["e500.jpg"], "HTTP 500");
+  EXPECT_EQ(failed["e404.jpg"], "HTTP 404");
+  EXPECT_NE(failed["loop.jpg"].find("redirect"), std::string::npos) << failed["loop.jpg"];
+  EXPECT_NE(failed["endless.jpg"].find("size cap of 200000 bytes"), std::string::npos);
+  EXPECT_FALSE(failed["stall.jpg"].empty());
+  EXPECT_FALSE(failed["long.jpg"].empty());
+  // Retried: what may succeed later; not retried: what cannot.
+  EXPECT_EQ(srv.Requests("/e500.jpg"), 2);
+  EXPECT_EQ(srv.Requests("/stall.jpg"), 2);
+  EXPECT_EQ(srv.Requests("/e404.jpg"), 1);
+  EXPECT_EQ(srv.Requests("/html.jpg"), 1);
+  EXPECT_EQ(srv.Requests("/endless.jpg"), 1);
+  for (const auto& [name, reason] : failed) {
+    EXPECT_FALSE(fs::exists(dir / name)) << name << ": " << reason;
+    // Garbage is removed; a transient failure keeps its .part for a later run to resume.
+    if (name != "stall.jpg" && name != "long.jpg") {
+      EXPECT_FALSE(fs::exists(dir / (name + ".part"))) << name;
+    }
+  }
+}
+
+TEST(Download, NamesThatCouldWriteOutsideAreRefusedRowByRow) {
+  if (!HaveDownloadSupport()) GTEST_SKIP() << "built without libcurl";
+  TestServer srv;
+  srv.files["/good.jpg"] = "\xFF\xD8\xFF good";
+  srv.Start();
+  const fs::path dir = Fresh("names") / "images";
+  fs::create_directories(dir);
+  const fs::path outside = dir.parent_path() / "outside.jpg";
+  WriteFileAtomic(outside, "do not touch");
+  fs::create_symlink(outside, dir / "link.jpg.part");  // planted in the output tree
+  const std::string url = srv.Url("/good.jpg");
+  const std::vector<DownloadItem> items = {
+      {url, "../outside.jpg", 2}, {url, "/tmp/abs.jpg", 3}, {url, std::string("a\0b.jpg", 7), 4},
+      {url, "a\nb.jpg", 5},       {url, "sub/x.jpg", 6},    {url, "..", 7},
+      {url, "link.jpg", 8},       {url, "good.jpg", 9}};
+  DownloadOptions o = Fast(dir);
+  o.require_image = true;
+  const DownloadReport r = DownloadFiles(items, o);
+  srv.Stop();
+  EXPECT_EQ(r.downloaded, 1u);
+  ASSERT_EQ(r.failures.size(), 7u);
+  for (std::size_t i = 0; i < 7; ++i) {
+    EXPECT_EQ(r.failures[i].row, i + 2);
+    EXPECT_EQ(r.failures[i].reason.rfind("refused: ", 0), 0u) << r.failures[i].reason;
+  }
+  EXPECT_NE(r.failures[2].reason.find("NUL"), std::string::npos);
+  EXPECT_NE(r.failures[3].reason.find("'a\\x0ab.jpg' has a control character"), std::string::npos)
+      << r.failures[3].reason;
+  EXPECT_NE(r.failures[6].reason.find("symbolic link"), std::string::npos);
+  EXPECT_EQ(ReadFileToString(outside), "do not touch");
+  EXPECT_EQ(ReadFileToString(dir / "good.jpg"), "\xFF\xD8\xFF good");
 }
 
 int RunCli(const std::string& cmd) {
@@ -305,13 +439,47 @@ TEST(Download, ImportDownloadKilledAnywhereResumes) {
   srv.Stop();
 }
 
+// One `..%2F` URL among good rows: that row alone is refused (with its row number) and reported;
+// the others are downloaded and imported. --strict makes it fatal.
+TEST(Download, ImportSkipsAnUnsafeNameAndImportsTheRest) {
+  if (!HaveDownloadSupport()) GTEST_SKIP() << "built without libcurl";
+  const fs::path cli = UNDERLOC_CLI_PATH;
+  if (!fs::exists(cli)) GTEST_SKIP() << "underloc binary not built: " << cli;
+  TestServer srv;
+  srv.files["/m/a.jpg"] = "\xFF\xD8\xFF a";
+  srv.files["/m/b.jpg"] = "\xFF\xD8\xFF b";
+  srv.files["/m/../evil.jpg"] = "\xFF\xD8\xFF evil";
+  srv.Start();
+  const fs::path d = Fresh("unsafe");
+  WriteFileAtomic(d / "export.csv",
+                  "path_best,timestamp_start,pose.lat,pose.lon,pose.dep\n" + srv.Url("/m/a.jpg") +
+                      ",2018-07-18 03:00:00,26.6361,127.8653,37\n" + srv.Url("/m/..%2Fevil.jpg") +
+                      ",2018-07-18 03:00:01,26.6362,127.8654,37\n" + srv.Url("/m/b.jpg") +
+                      ",2018-07-18 03:00:02,26.6363,127.8655,37\n");
+  const std::string base = "'" + cli.string() + "' import squidle '" + (d / "export.csv").string() +
+                           "' --images '" + (d / "imgs").string() + "' --download --retries 0";
+  Ran r = RunCapture(base + " --out '" + (d / "seq").string() + "'");
+  ASSERT_EQ(r.code, 0) << r.out;
+  EXPECT_EQ(ReadVslamLab(d / "seq").images.size(), 2u);
+  EXPECT_FALSE(fs::exists(d / "evil.jpg"));
+  const std::string issues = ReadFileToString(d / "seq" / "import_issues.csv");
+  EXPECT_NE(issues.find("3,unsafe file name,file name '../evil.jpg' has a folder separator"),
+            std::string::npos)
+      << issues;
+  EXPECT_NE(ReadFileToString(d / "seq" / "download_failures.csv").find("3,"), std::string::npos);
+  r = RunCapture(base + " --strict --out '" + (d / "strict").string() + "'");
+  EXPECT_EQ(r.code, 2) << r.out;
+  EXPECT_NE(r.out.find("export.csv:3: download failed"), std::string::npos) << r.out;
+  srv.Stop();
+}
+
 TEST(Download, ImportSquidleDownloadEndToEnd) {
   if (!HaveDownloadSupport()) GTEST_SKIP() << "built without libcurl";
   const fs::path cli = UNDERLOC_CLI_PATH;
   if (!fs::exists(cli)) GTEST_SKIP() << "underloc binary not built: " << cli;
   TestServer srv;
-  srv.files["/media/a.jpg"] = Body(2000, 'a');
-  srv.files["/media/b.jpg"] = Body(2100, 'b');
+  srv.files["/media/a.jpg"] = "\xFF\xD8\xFF" + Body(2000, 'a');
+  srv.files["/media/b.jpg"] = "\xFF\xD8\xFF" + Body(2100, 'b');
   srv.Start();
   const fs::path d = Fresh("cli");
   WriteFileAtomic(d / "export.csv",

@@ -13,6 +13,7 @@
 #include "underloc/core/atomic_file.h"
 #include "underloc/core/error.h"
 #include "underloc/core/fs.h"
+#include "underloc/core/safe_path.h"
 #include "underloc/core/version.h"
 
 namespace underloc::datasets {
@@ -100,7 +101,8 @@ Sequence WriteSequence(const Sequence& seq, const fs::path& out_dir,
   if (fs::exists(out_dir) && !fs::is_empty(out_dir) && !options.overwrite) {
     throw Error("output folder is not empty: " + out_dir.string() + " (use overwrite)");
   }
-  const fs::path rgb_dir = out_dir / "rgb_0";
+  // A symbolic link at rgb_0 would take every image write outside the output folder.
+  const fs::path rgb_dir = SafeJoinForWriting(out_dir, "rgb_0", PathShape::kSubfolders);
   fs::create_directories(rgb_dir);
   Sequence out = seq;
   out.root = fs::absolute(out_dir);
@@ -142,6 +144,8 @@ Sequence WriteSequence(const Sequence& seq, const fs::path& out_dir,
     const SequenceImage& im = seq.images[i];
     std::string file = im.path.filename().string();
     if (file.empty()) throw Error("write sequence: image " + std::to_string(i) + " has no path");
+    if (const std::string why = UnsafePathReason(file, PathShape::kFlat); !why.empty())
+      throw UnsafePathError("write sequence: image " + std::to_string(i) + ": " + why);
     if (used.count(file)) file = std::to_string(i) + "_" + file;
     used.insert(file);
     const fs::path dst = rgb_dir / file;

@@ -9,6 +9,7 @@
 
 #include "underloc/core/error.h"
 #include "underloc/core/fs.h"
+#include "underloc/core/safe_path.h"
 #include "underloc/datasets/csv.h"
 #include "underloc/datasets/utm.h"
 
@@ -224,6 +225,11 @@ SquidleImport ReadSquidleExport(const fs::path& csv, const SquidleOptions& optio
       }
     }
     const std::string file = MediaFileName(media);
+    // The name the image gets in the sequence (and in a download): never outside the folder.
+    if (const std::string why = UnsafePathReason(file, PathShape::kFlat); !why.empty()) {
+      reject(row, "unsafe file name", why);
+      continue;
+    }
     if (auto it = seen_media.find(media); it != seen_media.end()) {
       reject(row, "duplicate media", "duplicate media of row " + std::to_string(it->second));
       continue;

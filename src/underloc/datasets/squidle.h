@@ -12,8 +12,9 @@
 //
 // Rows are reported with their line number (header = line 1) and skipped, or the import fails
 // under `strict`: missing/NaN/out-of-range coordinates, negative or NaN depth, an unparsable
-// timestamp, a duplicate of an earlier row's media (same path_best or same file name), a missing
-// image file. Nothing else is dropped.
+// timestamp, a duplicate of an earlier row's media (same path_best or same file name), a file name
+// that could write outside the output folder (core/safe_path.h: `..`, a separator after
+// percent-decoding, control characters), a missing image file. Nothing else is dropped.
 #include <array>
 #include <filesystem>
 #include <optional>
