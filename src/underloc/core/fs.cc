@@ -13,6 +13,7 @@
 #include "underloc/core/atomic_file.h"
 #include "underloc/core/error.h"
 #include "underloc/core/fault.h"
+#include "underloc/core/input_limits.h"
 
 namespace underloc {
 namespace fs = std::filesystem;
@@ -142,14 +143,56 @@ std::string ReadFileToString(const fs::path& path) {
   return ss.str();
 }
 
-nlohmann::json ReadJsonFile(const fs::path& path) {
+namespace {
+[[noreturn]] void ThrowTooLarge(const fs::path& path, std::uintmax_t size, std::size_t max) {
+  std::string m = path.string();
+  m.append(": ").append(std::to_string(size)).append(" bytes, larger than the limit of ");
+  m.append(std::to_string(max)).append(" bytes for this kind of file");
+  throw Error(m);
+}
+}  // namespace
+
+void CheckInputLimits(std::string_view text, const fs::path& path, const InputLimits& limits) {
+  if (text.size() > limits.max_bytes) ThrowTooLarge(path, text.size(), limits.max_bytes);
+  int depth = 0;
+  char quote = 0;  // inside a string: its quote character
+  for (std::size_t i = 0; i < text.size(); ++i) {
+    const char c = text[i];
+    if (quote) {
+      if (c == '\\' && quote == '"') {
+        ++i;
+      } else if (c == quote) {
+        quote = 0;
+      }
+    } else if (c == '"' || c == '\'') {
+      quote = c;
+    } else if (c == '[' || c == '{') {
+      if (++depth > limits.max_depth) {
+        std::string m = path.string();
+        m.append(": nested deeper than ").append(std::to_string(limits.max_depth));
+        m.append(" levels (at byte ").append(std::to_string(i)).append(")");
+        throw Error(m);
+      }
+    } else if ((c == ']' || c == '}') && depth > 0) {
+      --depth;
+    }
+  }
+}
+
+nlohmann::json ReadJsonFileLimited(const fs::path& path, const InputLimits& limits) {
+  std::error_code ec;
+  const auto size = fs::file_size(path, ec);
+  if (!ec && size > limits.max_bytes) ThrowTooLarge(path, size, limits.max_bytes);
   const std::string text = ReadFileToString(path);
+  CheckInputLimits(text, path, limits);
   try {
     return nlohmann::json::parse(text);
   } catch (const nlohmann::json::exception& e) {
     throw Error("invalid JSON in " + path.string() + ": " + e.what());
   }
 }
+
+nlohmann::json ReadJsonFile(const fs::path& path) { return ReadJsonFileLimited(path, {}); }
 
 std::string CsvEscape(std::string_view field) {
   if (field.find_first_of(",\"\n\r") == std::string_view::npos) return std::string(field);

@@ -4,6 +4,7 @@
 
 #include "underloc/core/atomic_file.h"
 #include "underloc/core/error.h"
+#include "underloc/core/input_limits.h"
 #include "underloc/core/safe_path.h"
 
 namespace underloc {
@@ -86,6 +87,25 @@ TEST(SafePath, OneRuleForEveryUntrustedName) {
                UnsafePathError);
   EXPECT_EQ(SafeJoinForWriting(dir / "out", "new/x.jpg", PathShape::kSubfolders),
             dir / "out" / "new" / "x.jpg");
+}
+
+TEST(InputLimits, JsonDepthAndSize) {
+  const fs::path dir = fs::path(UNDERLOC_TEST_TMP) / "fs_test_limits";
+  fs::remove_all(dir);
+  WriteFileAtomic(dir / "deep.json", std::string(65, '[') + std::string(65, ']'));
+  try {
+    ReadJsonFile(dir / "deep.json");
+    FAIL();
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("deep.json: nested deeper than 64"), std::string::npos)
+        << e.what();
+  }
+  // Brackets inside strings are text.
+  WriteFileAtomic(dir / "text.json", "{\"a\": \"" + std::string(100, '[') + "\\\"\"}");
+  EXPECT_EQ(ReadJsonFile(dir / "text.json")["a"].get<std::string>().size(), 101u);
+  WriteFileAtomic(dir / "ok.json", std::string(64, '[') + std::string(64, ']'));
+  EXPECT_NO_THROW(ReadJsonFile(dir / "ok.json"));
+  EXPECT_THROW(ReadJsonFileLimited(dir / "text.json", {.max_bytes = 10, .max_depth = 64}), Error);
 }
 
 TEST(Fs, CsvEscape) {

@@ -7,6 +7,7 @@
 
 #include "underloc/core/error.h"
 #include "underloc/core/fs.h"
+#include "underloc/core/safe_path.h"
 #include "underloc/datasets/csv.h"
 
 namespace underloc::datasets {
@@ -116,6 +117,7 @@ Sequence ReadColmapText(const fs::path& dir_in, const ColmapOptions& options) {
     // Names may contain spaces: the rest of the line.
     std::string name = f[9];
     for (std::size_t j = 10; j < f.size(); ++j) name += " " + f[j];
+    RequireSafeName(name, PathShape::kSubfolders, where);
     double qw = v[0], qx = v[1], qy = v[2], qz = v[3];
     const double norm = std::sqrt(qw * qw + qx * qx + qy * qy + qz * qz);
     if (norm < 1e-12) throw Error(where + ": zero quaternion");

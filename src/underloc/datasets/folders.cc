@@ -1,6 +1,7 @@
 #include "underloc/datasets/folders.h"
 
 #include "underloc/core/error.h"
+#include "underloc/core/safe_path.h"
 #include "underloc/datasets/csv.h"
 #include "underloc/datasets/utm.h"
 #include "underloc/io/image.h"
@@ -58,6 +59,7 @@ Sequence ReadVprFolder(const fs::path& dir_in) {
     SequenceImage im;
     im.path = p;
     im.name = fs::relative(p, dir).string();
+    RequireSafeName(im.name, PathShape::kSubfolders, p.string());
     im.position = Position{*e, *n, std::nullopt};
     seq.images.push_back(im);
     if (seq.utm_zone.empty() && f.size() >= 5 && !f[3].empty() && !f[4].empty()) {
@@ -100,6 +102,7 @@ Sequence ReadPositionsCsv(const fs::path& csv, const PositionsCsvOptions& option
     }
     const std::string& name = t.Field(row, c_img);
     if (name.empty()) throw Error(t.Where(row) + ": empty 'image'");
+    RequireSafeName(name, PathShape::kSubfolders, t.Where(row));
     const auto a = ParseFiniteDouble(t.Field(row, c_a));
     const auto b = ParseFiniteDouble(t.Field(row, c_b));
     if (!a || !b) {

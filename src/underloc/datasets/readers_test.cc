@@ -393,6 +393,59 @@ TEST(Colmap, CentresFromPosesAndPrefixSplit) {
   ExpectErrorWith([&] { ReadColmapText(d); }, {"images.txt:1", "IMAGE_ID"});
 }
 
+// Image names from COLMAP images.txt, a positions CSV and rgb.csv / rgb.txt that leave their
+// folder (or carry control characters) are refused with the file and row, by the one rule of
+// core/safe_path.h.
+TEST(UntrustedNames, TraversalIsRefusedWithFileAndRow) {
+  const fs::path d = Fresh("untrusted");
+  const fs::path m = d / "sparse" / "0";
+  fs::create_directories(m);
+  WriteFileAtomic(m / "cameras.txt", "1 PINHOLE 640 480 500 500 320 240\n");
+  for (const char* name : {"../../etc/passwd", "/etc/passwd", "a/../../b.jpg"}) {
+    WriteFileAtomic(m / "images.txt", std::string("1 1 0 0 0 1 2 3 1 ") + name + "\n\n");
+    ExpectErrorWith([&] { ReadColmapText(d); }, {"images.txt:1: refused: file name", name});
+  }
+  Touch(d / "ok.jpg");
+  WriteFileAtomic(d / "positions.csv", "image,x,y\nok.jpg,1,2\n../up.jpg,3,4\n");
+  ExpectErrorWith([&] { ReadPositionsCsv(d / "positions.csv"); },
+                  {"positions.csv:3: refused", "'../up.jpg' has a '..' component"});
+  WriteFileAtomic(d / "positions.csv", "image,x,y\n\"a\tb.jpg\",1,2\n");
+  ExpectErrorWith([&] { ReadPositionsCsv(d / "positions.csv"); },
+                  {"positions.csv:2: refused", "control character"});
+  const fs::path v = Fresh("untrusted_vslamlab");
+  WriteFileAtomic(v / "rgb.csv", "ts_rgb_0 (ns),path_rgb_0\n1,rgb_0/a.png\n2,../../b.png\n");
+  ExpectErrorWith([&] { ReadVslamLab(v); }, {"rgb.csv:3: refused", "'../../b.png'"});
+  fs::remove(v / "rgb.csv");
+  WriteFileAtomic(v / "rgb.txt", "# legacy\n1.0 /abs/a.png\n");
+  ExpectErrorWith([&] { ReadVslamLab(v); }, {"rgb.txt:2: refused", "absolute path"});
+  // VPR folder names come from the listing: a control character in one is refused too.
+  const fs::path vpr = Fresh("untrusted_vpr");
+  Touch(vpr / "@1@2@\x01.jpg");
+  ExpectErrorWith([&] { ReadVprFolder(vpr); }, {"refused", "control character"});
+}
+
+// A symbolic link at OUT/rgb_0 would send every image outside the output folder.
+TEST(UntrustedNames, WriteSequenceRefusesASymlinkedImageFolder) {
+  const fs::path src = WriteCurrent("symlink_src");
+  const fs::path out = Fresh("symlink_out"), elsewhere = Fresh("symlink_elsewhere");
+  fs::create_symlink(elsewhere, out / "rgb_0");
+  WriteSequenceOptions w;
+  w.overwrite = true;
+  ExpectErrorWith([&] { WriteSequence(ReadVslamLab(src), out, w); }, {"symbolic link"});
+  EXPECT_TRUE(fs::is_empty(elsewhere));
+}
+
+// YAML inputs: a size cap and a nesting cap before yaml-cpp parses anything.
+TEST(InputLimits, CalibrationYamlDepthAndSize) {
+  const fs::path d = Fresh("yaml_limits");
+  WriteFileAtomic(d / "calibration.yaml", "cameras: " + std::string(100, '[') + "\n");
+  ExpectErrorWith([&] { ReadCalibrationYaml(d / "calibration.yaml"); },
+                  {"calibration.yaml", "nested deeper than 64 levels"});
+  WriteFileAtomic(d / "calibration.yaml", "# " + std::string((16 << 20) + 1, 'x') + "\n");
+  ExpectErrorWith([&] { ReadCalibrationYaml(d / "calibration.yaml"); },
+                  {"calibration.yaml", "larger than the limit"});
+}
+
 TEST(OpenDataset, UnknownLayoutSaysWhatItLookedFor) {
   const fs::path d = Fresh("unknown");
   Touch(d / "x.txt");

@@ -7,6 +7,8 @@
 
 #include "underloc/core/error.h"
 #include "underloc/core/fs.h"
+#include "underloc/core/input_limits.h"
+#include "underloc/core/safe_path.h"
 #include "underloc/datasets/csv.h"
 
 namespace underloc::datasets {
@@ -133,6 +135,7 @@ std::optional<PinholeCalibration> ReadCalibrationYaml(const fs::path& path) {
     const auto nl = text.find('\n');
     text = nl == std::string::npos ? std::string() : text.substr(nl + 1);
   }
+  CheckInputLimits(text, path, {.max_bytes = std::size_t{16} << 20, .max_depth = 64});
   YAML::Node root;
   try {
     root = YAML::Load(text);
@@ -240,6 +243,7 @@ Sequence ReadVslamLab(const fs::path& dir_in, const VslamLabOptions& options) {
       }
       const std::string& p = t.Field(row, path);
       if (p.empty()) throw Error(t.Where(row) + ": empty 'path_rgb_0'");
+      RequireSafeName(p, PathShape::kSubfolders, t.Where(row));
       SequenceImage im;
       im.path = dir / p;
       im.name = p;
@@ -263,6 +267,7 @@ Sequence ReadVslamLab(const fs::path& dir_in, const VslamLabOptions& options) {
         throw Error(file.string() + ":" + std::to_string(n) +
                     ": expected '<timestamp_s> rgb/<file>', got '" + tl + "'");
       }
+      RequireSafeName(f[1], PathShape::kSubfolders, file.string() + ":" + std::to_string(n));
       SequenceImage im;
       im.path = dir / f[1];
       im.name = f[1];

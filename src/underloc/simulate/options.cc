@@ -10,6 +10,7 @@
 
 #include "underloc/core/error.h"
 #include "underloc/core/fs.h"
+#include "underloc/core/input_limits.h"
 #include "underloc/simulate/distortion.h"
 #include "underloc/simulate/survey.h"
 
@@ -419,6 +420,7 @@ SimulatorOptions LoadSimulatorOptions(std::string_view preset,
   std::string preset_name(preset);
   if (!config_file.empty()) {
     text = ReadFileToString(config_file);
+    CheckInputLimits(text, config_file, {.max_bytes = std::size_t{1} << 20, .max_depth = 64});
     if (preset_name.empty()) {
       try {
         YAML::Node root = YAML::Load(text);
