@@ -37,8 +37,17 @@ install(TARGETS underloc_cli RUNTIME DESTINATION bin)
 underloc_add_test(cli/cli_test SOURCES cli_test.cc
   DEPS underloc_core underloc_geometry underloc_testsupport nlohmann_json::nlohmann_json)
 # Fault injection through the binary: kills at every artefact boundary, failing writes, the lock.
+# Two ctest entries of one binary, so that `ctest -j2` runs the two halves side by side; they
+# write separate folders.
 underloc_add_test(cli/crash_test SOURCES crash_test.cc
   DEPS underloc_core underloc_testsupport nlohmann_json::nlohmann_json)
+if(UNDERLOC_BUILD_TESTS)
+  set_tests_properties(cli/crash_test PROPERTIES
+    ENVIRONMENT "GTEST_FILTER=-Crash.SimulateKilled*:Crash.BenchKilled*")
+  add_test(NAME cli/crash_test_simulate_bench COMMAND cli_crash_test
+           --gtest_filter=Crash.SimulateKilled*:Crash.BenchKilled*)
+  set_tests_properties(cli/crash_test_simulate_bench PROPERTIES TIMEOUT 900)
+endif()
 if(UNDERLOC_BUILD_TESTS)
   add_dependencies(cli_cli_test underloc_cli)
   add_dependencies(cli_crash_test underloc_cli)

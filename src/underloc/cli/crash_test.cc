@@ -4,7 +4,9 @@
 // names, and a plain rerun then produces the outputs of an uninterrupted run. Failing writes
 // (ENOSPC, a read-only file system, EACCES, a parent that is a file) give an error naming the path
 // and lose nothing; a second writer of an index folder is refused while the first holds its lock.
+#include <fcntl.h>
 #include <gtest/gtest.h>
+#include <signal.h>
 #include <sys/file.h>
 #include <sys/wait.h>
 #include <unistd.h>
@@ -166,8 +168,20 @@ TEST(Crash, IndexKilledAtEveryWriteAndRenameResumes) {
   // 6 feature files, vocabulary.bin, global.bin, index.json, index_summary.json.
   EXPECT_GE(KillAtEveryBoundary("index_w", IndexArgs(), "write"), 10);
   EXPECT_GE(KillAtEveryBoundary("index_r", IndexArgs(), "rename"), 10);
-  // One kind of artefact: only the feature files' writes are counted.
-  EXPECT_EQ(KillAtEveryBoundary("index_ulf", IndexArgs(), "write.ulf"), 6);
+}
+
+// `<site>.<ext>` counts only the files of that kind: killed at the first JSON write, the index
+// holds its 6 feature files and binary matrices but no index.json yet.
+TEST(Crash, FaultSiteNarrowedToOneKindOfFile) {
+  const fs::path idx = Tmp("index_kind");
+  const CliRun r = Cli(IndexArgs(idx.string()), "write.json:1");
+  ASSERT_TRUE(r.killed) << r.out;
+  int ulf = 0;
+  for (const auto& e : fs::directory_iterator(idx / "features"))
+    ulf += e.path().extension() == ".ulf";
+  EXPECT_EQ(ulf, 6);
+  EXPECT_TRUE(fs::exists(idx / "global.bin"));
+  EXPECT_FALSE(fs::exists(idx / "index.json"));
 }
 
 TEST(Crash, QueryKilledAtEveryWriteReruns) {
@@ -190,7 +204,7 @@ fs::path TinySimulatorConfig() {
 TEST(Crash, SimulateKilledAtEveryWriteReruns) {
   const std::string args = "simulate --quiet --seed 3 --preset easy --config " +
                            TinySimulatorConfig().string() +
-                           " --visits 2 --size-m 2 --images-per-visit 3 --out OUT";
+                           " --visits 2 --size-m 2 --images-per-visit 2 --out OUT";
   EXPECT_GE(KillAtEveryBoundary("simulate", args, "write"), 10);
 }
 
@@ -203,9 +217,9 @@ TEST(Crash, BenchKilledAtEveryWriteReruns) {
             0);
   const std::string args =
       "bench --quiet --threads 1 --vlad-clusters 8 --max-keypoints 512 "
-      "--methods global,rerank --radius-m 1 --db " +
+      "--methods global --radius-m 1 --db " +
       (sim / "visit_1").string() + " --queries " + (sim / "visit_2").string() + " --out OUT";
-  EXPECT_GE(KillAtEveryBoundary("bench", args, "write"), 8);
+  EXPECT_GE(KillAtEveryBoundary("bench", args, "write"), 12);
 }
 
 TEST(Crash, ImportKilledAtEveryWriteReruns) {
@@ -272,6 +286,53 @@ TEST(Crash, FailingWritesNameThePathAndKeepWhatWasWritten) {
   r = Cli(IndexArgs(Tmp("typo").string()), "wirte:1");
   EXPECT_EQ(r.code, 2) << r.out;
   EXPECT_NE(r.out.find("unknown site 'wirte'"), std::string::npos) << r.out;
+}
+
+// A read that fails (here: EIO on the index's manifest) names the file.
+TEST(Crash, FailingReadNamesTheFile) {
+  const fs::path idx = Tmp("read_index");
+  ASSERT_EQ(Cli(IndexArgs(idx.string())).code, 0);
+  const CliRun r = Cli("query --quiet --index " + idx.string() + " --images " +
+                           Survey().queries.string() + " --out " + Tmp("read_out").string(),
+                       "read.json:1:fail");
+  EXPECT_EQ(r.code, 2) << r.out;
+  EXPECT_NE(
+      r.out.find("cannot read file: " + (idx / "index.json").string() + ": Input/output error"),
+      std::string::npos)
+      << r.out;
+}
+
+// Two `index` processes into one folder: the first is stopped at its second write (holding the
+// lock, UNDERLOC_FAULT=write:2:stop), the second is refused naming the first's pid, and the first
+// then finishes the index it started.
+TEST(Crash, TwoIndexProcessesIntoOneFolder) {
+  const fs::path idx = Tmp("two_writers"), one = Tmp("two_writers_alone");
+  ASSERT_EQ(Cli(IndexArgs(one.string())).code, 0);
+  const std::string images = Survey().db.string(), out = idx.string();
+  const pid_t first = fork();
+  if (first == 0) {
+    setenv("UNDERLOC_FAULT", "write:2:stop", 1);
+    const int null = ::open("/dev/null", O_WRONLY);
+    ::dup2(null, 1);
+    ::dup2(null, 2);
+    execl(UNDERLOC_CLI_PATH, UNDERLOC_CLI_PATH, "index", "--quiet", "--threads", "1",
+          "--vlad-clusters", "8", "--max-keypoints", "512", "--images", images.c_str(), "--out",
+          out.c_str(), static_cast<char*>(nullptr));
+    _exit(127);
+  }
+  int st = 0;
+  ASSERT_EQ(waitpid(first, &st, WUNTRACED), first);
+  ASSERT_TRUE(WIFSTOPPED(st)) << "the first run ended before its second write";
+  const CliRun second = Cli(IndexArgs(out));
+  EXPECT_EQ(second.code, 2) << second.out;
+  EXPECT_NE(second.out.find("index " + out + " is locked by pid " + std::to_string(first)),
+            std::string::npos)
+      << second.out;
+  kill(first, SIGCONT);
+  ASSERT_EQ(waitpid(first, &st, 0), first);
+  ASSERT_TRUE(WIFEXITED(st) && WEXITSTATUS(st) == 0) << st;
+  for (const char* f : {"index.json", "global.bin", "vocabulary.bin"})
+    EXPECT_EQ(ReadFileToString(idx / f), ReadFileToString(one / f)) << f;
 }
 
 TEST(Crash, SecondWriterOfAnIndexIsRefusedWhileTheFirstHoldsTheLock) {

@@ -19,6 +19,7 @@ struct Spec {
   std::string site;  // "write" or "write.ulf"
   long n = 0;
   Hit hit;
+  bool stop = false;  // SIGSTOP instead of a fault
 };
 
 // Parses UNDERLOC_FAULT; nullopt when unset or empty.
@@ -27,7 +28,7 @@ std::optional<Spec> Parse(const char* env) {
   const std::string v = env;
   const auto bad = [&](const std::string& why) {
     return Error("UNDERLOC_FAULT='" + v + "': " + why +
-                 " (expected <site>:<n>[:abort|fail|enospc|erofs|eacces|enotdir])");
+                 " (expected <site>:<n>[:abort|fail|enospc|erofs|eacces|enotdir|stop])");
   };
   const auto c1 = v.find(':');
   if (c1 == std::string::npos || c1 == 0) throw bad("no site");
@@ -45,6 +46,8 @@ std::optional<Spec> Parse(const char* env) {
   const std::string action = c2 == std::string::npos ? "abort" : v.substr(c2 + 1);
   if (action == "abort") {
     s.hit = {Action::kAbort, 0};
+  } else if (action == "stop") {
+    s.stop = true;
   } else if (action == "fail") {
     s.hit = {Action::kFail, EIO};
   } else if (action == "enospc") {
@@ -81,7 +84,12 @@ Hit At(std::string_view site, const std::filesystem::path& path) {
         spec->site.compare(site.size(), std::string::npos, ext) != 0)
       return {};
   }
-  return ++calls == spec->n ? spec->hit : Hit{};
+  if (++calls != spec->n) return {};
+  if (spec->stop) {
+    ::raise(SIGSTOP);
+    return {};
+  }
+  return spec->hit;
 }
 
 void Kill() {

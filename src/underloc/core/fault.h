@@ -10,7 +10,9 @@
 // the calls before and after it run normally. <action>:
 //   abort   (default) SIGKILL the process there; a `write` abort first writes half of the data to
 //           the temporary file, so a half-written file is left behind as a real kill would;
-//   fail    the call fails with EIO;  enospc, erofs, eacces, enotdir: with that errno.
+//   fail    the call fails with EIO;  enospc, erofs, eacces, enotdir: with that errno;
+//   stop    SIGSTOP the process there (a test sees it stopped, e.g. holding a lock, and sends
+//           SIGCONT); the call then runs normally.
 //
 // Sites: `write` and `fsync` (the temporary file of WriteFileAtomic / CopyFileAtomic), `rename`
 // (its rename over the final name), `read` (ReadFileToString), `download` (a body chunk written to
@@ -32,7 +34,8 @@ struct Hit {
   explicit operator bool() const { return action != Action::kNone; }
 };
 
-// Counts one call at `site` on `path` and says whether it faults. Cheap when UNDERLOC_FAULT is
+// Counts one call at `site` on `path` and says whether it faults (a `stop` happens inside and
+// returns no fault). Cheap when UNDERLOC_FAULT is
 // unset (one atomic load after the first call).
 Hit At(std::string_view site, const std::filesystem::path& path);
 

@@ -71,7 +71,8 @@ void WriteFileAtomic(const fs::path& path, std::string_view data) {
   }
   fs::path tmp = path;
   tmp += std::string(kTempMarker) + std::to_string(::getpid()) + "." + std::to_string(counter++);
-  const int fd = ::open(tmp.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
+  // O_NOFOLLOW: a symbolic link planted at the temporary's name is not written through.
+  const int fd = ::open(tmp.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC | O_NOFOLLOW, 0644);
   if (fd < 0) ThrowWriteError(path, "open", errno);
   auto fail = [&](const char* step) {
     const int err = errno;
@@ -105,6 +106,13 @@ void WriteFileAtomic(const fs::path& path, std::string_view data) {
     std::error_code ec;
     fs::remove(tmp, ec);
     ThrowWriteError(path, "rename", err);
+  }
+  // The rename itself reaches the disk with its folder's entry.
+  const fs::path dir = path.has_parent_path() ? path.parent_path() : fs::path(".");
+  const int dfd = ::open(dir.c_str(), O_RDONLY | O_DIRECTORY | O_CLOEXEC);
+  if (dfd >= 0) {
+    ::fsync(dfd);
+    ::close(dfd);
   }
 }
 

@@ -254,7 +254,9 @@ DownloadReport DownloadFiles(const std::vector<DownloadItem>& items_in,
   for (std::size_t i = 0; i < items_in.size(); ++i) {
     const auto& it = items_in[i];
     try {
-      SafeJoinForWriting(options.dir, it.file_name, PathShape::kFlat);
+      // The final name is only renamed over (which replaces a link, never writes through it) or,
+      // when it exists, left alone; the .part file is written into.
+      SafeJoin(options.dir, it.file_name, PathShape::kFlat);
       SafeJoinForWriting(options.dir, it.file_name + ".part", PathShape::kFlat);
     } catch (const UnsafePathError& e) {
       failures.push_back({i, {it.row, it.url, std::string("refused: ") + e.what()}});
