@@ -222,6 +222,13 @@ TEST(Cli, BadInputsGiveClearErrors) {
   const auto j = nlohmann::json::parse(r.out);
   EXPECT_FALSE(j["accepted"].get<bool>());
   EXPECT_NE(j["reason"].get<std::string>().find("no keypoints"), std::string::npos);
+  // A simulator config nested beyond the YAML limit is refused before yaml-cpp parses it.
+  const fs::path deep = Tmp("deep_yaml") / "deep.yaml";
+  std::ofstream(deep) << "site: " << std::string(100, '[') << "\n";
+  r = Cli("simulate --print-config --config " + deep.string() + " --out " +
+          Tmp("sim_deep").string());
+  EXPECT_EQ(r.code, 2) << r.out;
+  EXPECT_NE(r.out.find("deep.yaml: nested deeper than 64 levels"), std::string::npos) << r.out;
   // An index folder from an older schema.
   auto m = ReadJsonFile(idx / "index.json");
   m["schema_version"] = 0;
