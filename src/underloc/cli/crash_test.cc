@@ -82,6 +82,10 @@ std::map<std::string, std::string> Tree(const fs::path& root) {
       const auto at = bytes.find("## Time per query");
       if (at != std::string::npos) bytes.erase(at, bytes.find("\n## ", at) - at);
     }
+    if (e.path().filename() == "report.html") {  // the same section of the page
+      const auto at = bytes.find("<h2>Time per query");
+      if (at != std::string::npos) bytes.erase(at, bytes.find("<h2>", at + 4) - at);
+    }
     if (e.path().extension() == ".json") {
       auto j = nlohmann::json::parse(bytes);
       DropTimings(j);
