@@ -1,0 +1,44 @@
+#pragma once
+// Dense photometric refinement of a homography (convention of geometry/homography.h: H maps a
+// pixel of the FIRST image to the SECOND, pixel centres at integer coordinates).
+#include <opencv2/core.hpp>
+#include <string>
+
+namespace underloc {
+
+struct EccOptions {
+  int levels = 1;            // pyramid levels, each half the size of the next, >= 1
+  int iterations = 10;       // at most, per level
+  double epsilon = 1e-3;     // stop when the update of the warp is smaller
+  int max_long_side = 1024;  // the finest level is shrunk to fit this long side
+  // Both images are high-passed first (minus their Gaussian blur of this sigma, finest-level
+  // pixels, scaled with the level): illumination that moves with the camera (vignetting, a
+  // vehicle's lights) would otherwise pull the alignment towards the camera frame. 0 = off.
+  double highpass_sigma = 8.0;
+};
+
+struct EccResult {
+  bool success = false;
+  std::string failure;  // why not, when !success
+  cv::Matx33d H = cv::Matx33d::eye();
+  double ncc_before = 0;  // overlap NCC (OverlapNcc) of the high-passed finest level, initial H
+  double ncc_after = 0;   // the same with the refined H
+};
+
+// Maximises the enhanced correlation coefficient (cv::findTransformECC, MOTION_HOMOGRAPHY)
+// between `first` and `second` warped by H, starting from H0, on the pixels of `first` that H0
+// maps inside `second`, coarse to fine. Both images are 8-bit single channel. Never throws for
+// data problems (no overlap, no convergence): success = false with a reason.
+EccResult RefineHomographyEcc(const cv::Mat& first, const cv::Mat& second, const cv::Matx33d& H0,
+                              const EccOptions& options = {});
+
+// Zero-mean normalised cross-correlation of `first` and `second` warped into it by H, over the
+// pixels of `first` whose image lies inside `second` with a margin of 2 px; 0 without overlap.
+// Images of one type, 8-bit or 32-bit float, single channel.
+double OverlapNcc(const cv::Mat& first, const cv::Mat& second, const cv::Matx33d& H);
+
+// H for images resized by (s1x, s1y) (first) and (s2x, s2y) (second) in the pixel-centre
+// convention of io/image.h (u' = (u + 0.5) s - 0.5).
+cv::Matx33d ScaleHomography(const cv::Matx33d& H, double s1x, double s1y, double s2x, double s2y);
+
+}  // namespace underloc
