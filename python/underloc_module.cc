@@ -73,6 +73,8 @@ const std::vector<OptionKey> kPreprocessKeys = {
     {"max_long_side", "/preprocess/max_long_side"},
     {"max_short_side", "/preprocess/max_short_side"},
     {"clahe", "/preprocess/clahe"},
+    {"contrast", "/preprocess/contrast"},
+    {"contrast_auto_below", "/preprocess/contrast_auto_below"},
 };
 const std::vector<OptionKey> kFeatureKeys = {
     {"features", "/features/type"},
@@ -93,6 +95,18 @@ const std::vector<OptionKey> kRegistrationKeys = {
     {"chi", "/registration/max_reprojection_error_px"},
     {"min_inlier_ratio", "/registration/min_inlier_ratio"},
     {"reprojection_over", "/registration/reprojection_over"},
+    {"full_res", "/registration/refine/full_resolution"},
+    {"full_res_keypoints", "/registration/refine/full_resolution_keypoints"},
+    {"refine", "/registration/refine/photometric"},
+    {"ecc_levels", "/registration/refine/ecc_levels"},
+    {"ecc_iterations", "/registration/refine/ecc_iterations"},
+    {"ecc_max_long_side", "/registration/refine/ecc_max_long_side"},
+    {"ecc_highpass", "/registration/refine/ecc_highpass_sigma"},
+    {"refine_max_shift", "/registration/refine/max_corner_shift_px"},
+    {"refine_max_error_increase", "/registration/refine/max_error_increase_px"},
+    {"fallback", "/registration/refine/fallback"},
+    {"fallback_below_inliers", "/registration/refine/fallback_below_inliers"},
+    {"fallback_keypoints", "/registration/refine/fallback_max_keypoints"},
 };
 const std::vector<OptionKey> kGlobalKeys = {
     {"global", "/global/type"},
@@ -341,6 +355,16 @@ PYBIND11_MODULE(underloc, m) {
       .def_readonly("matcher", &underloc::Registration::matcher)
       .def_readonly("extract_ms", &underloc::Registration::extract_ms)
       .def_readonly("match_ms", &underloc::Registration::match_ms)
+      .def_readonly("refine_ms", &underloc::Registration::refine_ms)
+      .def_property_readonly(
+          "refined", [](const underloc::Registration& r) { return r.detail.refinement.refined; },
+          "True when the photometric refinement was kept")
+      .def_property_readonly(
+          "refinement",
+          [](const underloc::Registration& r) {
+            return py::module_::import("json").attr("loads")(r.detail.refinement.ToJson().dump());
+          },
+          "What the final registration did (fallback, full resolution, ECC), as a dict")
       .def("__repr__", [](const underloc::Registration& r) {
         return std::string("<underloc.Registration ") + (r.accepted ? "accepted" : "rejected") +
                ", " + std::to_string(r.num_inliers) + "/" + std::to_string(r.num_matches) +
@@ -360,9 +384,14 @@ PYBIND11_MODULE(underloc, m) {
       py::arg("first"), py::arg("second"),
       "register(first, second, **options) -> Registration\n\n"
       "Registers two BGR images; H maps a pixel of `first` to `second`. Options (CLI flag names):\n"
-      "max_long_side, max_short_side, clahe, features, max_keypoints, models, matcher, ratio,\n"
+      "max_long_side, max_short_side, clahe, contrast, contrast_auto_below, features,\n"
+      "max_keypoints, models, matcher, ratio,\n"
       "match_backend, matcher_models, homography, ransac_threshold, magsac_restarts, min_inliers,\n"
-      "chi, min_inlier_ratio, reprojection_over, threads.");
+      "chi, min_inlier_ratio, reprojection_over, full_res, full_res_keypoints, refine, "
+      "ecc_levels,\n"
+      "ecc_iterations, ecc_max_long_side, ecc_highpass, refine_max_shift, "
+      "refine_max_error_increase, fallback,\n"
+      "fallback_below_inliers, fallback_keypoints, threads.");
 
   py::class_<Candidate>(m, "Candidate", "One database candidate of a query.")
       .def_readonly("db", &Candidate::db, "Key of the database image (its file name)")
@@ -450,7 +479,8 @@ PYBIND11_MODULE(underloc, m) {
           py::arg("images_dir"), py::arg("index_dir"),
           "build(images_dir, index_dir, **options) -> Index\n\n"
           "Builds (or resumes) the index of every image in images_dir and opens it. Options (CLI\n"
-          "flag names): max_long_side, max_short_side, clahe, features, max_keypoints, models,\n"
+          "flag names): max_long_side, max_short_side, clahe, contrast, contrast_auto_below,\n"
+          "features, max_keypoints, models,\n"
           "global_ (or global_descriptor), vlad_clusters, vlad_seed, global_model, global_width,\n"
           "global_height, global_multiple, global_mean, global_std, global_channel_order,\n"
           "global_output, global_threads, pca_dim, pca_eps, threads, strict, quiet.")
@@ -522,7 +552,10 @@ PYBIND11_MODULE(underloc, m) {
            "Options (CLI flag names): top_k, retrieve_k, rerank, rerank_keypoints, threads,\n"
            "parallel, strict, quiet, matcher, ratio, match_backend, matcher_models, homography,\n"
            "ransac_threshold, magsac_restarts, min_inliers, chi, min_inlier_ratio,\n"
-           "reprojection_over.")
+           "reprojection_over, full_res, full_res_keypoints, refine, ecc_levels, ecc_iterations,\n"
+           "ecc_max_long_side, ecc_highpass, refine_max_shift, refine_max_error_increase, "
+           "fallback,\n"
+           "fallback_below_inliers, fallback_keypoints.")
       .def(
           "query",
           [](const Relocalizer& r, const py::array& image, const std::string& key) {

@@ -31,7 +31,9 @@ int Run(RegisterArgs& a) {
   j["convention"] =
       "H maps a pixel (x, y, 1) of the first image to the second, original pixels, pixel centres "
       "at integer coordinates; errors in working-resolution pixels";
-  j["timing_ms"] = {{"extract_both", reg.extract_ms}, {"match_and_verify", reg.match_ms}};
+  j["timing_ms"] = {{"extract_both", reg.extract_ms},
+                    {"match_and_verify", reg.match_ms},
+                    {"refine", reg.refine_ms}};
   if (!a.out.empty()) WriteJsonAtomic(a.out, j);
   if (a.json) {
     std::cout << j.dump(2) << "\n";

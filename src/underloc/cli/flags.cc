@@ -13,7 +13,15 @@ void AddPreprocessFlags(CLI::App& app, PreprocessOptions& o) {
       ->check(CLI::IsMember({"fit", "area"}))
       ->default_val(o.resize);
   app.add_flag("--clahe,!--no-clahe", o.clahe,
-               "Contrast-limited histogram equalisation (underwater)");
+               "Contrast-limited histogram equalisation (underwater); = --contrast clahe");
+  app.add_option("--contrast", o.contrast,
+                 "Contrast normalisation: none | clahe | auto (CLAHE only on images of low local "
+                 "contrast)")
+      ->check(CLI::IsMember({"none", "clahe", "auto"}))
+      ->default_val(o.contrast);
+  app.add_option("--contrast-auto-below", o.contrast_auto_below,
+                 "auto: CLAHE when the local contrast is below this, grey levels")
+      ->default_val(o.contrast_auto_below);
 }
 
 void AddRerankFlags(CLI::App& app, QueryOptions& o) {
@@ -75,6 +83,43 @@ void AddRegistrationFlags(CLI::App& app, RegistrationOptions& o) {
                  "No homography from fewer matches than this (0 = no gate)")
       ->check(CLI::NonNegativeNumber)
       ->default_val(o.min_matches);
+  // The final registration of an accepted pair (RefineOptions).
+  RefineOptions& r = o.refine;
+  app.add_flag("--full-res,!--no-full-res", r.full_resolution,
+               "Re-register the final pair from features at the original resolution");
+  app.add_option("--full-res-keypoints", r.full_resolution_keypoints,
+                 "Strongest keypoints per image at full resolution")
+      ->default_val(r.full_resolution_keypoints);
+  app.add_option("--refine", r.photometric,
+                 "Photometric refinement of the final H: ecc (findTransformECC) | none")
+      ->check(CLI::IsMember({"ecc", "none"}))
+      ->default_val(r.photometric);
+  app.add_option("--ecc-levels", r.ecc_levels, "ECC pyramid levels (coarse to fine)")
+      ->default_val(r.ecc_levels);
+  app.add_option("--ecc-iterations", r.ecc_iterations, "ECC iterations per level, at most")
+      ->default_val(r.ecc_iterations);
+  app.add_option("--ecc-max-long-side", r.ecc_max_long_side,
+                 "ECC's finest level fits this long side, pixels")
+      ->default_val(r.ecc_max_long_side);
+  app.add_option("--ecc-highpass", r.ecc_highpass_sigma,
+                 "ECC on images minus their Gaussian blur of this sigma, px (0: off)")
+      ->default_val(r.ecc_highpass_sigma);
+  app.add_option("--refine-max-shift", r.max_corner_shift_px,
+                 "Keep the ECC result only if the corners move at most this far (working px)")
+      ->default_val(r.max_corner_shift_px);
+  app.add_option("--refine-max-error-increase", r.max_error_increase_px,
+                 "...and the inliers' reprojection error grows at most this much (working px)")
+      ->default_val(r.max_error_increase_px);
+  app.add_option("--fallback", r.fallback,
+                 "When the registration fails or is weak: asift (affine-covariant SIFT) | none")
+      ->check(CLI::IsMember({"asift", "none"}))
+      ->default_val(r.fallback);
+  app.add_option("--fallback-below-inliers", r.fallback_below_inliers,
+                 "Weak: fewer inliers than this (0: only rejected pairs)")
+      ->default_val(r.fallback_below_inliers);
+  app.add_option("--fallback-keypoints", r.fallback_max_keypoints,
+                 "Strongest affine-covariant keypoints per image")
+      ->default_val(r.fallback_max_keypoints);
 }
 
 void AddVladFlags(CLI::App& app, VladOptions& o) {

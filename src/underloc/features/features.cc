@@ -31,7 +31,8 @@ void FeatureOptions::Check() const {
 std::string FeatureOptions::Tag() const {
   std::ostringstream s;
   s << type << ",n" << max_keypoints;
-  if (type == "sift" || type == "rootsift") s << ",ct" << sift_contrast_threshold;
+  if (type == "sift" || type == "rootsift" || type == "asift")
+    s << ",ct" << sift_contrast_threshold;
   if (type == "orb") s << ",fast" << orb_fast_threshold;
   if (type == "akaze") s << ",th" << akaze_threshold;
   return s.str();
@@ -106,6 +107,13 @@ class OpenCvExtractor : public FeatureExtractor {
     if (o.type == "sift" || o.type == "rootsift") {
       // Detect more than needed, keep the strongest: SIFT's own nfeatures cut is by response too.
       detector_ = cv::SIFT::create(o.max_keypoints, 3, o.sift_contrast_threshold, 10.0, 1.6);
+    } else if (o.type == "asift") {
+      // Affine-covariant SIFT (ASIFT, Morel & Yu 2009): SIFT on simulated tilts (up to 4, steps of
+      // sqrt 2) and rotations of the image, keypoints mapped back. Each view keeps its strongest
+      // max_keypoints / 8; the strongest max_keypoints of all views are kept.
+      detector_ = cv::AffineFeature::create(cv::SIFT::create(std::max(256, o.max_keypoints / 8), 3,
+                                                             o.sift_contrast_threshold, 10.0, 1.6),
+                                            5, 0, 1.4142135623730951, 72);
     } else if (o.type == "orb") {
       detector_ = cv::ORB::create(o.max_keypoints, 1.2f, 8, 31, 0, 2, cv::ORB::HARRIS_SCORE, 31,
                                   o.orb_fast_threshold);
@@ -123,7 +131,7 @@ class OpenCvExtractor : public FeatureExtractor {
     cv::Mat desc;
     detector_->detectAndCompute(img.gray, cv::noArray(), kps, desc);
     if (!kps.empty()) KeepStrongest(kps, &desc, opt_.max_keypoints);
-    if (opt_.type == "rootsift" && !desc.empty()) {
+    if ((opt_.type == "rootsift" || opt_.type == "asift") && !desc.empty()) {
       // RootSIFT (Arandjelovic & Zisserman 2012): L1-normalise, then element-wise sqrt; the result
       // has unit L2 norm, so Euclidean distance compares Hellinger kernels.
       for (int i = 0; i < desc.rows; ++i) {
@@ -155,7 +163,7 @@ std::mutex& RegistryMutex() {
 std::map<std::string, FeatureExtractorFactory>& Registry() {
   static std::map<std::string, FeatureExtractorFactory> r = [] {
     std::map<std::string, FeatureExtractorFactory> m;
-    for (const char* t : {"sift", "rootsift", "orb", "akaze"})
+    for (const char* t : {"sift", "rootsift", "orb", "akaze", "asift"})
       m[t] = [](const FeatureOptions& o) { return std::make_unique<OpenCvExtractor>(o); };
     return m;
   }();

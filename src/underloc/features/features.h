@@ -28,7 +28,9 @@ struct LocalFeatures {
 };
 
 struct FeatureOptions {
-  std::string type = "rootsift";  // rootsift | sift | orb | akaze (learned ones via onnx stage)
+  // rootsift | sift | orb | akaze | asift (affine-covariant RootSIFT: slow, for wide baselines;
+  // learned ones via the onnx stage)
+  std::string type = "rootsift";
   // Strongest kept (>= 16). 2048: measured on the simulator (docs/benchmarks.md) as accurate as
   // 4096 for retrieval and the rerank at ~60 % of the cost; 4096 registers strongly slanted pairs
   // more precisely (graf1->graf3 at native resolution).

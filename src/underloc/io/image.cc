@@ -139,15 +139,22 @@ void PreprocessOptions::Check() const {
                       std::to_string(max_short_side));
   if (resize != "fit" && resize != "area")
     throw OptionError("preprocess.resize must be fit or area, got '" + resize + "'");
-  if (clahe && !(clahe_clip > 0)) throw OptionError("preprocess.clahe_clip must be > 0");
-  if (clahe && (clahe_tiles < 1 || clahe_tiles > 64))
+  if (contrast != "none" && contrast != "clahe" && contrast != "auto")
+    throw OptionError("preprocess.contrast must be none, clahe or auto, got '" + contrast + "'");
+  if (!(contrast_auto_below > 0)) throw OptionError("preprocess.contrast_auto_below must be > 0");
+  const bool uses_clahe = ContrastMode() != "none";
+  if (uses_clahe && !(clahe_clip > 0)) throw OptionError("preprocess.clahe_clip must be > 0");
+  if (uses_clahe && (clahe_tiles < 1 || clahe_tiles > 64))
     throw OptionError("preprocess.clahe_tiles must be in [1, 64]");
 }
 
 std::string PreprocessOptions::Tag() const {
   std::ostringstream s;
   s << resize << max_long_side << "x" << max_short_side << (allow_upscale ? "+up" : "");
-  if (clahe) s << ",clahe" << clahe_clip << "/" << clahe_tiles;
+  const std::string mode = ContrastMode();
+  if (mode == "clahe") s << ",clahe" << clahe_clip << "/" << clahe_tiles;
+  if (mode == "auto")
+    s << ",contrast-auto<" << contrast_auto_below << ",clahe" << clahe_clip << "/" << clahe_tiles;
   if (calibration && calibration->HasDistortion()) s << ",undistort";
   return s.str();
 }
@@ -157,6 +164,8 @@ nlohmann::json PreprocessOptions::ToJson() const {
           {"max_short_side", max_short_side},
           {"allow_upscale", allow_upscale},
           {"resize", resize},
+          {"contrast", contrast},
+          {"contrast_auto_below", contrast_auto_below},
           {"clahe", clahe},
           {"clahe_clip", clahe_clip},
           {"clahe_tiles", clahe_tiles},
@@ -172,6 +181,8 @@ PreprocessOptions PreprocessOptions::FromJson(const nlohmann::json& j) {
   f.Get("max_short_side", o.max_short_side);
   f.Get("allow_upscale", o.allow_upscale);
   f.Get("resize", o.resize);
+  f.Get("contrast", o.contrast);
+  f.Get("contrast_auto_below", o.contrast_auto_below);
   f.Get("clahe", o.clahe);
   f.Get("clahe_clip", o.clahe_clip);
   f.Get("clahe_tiles", o.clahe_tiles);
@@ -245,13 +256,35 @@ PreparedImage Preprocess(const cv::Mat& bgr_in, const PreprocessOptions& opt) {
   }
   out.frame = {w, h, ww, wh, static_cast<double>(ww) / w, static_cast<double>(wh) / h};
   cv::cvtColor(out.bgr, out.gray, cv::COLOR_BGR2GRAY);
-  if (opt.clahe) {
+  const std::string mode = opt.ContrastMode();
+  bool apply = mode == "clahe";
+  if (mode == "auto") {
+    out.local_contrast = LocalContrast(out.gray);
+    apply = out.local_contrast < opt.contrast_auto_below;
+  }
+  if (apply) {
+    out.clahe_applied = true;
     auto clahe = cv::createCLAHE(opt.clahe_clip, cv::Size(opt.clahe_tiles, opt.clahe_tiles));
     cv::Mat eq;
     clahe->apply(out.gray, eq);
     out.gray = eq;
   }
   return out;
+}
+
+double LocalContrast(const cv::Mat& gray) {
+  if (gray.empty()) return 0;
+  cv::Mat small = gray;
+  const double s = std::min(1.0, 320.0 / std::max(gray.cols, gray.rows));
+  if (s < 1)
+    cv::resize(gray, small,
+               cv::Size(std::max(1, static_cast<int>(gray.cols * s)),
+                        std::max(1, static_cast<int>(gray.rows * s))),
+               0, 0, cv::INTER_AREA);
+  cv::Mat f, blur;
+  small.convertTo(f, CV_32F);
+  cv::GaussianBlur(f, blur, cv::Size(0, 0), 2.0);
+  return cv::norm(f, blur, cv::NORM_L2) / std::sqrt(static_cast<double>(f.total()));
 }
 
 }  // namespace underloc

@@ -66,11 +66,19 @@ struct PreprocessOptions {
   // "area": keep the pixel area of max_long_side x max_short_side at the image's own aspect
   // (height int(sqrt(h/w·A)), width int(A/height); the authors' SQUIDLE+ import), Lanczos.
   std::string resize = "fit";
-  bool clahe = false;       // contrast-limited adaptive histogram equalisation on luminance
-  double clahe_clip = 2.0;  // CLAHE clip limit (> 0)
-  int clahe_tiles = 8;      // CLAHE tile grid (tiles per side, >= 1)
+  // Contrast normalisation of the grey image the features see: "none", "clahe" (contrast-limited
+  // adaptive histogram equalisation) or "auto" (CLAHE only on images whose local contrast,
+  // LocalContrast, is below contrast_auto_below grey levels). `clahe` = true is the older
+  // spelling of contrast "clahe" and wins over `contrast`.
+  std::string contrast = "none";
+  double contrast_auto_below = 6.0;  // auto: grey levels (> 0)
+  bool clahe = false;
+  double clahe_clip = 2.0;                        // CLAHE clip limit (> 0)
+  int clahe_tiles = 8;                            // CLAHE tile grid (tiles per side, >= 1)
   std::optional<PinholeCalibration> calibration;  // undistort first when set and distorted
 
+  // "clahe" when clahe is set, else contrast.
+  std::string ContrastMode() const { return clahe ? "clahe" : contrast; }
   void Check() const;
   // Stable text tag of every setting that changes pixels; stored in artefacts so mixing is refused.
   std::string Tag() const;
@@ -107,10 +115,17 @@ struct ImageFrame {
 
 struct PreparedImage {
   cv::Mat bgr;   // working-resolution colour image (after undistortion / resize)
-  cv::Mat gray;  // working-resolution grey image (after CLAHE when enabled)
+  cv::Mat gray;  // working-resolution grey image (after CLAHE when applied)
   ImageFrame frame;
+  bool clahe_applied = false;  // CLAHE was applied to gray (contrast clahe, or auto and low)
+  double local_contrast = 0;   // LocalContrast of the grey image before CLAHE (auto only)
 };
 
 PreparedImage Preprocess(const cv::Mat& bgr, const PreprocessOptions& opt);
+
+// Local contrast of an 8-bit grey image: the RMS difference, in grey levels, between the image
+// and its Gaussian blur (sigma 2 px) on a copy shrunk to fit 320 px (not enlarged), so vignetting
+// and uniform haze do not count, texture does.
+double LocalContrast(const cv::Mat& gray);
 
 }  // namespace underloc

@@ -11,3 +11,5 @@ underloc_add_test(pipeline/pipeline_test SOURCES pipeline_test.cc
   DEPS underloc_pipeline underloc_testsupport OpenMP::OpenMP_CXX)
 underloc_add_test(pipeline/shard_test SOURCES shard_test.cc
   DEPS underloc_pipeline underloc_testsupport)
+underloc_add_test(pipeline/refine_test SOURCES refine_test.cc
+  DEPS underloc_pipeline underloc_simulate)

@@ -208,6 +208,8 @@ void Relocalizer::State::Process(const cv::Mat& bgr, uint64_t hash, bool has_has
     if (r.best < 0 || (opt.rerank && score(r.candidates[c]) > score(r.candidates[r.best])))
       r.best = static_cast<int>(c);
   }
+  for (std::size_t c = 0; c < r.candidates.size(); ++c)
+    if (static_cast<int>(c) != r.best) r.candidates[c].registration.DropPoints();
   if (r.best >= 0) {
     auto& b = r.candidates[r.best];
     const auto dbf = index.Features(b.db);
@@ -216,6 +218,22 @@ void Relocalizer::State::Process(const cv::Mat& bgr, uint64_t hash, bool has_has
       b.registration = RegisterFeatures(qf, *dbf, final_matcher, winner);
       b.final_pass = true;
     }
+    // The final registration of the winner against its database image, read again (only this
+    // one) for the full-resolution features and the photometric alignment.
+    const RefineOptions& ro = winner.refine;
+    const bool refine = ro.full_resolution || ro.photometric != "none" || ro.fallback != "none";
+    if (refine && (b.registration.accepted || ro.fallback != "none")) {
+      try {
+        const cv::Mat db_bgr = LoadImageBgr(index.path(b.db));
+        const PreprocessOptions& db_pre = index.options().preprocess;
+        RefineRegistration({bgr, preprocess, qf}, {db_bgr, db_pre, *dbf}, index.options().features,
+                           final_matcher, winner, &b.registration);
+      } catch (const Error& e) {
+        b.registration.refinement.note =
+            std::string("not refined: database image unusable: ") + e.what();
+      }
+    }
+    b.registration.DropPoints();
   }
   r.times.verify_ms = sw.ElapsedMs();
   r.ok = true;
@@ -363,7 +381,9 @@ void WriteQueryOutputs(const Index& index, const QueryRun& run, const QueryOptio
                        {"H", HomographyToJson(b.registration.H)},
                        {"H_working", HomographyToJson(b.registration.H_working)},
                        {"num_inliers", b.registration.num_inliers},
-                       {"reprojection_error_px", b.registration.error.bidirectional_px}});
+                       {"reprojection_error_px", b.registration.error.bidirectional_px},
+                       {"refined", b.registration.refinement.refined},
+                       {"refinement", b.registration.refinement.ToJson()}});
     }
   }
   WriteFileAtomic(out / "matches.csv", csv.str());

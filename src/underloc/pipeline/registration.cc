@@ -1,16 +1,82 @@
 #include "underloc/pipeline/registration.h"
 
 #include <cmath>
+#include <opencv2/imgproc.hpp>
 
 #include "underloc/core/error.h"
 #include "underloc/core/json_fields.h"
 #include "underloc/core/progress.h"
 #include "underloc/core/thread_scope.h"
+#include "underloc/geometry/photometric.h"
 
 namespace underloc {
 
+void RefineOptions::Check() const {
+  if (full_resolution_keypoints < 16 || full_resolution_keypoints > 100000)
+    throw OptionError("registration.refine.full_resolution_keypoints must be in [16, 100000]");
+  if (photometric != "ecc" && photometric != "none")
+    throw OptionError("registration.refine.photometric must be ecc or none, got '" + photometric +
+                      "'");
+  if (ecc_levels < 1 || ecc_levels > 8)
+    throw OptionError("registration.refine.ecc_levels must be in [1, 8]");
+  if (ecc_iterations < 1 || ecc_iterations > 1000)
+    throw OptionError("registration.refine.ecc_iterations must be in [1, 1000]");
+  if (!(ecc_epsilon > 0)) throw OptionError("registration.refine.ecc_epsilon must be > 0");
+  if (ecc_max_long_side < 64 || ecc_max_long_side > 16384)
+    throw OptionError("registration.refine.ecc_max_long_side must be in [64, 16384]");
+  if (!(ecc_highpass_sigma >= 0 && ecc_highpass_sigma <= 1000))
+    throw OptionError("registration.refine.ecc_highpass_sigma must be in [0, 1000]");
+  if (!(max_corner_shift_px > 0))
+    throw OptionError("registration.refine.max_corner_shift_px must be > 0");
+  if (!(max_error_increase_px > 0))
+    throw OptionError("registration.refine.max_error_increase_px must be > 0");
+  if (fallback != "asift" && fallback != "none")
+    throw OptionError("registration.refine.fallback must be asift or none, got '" + fallback + "'");
+  if (fallback_below_inliers < 0)
+    throw OptionError("registration.refine.fallback_below_inliers must be >= 0");
+  if (fallback_max_keypoints < 16 || fallback_max_keypoints > 100000)
+    throw OptionError("registration.refine.fallback_max_keypoints must be in [16, 100000]");
+}
+
+nlohmann::json RefineOptions::ToJson() const {
+  return {{"full_resolution", full_resolution},
+          {"full_resolution_keypoints", full_resolution_keypoints},
+          {"photometric", photometric},
+          {"ecc_levels", ecc_levels},
+          {"ecc_iterations", ecc_iterations},
+          {"ecc_epsilon", ecc_epsilon},
+          {"ecc_max_long_side", ecc_max_long_side},
+          {"ecc_highpass_sigma", ecc_highpass_sigma},
+          {"max_corner_shift_px", max_corner_shift_px},
+          {"max_error_increase_px", max_error_increase_px},
+          {"fallback", fallback},
+          {"fallback_below_inliers", fallback_below_inliers},
+          {"fallback_max_keypoints", fallback_max_keypoints}};
+}
+
+RefineOptions RefineOptions::FromJson(const nlohmann::json& j) {
+  RefineOptions o;
+  const JsonFields f(j, "registration.refine");
+  f.Get("full_resolution", o.full_resolution);
+  f.Get("full_resolution_keypoints", o.full_resolution_keypoints);
+  f.Get("photometric", o.photometric);
+  f.Get("ecc_levels", o.ecc_levels);
+  f.Get("ecc_iterations", o.ecc_iterations);
+  f.Get("ecc_epsilon", o.ecc_epsilon);
+  f.Get("ecc_max_long_side", o.ecc_max_long_side);
+  f.Get("ecc_highpass_sigma", o.ecc_highpass_sigma);
+  f.Get("max_corner_shift_px", o.max_corner_shift_px);
+  f.Get("max_error_increase_px", o.max_error_increase_px);
+  f.Get("fallback", o.fallback);
+  f.Get("fallback_below_inliers", o.fallback_below_inliers);
+  f.Get("fallback_max_keypoints", o.fallback_max_keypoints);
+  o.Check();
+  return o;
+}
+
 void RegistrationOptions::Check() const {
   homography.Check();
+  refine.Check();
   if (!(max_reprojection_error_px > 0))
     throw OptionError("registration.max_reprojection_error_px must be > 0");
   if (!(min_inlier_ratio >= 0 && min_inlier_ratio < 1))
@@ -30,7 +96,8 @@ nlohmann::json RegistrationOptions::ToJson() const {
           {"reprojection_over", reprojection_over},
           {"reprojection_average", reprojection_average},
           {"min_matches", min_matches},
-          {"min_inlier_ratio", min_inlier_ratio}};
+          {"min_inlier_ratio", min_inlier_ratio},
+          {"refine", refine.ToJson()}};
 }
 
 RegistrationOptions RegistrationOptions::FromJson(const nlohmann::json& j) {
@@ -42,6 +109,7 @@ RegistrationOptions RegistrationOptions::FromJson(const nlohmann::json& j) {
   f.Get("reprojection_average", o.reprojection_average);
   f.Get("min_matches", o.min_matches);
   f.Get("min_inlier_ratio", o.min_inlier_ratio);
+  if (const auto* v = f.Find("refine")) o.refine = RefineOptions::FromJson(*v);
   o.Check();
   return o;
 }
@@ -96,6 +164,11 @@ Registration RegisterImages(const cv::Mat& first, const cv::Mat& second,
   sw.Reset();
   out.detail = RegisterFeatures(a, b, *matcher, ro);
   out.match_ms = sw.ElapsedMs();
+  sw.Reset();
+  RefineRegistration({first, options.preprocess, a}, {second, options.preprocess, b},
+                     options.features, *matcher, ro, &out.detail);
+  out.detail.DropPoints();
+  out.refine_ms = sw.ElapsedMs();
   const auto& d = out.detail;
   out.H = d.has_homography ? d.H : cv::Matx33d::eye();
   out.accepted = d.accepted;
@@ -117,6 +190,28 @@ nlohmann::json Num(double v) {
 }
 }  // namespace
 
+nlohmann::json RefinementReport::ToJson() const {
+  return {{"fallback_tried", fallback_tried},
+          {"fallback_applied", fallback_applied},
+          {"fallback_inliers", fallback_inliers},
+          {"full_resolution", full_resolution},
+          {"full_resolution_inliers", full_resolution_inliers},
+          {"refined", refined},
+          {"refine_method", refine_method},
+          {"note", note},
+          {"ncc_before", Num(ncc_before)},
+          {"ncc_after", Num(ncc_after)},
+          {"error_before_px", Num(error_before_px)},
+          {"error_after_px", Num(error_after_px)},
+          {"corner_shift_px", Num(corner_shift_px)}};
+}
+
+void RegistrationResult::DropPoints() {
+  std::vector<cv::Point2d>().swap(points_first);
+  std::vector<cv::Point2d>().swap(points_second);
+  std::vector<unsigned char>().swap(inlier_mask);
+}
+
 nlohmann::json RegistrationResult::ToJson() const {
   nlohmann::json j = {
       {"num_matches", num_matches},
@@ -130,8 +225,34 @@ nlohmann::json RegistrationResult::ToJson() const {
   j["H"] = has_homography ? HomographyToJson(H) : nlohmann::json(nullptr);
   j["H_working"] = has_homography ? HomographyToJson(H_working) : nlohmann::json(nullptr);
   if (!accepted) j["reason"] = reason;
+  j["refined"] = refinement.refined;
+  j["refinement"] = refinement.ToJson();
   return j;
 }
+
+namespace {
+ReprojectionError Averaged(ReprojectionError e, const RegistrationOptions& opt) {
+  if (opt.reprojection_average == "mean") e.bidirectional_px = e.mean_bidirectional_px;
+  return e;
+}
+
+// Sets r's H (working and original pixels) and its errors over r's points.
+void SetHomography(const cv::Matx33d& H_working, const ImageFrame& fa, const ImageFrame& fb,
+                   const RegistrationOptions& opt, RegistrationResult* r) {
+  r->H_working = H_working;
+  r->H = fb.WorkingToOriginal() * H_working * fa.OriginalToWorking();
+  if (std::abs(r->H(2, 2)) > 1e-12) r->H *= 1.0 / r->H(2, 2);
+  const auto all =
+      Averaged(BidirectionalReprojectionError(H_working, r->points_first, r->points_second), opt);
+  r->error_all_matches_px = all.bidirectional_px;
+  r->error_over = opt.reprojection_over;
+  r->error = r->error_over == "matches"
+                 ? all
+                 : Averaged(BidirectionalReprojectionError(H_working, r->points_first,
+                                                           r->points_second, r->inlier_mask),
+                            opt);
+}
+}  // namespace
 
 RegistrationResult RegisterFeatures(const LocalFeatures& a, const LocalFeatures& b,
                                     const Matcher& matcher, const RegistrationOptions& opt) {
@@ -168,19 +289,10 @@ RegistrationResult RegisterFeatures(const LocalFeatures& a, const LocalFeatures&
     return r;
   }
   r.has_homography = true;
-  r.H_working = h.H;
-  r.H = b.frame.WorkingToOriginal() * h.H * a.frame.OriginalToWorking();
-  if (std::abs(r.H(2, 2)) > 1e-12) r.H *= 1.0 / r.H(2, 2);
-  auto averaged = [&](ReprojectionError e) {
-    if (opt.reprojection_average == "mean") e.bidirectional_px = e.mean_bidirectional_px;
-    return e;
-  };
-  const auto all = averaged(BidirectionalReprojectionError(h.H, p1, p2));
-  r.error_all_matches_px = all.bidirectional_px;
-  r.error_over = opt.reprojection_over;
-  r.error = r.error_over == "matches"
-                ? all
-                : averaged(BidirectionalReprojectionError(h.H, p1, p2, h.inlier_mask));
+  r.points_first = std::move(p1);
+  r.points_second = std::move(p2);
+  r.inlier_mask = h.inlier_mask;
+  SetHomography(h.H, a.frame, b.frame, opt, &r);
   if (!(r.error.bidirectional_px <= opt.max_reprojection_error_px)) {
     r.reason = "reprojection error " + std::to_string(r.error.bidirectional_px) + " px > chi " +
                std::to_string(opt.max_reprojection_error_px) + " px";
@@ -195,6 +307,156 @@ RegistrationResult RegisterFeatures(const LocalFeatures& a, const LocalFeatures&
   }
   r.accepted = true;
   return r;
+}
+
+namespace {
+void AddNote(RefinementReport* rep, const std::string& note) {
+  if (!rep->note.empty()) rep->note.append("; ");
+  rep->note.append(note);
+}
+
+bool IsIdentity(const ImageFrame& f) { return f.sx == 1.0 && f.sy == 1.0; }
+
+// The preprocessing of `p` at the image's original resolution (undistortion and contrast kept).
+PreparedImage FullResolution(const cv::Mat& bgr, PreprocessOptions p) {
+  p.max_long_side = 16384;
+  p.max_short_side = 16384;
+  p.allow_upscale = false;
+  p.resize = "fit";
+  return Preprocess(bgr, p);
+}
+
+// Features of the full-resolution image `full`, keypoints mapped to the working pixels of `work`.
+LocalFeatures InWorkingPixels(LocalFeatures f, const ImageFrame& work) {
+  for (auto& k : f.keypoints) {
+    const cv::Point2d w = work.ToWorking(cv::Point2d(k));
+    k = cv::Point2f(static_cast<float>(w.x), static_cast<float>(w.y));
+  }
+  f.frame = work;
+  return f;
+}
+
+bool Classical(const std::string& type) {
+  return type == "sift" || type == "rootsift" || type == "orb" || type == "akaze";
+}
+}  // namespace
+
+void RefineRegistration(const RefineImage& first, const RefineImage& second,
+                        const FeatureOptions& features, const Matcher& matcher,
+                        const RegistrationOptions& opt, RegistrationResult* r) {
+  const Stopwatch sw;
+  const RefineOptions& ro = opt.refine;
+  RefinementReport rep;
+  const ImageFrame& wa = first.features.frame;
+  const ImageFrame& wb = second.features.frame;
+  if (ro.fallback == "asift" && (!r->accepted || r->num_inliers < ro.fallback_below_inliers)) {
+    rep.fallback_tried = true;
+    try {
+      FeatureOptions fo = features;
+      fo.type = "asift";
+      fo.max_keypoints = ro.fallback_max_keypoints;
+      const auto ex = CreateFeatureExtractor(fo);
+      const LocalFeatures fa = ex->Extract(Preprocess(first.bgr, first.preprocess));
+      const LocalFeatures fb = ex->Extract(Preprocess(second.bgr, second.preprocess));
+      RegistrationResult fr = RegisterFeatures(fa, fb, matcher, opt);
+      rep.fallback_inliers = fr.num_inliers;
+      if (fr.accepted && (!r->accepted || fr.num_inliers > r->num_inliers)) {
+        *r = std::move(fr);
+        rep.fallback_applied = true;
+      }
+    } catch (const Error& e) {
+      AddNote(&rep, std::string("fallback failed: ") + e.what());
+    }
+  }
+  if (!r->accepted || !r->has_homography) {
+    rep.ms = sw.ElapsedMs();
+    r->refinement = rep;
+    return;
+  }
+  const bool full_needed = !IsIdentity(wa) || !IsIdentity(wb);
+  const bool want_full = ro.full_resolution && full_needed;
+  if (!want_full && ro.photometric == "none") {
+    rep.ms = sw.ElapsedMs();
+    r->refinement = rep;
+    return;
+  }
+  const PreparedImage fa = FullResolution(first.bgr, first.preprocess);
+  const PreparedImage fb = FullResolution(second.bgr, second.preprocess);
+  if (want_full && rep.fallback_applied) {
+    AddNote(&rep, "full resolution skipped: the fallback's features registered the pair");
+  } else if (want_full && !Classical(features.type)) {
+    AddNote(&rep, "full resolution skipped: only for the classical extractors");
+  } else if (want_full) {
+    FeatureOptions fo = features;
+    fo.max_keypoints = ro.full_resolution_keypoints;
+    const auto ex = CreateFeatureExtractor(fo);
+    LocalFeatures ka = ex->Extract(fa), kb = ex->Extract(fb);
+    SortByScore(&ka);
+    SortByScore(&kb);
+    RegistrationResult fr = RegisterFeatures(InWorkingPixels(std::move(ka), wa),
+                                             InWorkingPixels(std::move(kb), wb), matcher, opt);
+    rep.full_resolution_inliers = fr.num_inliers;
+    const double shift = fr.has_homography ? MeanCornerError(fr.H_working, r->H_working,
+                                                             wa.work_width, wa.work_height)
+                                           : 0;
+    if (!fr.accepted) {
+      AddNote(&rep, "full resolution not accepted: " + fr.reason);
+    } else if (!(shift <= opt.max_reprojection_error_px)) {
+      AddNote(&rep, "full resolution refused: corners " + std::to_string(shift) +
+                        " px from the working estimate");
+    } else {
+      *r = std::move(fr);
+      rep.full_resolution = true;
+    }
+  }
+  if (ro.photometric == "ecc") {
+    const EccResult e = RefineHomographyEcc(fa.gray, fb.gray, r->H,
+                                            {ro.ecc_levels, ro.ecc_iterations, ro.ecc_epsilon,
+                                             ro.ecc_max_long_side, ro.ecc_highpass_sigma});
+    rep.ncc_before = e.ncc_before;
+    rep.ncc_after = e.ncc_after;
+    if (!e.success) {
+      AddNote(&rep, e.failure);
+    } else {
+      cv::Matx33d Hw = wb.OriginalToWorking() * e.H * wa.WorkingToOriginal();
+      if (std::abs(Hw(2, 2)) > 1e-12) Hw *= 1.0 / Hw(2, 2);
+      const auto& p1 = r->points_first;
+      const auto& p2 = r->points_second;
+      rep.error_before_px =
+          Averaged(BidirectionalReprojectionError(r->H_working, p1, p2, r->inlier_mask), opt)
+              .bidirectional_px;
+      rep.error_after_px = Averaged(BidirectionalReprojectionError(Hw, p1, p2, r->inlier_mask), opt)
+                               .bidirectional_px;
+      rep.corner_shift_px = MeanCornerError(Hw, r->H_working, wa.work_width, wa.work_height);
+      // The guard: a photometric optimum that disagrees with the feature inliers or moves far
+      // from their estimate (changed seafloor, repeated texture, shading) is not kept.
+      std::string refused;
+      if (!(e.ncc_after > e.ncc_before)) {
+        refused = "NCC did not increase";
+      } else if (!(rep.corner_shift_px <= ro.max_corner_shift_px)) {
+        refused = "corners moved " + std::to_string(rep.corner_shift_px) + " px";
+      } else if (!(rep.error_after_px <= rep.error_before_px + ro.max_error_increase_px)) {
+        refused = "inlier error grew from " + std::to_string(rep.error_before_px) + " to " +
+                  std::to_string(rep.error_after_px) + " px";
+      } else if (!HomographyDegeneracy(Hw, wa.work_width, wa.work_height).empty()) {
+        refused = "degenerate";
+      }
+      if (refused.empty()) {
+        RegistrationResult refined = *r;
+        SetHomography(Hw, wa, wb, opt, &refined);
+        if (refined.error.bidirectional_px <= opt.max_reprojection_error_px) {
+          *r = std::move(refined);
+          rep.refined = true;
+          rep.refine_method = "ecc";
+        } else {
+          refused = "reprojection error above chi";
+        }
+      }
+      if (!refused.empty()) AddNote(&rep, "photometric refinement refused: " + refused);
+    }
+  }
+  rep.ms = sw.ElapsedMs();
+  r->refinement = rep;
 }
 
 }  // namespace underloc

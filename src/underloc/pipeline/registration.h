@@ -11,6 +11,61 @@
 
 namespace underloc {
 
+// The final registration of an accepted pair, after the working-resolution one (RefineRegistration;
+// the rerank's candidate passes do not use it). Each step is kept only when its own checks pass.
+struct RefineOptions {
+  // Re-register from features extracted at the images' original resolution (after undistortion)
+  // when a working image is smaller than its original; classical extractors only. The keypoints
+  // are mapped to working pixels, so every threshold and error stays in working pixels.
+  bool full_resolution = true;
+  int full_resolution_keypoints = 4096;  // strongest kept per image at full resolution, >= 16
+  // Dense photometric alignment of the two grey images on their overlap: "ecc"
+  // (cv::findTransformECC, MOTION_HOMOGRAPHY, coarse to fine) or "none".
+  std::string photometric = "ecc";
+  // Pyramid levels (halving), the finest at original resolution. One: the feature estimate is
+  // already within a pixel, and coarse levels of partially overlapping pairs can drift.
+  int ecc_levels = 1;
+  int ecc_iterations = 10;       // at most, per level, in [1, 1000]
+  double ecc_epsilon = 1e-3;     // stop when the parameter update is smaller, > 0
+  int ecc_max_long_side = 1024;  // the finest level is shrunk to fit this long side (>= 64)
+  // High-pass both images first (EccOptions::highpass_sigma, finest-level pixels, >= 0; 0 off).
+  double ecc_highpass_sigma = 8.0;
+  // The photometric result is kept only when the normalised cross-correlation of the overlap
+  // increases, the image corners move at most max_corner_shift_px from the feature estimate and
+  // the bidirectional reprojection error over the inliers grows by at most max_error_increase_px
+  // (working pixels, both > 0).
+  double max_corner_shift_px = 2.0;
+  double max_error_increase_px = 0.05;
+  // Fallback when the working registration is rejected or weak (fewer than
+  // fallback_below_inliers inliers): "asift" (affine-covariant RootSIFT, cv::AffineFeature around
+  // SIFT, at working resolution; kept when it is accepted with more inliers) or "none".
+  std::string fallback = "asift";
+  int fallback_below_inliers = 40;    // >= 0 (0: only rejected pairs)
+  int fallback_max_keypoints = 8192;  // strongest affine-covariant keypoints per image, >= 16
+
+  void Check() const;
+  nlohmann::json ToJson() const;
+  static RefineOptions FromJson(const nlohmann::json& j);
+  bool operator==(const RefineOptions&) const = default;
+};
+
+// What RefineRegistration did; every error in working pixels, over the final inliers.
+struct RefinementReport {
+  bool fallback_tried = false;
+  bool fallback_applied = false;  // the registration comes from the affine-covariant features
+  int fallback_inliers = 0;       // of the fallback registration (0 when none)
+  bool full_resolution = false;   // the registration comes from full-resolution features
+  int full_resolution_inliers = 0;
+  bool refined = false;                  // the photometric result was kept
+  std::string refine_method;             // "ecc" when refined
+  std::string note;                      // why a step was skipped or refused (empty: none)
+  double ncc_before = 0, ncc_after = 0;  // overlap NCC with the feature / photometric H
+  double error_before_px = 0, error_after_px = 0;  // bidirectional error before / after ECC
+  double corner_shift_px = 0;     // mean corner displacement of the photometric H (working px)
+  double ms = 0;                  // time spent in RefineRegistration
+  nlohmann::json ToJson() const;  // every field but the time (outputs compare across runs)
+};
+
 struct RegistrationOptions {
   HomographyOptions homography;
   double max_reprojection_error_px = 10.0;  // the paper's chi, in working-image pixels (> 0)
@@ -30,6 +85,7 @@ struct RegistrationOptions {
   // LighterGlue returns on the simulator ~0.03 (20-30 MAGSAC++ inliers among 700-1000 matches,
   // which pass chi at ~2 px over inliers).
   double min_inlier_ratio = 0.1;
+  RefineOptions refine;  // the final registration (RefineRegistration)
   void Check() const;
   nlohmann::json ToJson() const;
   // Inverse of ToJson; missing keys keep defaults, wrong types throw Error naming the field.
@@ -48,13 +104,35 @@ struct RegistrationResult {
   std::string error_over;           // "inliers" or "matches"
   double error_all_matches_px = 0;  // over every match, working pixels
   bool accepted = false;
-  std::string reason;  // why not accepted
+  std::string reason;           // why not accepted
+  RefinementReport refinement;  // all false / zero unless RefineRegistration ran
+  // The matched points (working pixels) and which are inliers of H; what the errors are over.
+  std::vector<cv::Point2d> points_first, points_second;
+  std::vector<unsigned char> inlier_mask;
+  void DropPoints();  // frees the points (results kept for many pairs need no more than counts)
   nlohmann::json ToJson() const;
 };
 
 // Registers two images' features (any extractor; both must be of one type).
 RegistrationResult RegisterFeatures(const LocalFeatures& first, const LocalFeatures& second,
                                     const Matcher& matcher, const RegistrationOptions& options);
+
+// One image of a pair for RefineRegistration: as loaded (8-bit BGR, original pixels), how its
+// working image was made, and the working-resolution features it gave.
+struct RefineImage {
+  const cv::Mat& bgr;
+  const PreprocessOptions& preprocess;
+  const LocalFeatures& features;
+};
+
+// The final registration of a pair already registered into `r` from the working features:
+// the affine-covariant fallback when `r` is rejected or weak, the full-resolution re-registration
+// and the photometric refinement, as options.refine says; `r` keeps H in the convention of
+// geometry/homography.h and r->refinement says what was done. `features` made the working
+// features; `matcher` matches the full-resolution ones.
+void RefineRegistration(const RefineImage& first, const RefineImage& second,
+                        const FeatureOptions& features, const Matcher& matcher,
+                        const RegistrationOptions& options, RegistrationResult* r);
 
 // Everything RegisterImages needs: how both images are prepared, described and matched.
 struct RegisterOptions {
@@ -81,6 +159,7 @@ struct Registration {
   int num_keypoints_first = 0, num_keypoints_second = 0;
   std::string features, matcher;  // names of the extractor and matcher used
   double extract_ms = 0, match_ms = 0;
+  double refine_ms = 0;  // RefineRegistration (fallback, full resolution, photometric)
 };
 
 // Registers two 8-bit BGR images. Throws Error for an empty image or bad options. Thread

@@ -1,0 +1,172 @@
+// The final registration (RefineRegistration) against the simulator's exact homographies: the
+// photometric refinement makes no tested pair worse, and its guard is what keeps it so when the
+// photometric evidence disagrees with the feature evidence.
+#include <gtest/gtest.h>
+
+#include <filesystem>
+#include <iostream>
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
+
+#include "underloc/core/error.h"
+#include "underloc/geometry/homography.h"
+#include "underloc/pipeline/registration.h"
+#include "underloc/simulate/simulator.h"
+#include "underloc/simulate/truth.h"
+
+namespace underloc {
+namespace {
+namespace fs = std::filesystem;
+
+struct SimPair {
+  cv::Mat first, second;  // visit 2 (query), visit 1 (database)
+  cv::Matx33d truth;      // first -> second
+};
+
+// Every visit-2 image with the visit-1 image whose true centre is nearest (seed 21, 4 m site).
+const std::vector<SimPair>& Pairs() {
+  static const std::vector<SimPair> pairs = [] {
+    simulate::SimulatorOptions o = simulate::PresetOptions("default");
+    o.seed = 21;
+    o.site.size_m = 4;
+    o.site.images_per_visit = 10;
+    const fs::path dir = fs::path(UNDERLOC_TEST_TMP) / "pipeline" / "refine_survey";
+    fs::remove_all(dir);
+    simulate::Simulate(o, dir);
+    const auto truth = simulate::LoadSurveyTruth(dir);
+    std::vector<SimPair> out;
+    for (const auto* q : truth.VisitImages(2)) {
+      const simulate::TruthImage* best = nullptr;
+      for (const auto* d : truth.VisitImages(1))
+        if (!best ||
+            cv::norm(d->position_m - q->position_m) < cv::norm(best->position_m - q->position_m))
+          best = d;
+      if (cv::norm(best->position_m - q->position_m) > 0.6) continue;  // little overlap
+      out.push_back({cv::imread(q->path.string()), cv::imread(best->path.string()),
+                     simulate::TrueHomography(truth, q->name, best->name)});
+    }
+    return out;
+  }();
+  return pairs;
+}
+
+double CornerError(const cv::Matx33d& H, const SimPair& p) {
+  return MeanCornerError(H, p.truth, p.first.cols, p.first.rows);
+}
+
+RegisterOptions Unrefined() {
+  RegisterOptions o;
+  o.registration.refine.full_resolution = false;
+  o.registration.refine.photometric = "none";
+  o.registration.refine.fallback = "none";
+  return o;
+}
+
+TEST(Refine, NeverWorseThanTheFeatureEstimateOnSimulatorPairs) {
+  ASSERT_GE(Pairs().size(), 4u);
+  int refined = 0, compared = 0;
+  const RegisterOptions defaults;
+  const RegisterOptions unrefined = Unrefined();
+  for (std::size_t i = 0; i < Pairs().size(); ++i) {
+    const SimPair& p = Pairs()[i];
+    const Registration base = RegisterImages(p.first, p.second, unrefined);
+    const Registration fine = RegisterImages(p.first, p.second, defaults);
+    ASSERT_EQ(base.accepted, fine.accepted) << "pair " << i;
+    if (!base.accepted) continue;
+    ++compared;
+    refined += fine.detail.refinement.refined;
+    const double before = CornerError(base.H, p), after = CornerError(fine.H, p);
+    std::cout << "pair " << i << ": corner error " << before << " -> " << after << " px"
+              << (fine.detail.refinement.refined ? " (refined)" : " (kept)") << ", inlier error "
+              << fine.detail.refinement.error_before_px << " -> "
+              << fine.detail.refinement.error_after_px << " px\n";
+    EXPECT_LE(after, before) << "pair " << i << ": " << fine.detail.refinement.ToJson().dump();
+  }
+  EXPECT_GE(compared, 4);
+  EXPECT_GE(refined, 1);  // the refinement does run on these pairs
+}
+
+// The feature registration of a pair, with the points RefineRegistration needs.
+RegistrationResult FeatureRegistration(const SimPair& p, const RegisterOptions& o,
+                                       LocalFeatures* fa, LocalFeatures* fb) {
+  auto ex = CreateFeatureExtractor(o.features);
+  *fa = ex->Extract(Preprocess(p.first, o.preprocess));
+  *fb = ex->Extract(Preprocess(p.second, o.preprocess));
+  const auto matcher = CreateMatcher(o.matcher);
+  return RegisterFeatures(*fa, *fb, *matcher, o.registration);
+}
+
+TEST(Refine, GuardRefusesAPhotometricOptimumTheFeaturesDisagreeWith) {
+  ASSERT_FALSE(Pairs().empty());
+  const SimPair& p = Pairs()[0];
+  const RegisterOptions o = Unrefined();
+  LocalFeatures fa, fb;
+  const RegistrationResult r = FeatureRegistration(p, o, &fa, &fb);
+  ASSERT_TRUE(r.accepted) << r.reason;
+  const double before = CornerError(r.H, p);
+  // The seafloor seen by the database image changed after the features were matched: most of it
+  // now shows the same texture 2.5 px further right (a consistent photometric optimum that the
+  // feature inliers contradict).
+  cv::Mat changed = p.second.clone();
+  const cv::Rect part(0, 0, changed.cols * 7 / 10, changed.rows);
+  const cv::Matx23d shift(1, 0, 2.5, 0, 1, 0);
+  cv::Mat moved;
+  cv::warpAffine(p.second, moved, shift, p.second.size(), cv::INTER_LINEAR, cv::BORDER_REFLECT);
+  moved(part).copyTo(changed(part));
+
+  RegistrationOptions guarded = o.registration;
+  guarded.refine.photometric = "ecc";
+  RegistrationOptions unguarded = guarded;
+  unguarded.refine.max_corner_shift_px = 1e9;
+  unguarded.refine.max_error_increase_px = 1e9;
+  const auto matcher = CreateMatcher(o.matcher);
+  RegistrationResult with_guard = r, without_guard = r;
+  RefineRegistration({p.first, o.preprocess, fa}, {changed, o.preprocess, fb}, o.features, *matcher,
+                     guarded, &with_guard);
+  RefineRegistration({p.first, o.preprocess, fa}, {changed, o.preprocess, fb}, o.features, *matcher,
+                     unguarded, &without_guard);
+  const double guarded_error = CornerError(with_guard.H, p);
+  const double unguarded_error = CornerError(without_guard.H, p);
+  std::cout << "corner error: features " << before << ", guarded " << guarded_error
+            << ", unguarded " << unguarded_error << " px\n"
+            << with_guard.refinement.ToJson().dump() << "\n";
+  // Without the guard the photometric optimum is kept and is worse than the features...
+  ASSERT_TRUE(without_guard.refinement.refined);
+  ASSERT_GT(unguarded_error, before + 0.5);
+  // ...with it, the registration is not made worse.
+  EXPECT_FALSE(with_guard.refinement.refined);
+  EXPECT_LE(guarded_error, before);
+  EXPECT_FALSE(with_guard.refinement.note.empty());
+}
+
+TEST(Refine, OptionsRoundTripAndCheck) {
+  RegistrationOptions o;
+  o.refine.photometric = "none";
+  o.refine.full_resolution = false;
+  o.refine.ecc_levels = 2;
+  o.refine.max_corner_shift_px = 1.5;
+  o.refine.fallback = "none";
+  o.refine.fallback_below_inliers = 7;
+  const RegistrationOptions back = RegistrationOptions::FromJson(o.ToJson());
+  EXPECT_TRUE(back.refine == o.refine);
+  EXPECT_EQ(back.ToJson(), o.ToJson());
+  // Artefacts without the refine block keep the defaults.
+  nlohmann::json j = o.ToJson();
+  j.erase("refine");
+  const RefineOptions refine_defaults;
+  const RegistrationOptions registration_defaults;
+  EXPECT_TRUE(RegistrationOptions::FromJson(j).refine == refine_defaults);
+  for (auto bad : {nlohmann::json{{"photometric", "lk"}}, nlohmann::json{{"ecc_levels", 0}},
+                   nlohmann::json{{"fallback", "sift"}}, nlohmann::json{{"max_corner_shift_px", 0}},
+                   nlohmann::json{{"full_resolution_keypoints", 3}}}) {
+    nlohmann::json jj = registration_defaults.ToJson();
+    jj["refine"].update(bad);
+    EXPECT_THROW(RegistrationOptions::FromJson(jj), OptionError) << bad.dump();
+  }
+  nlohmann::json wrong = registration_defaults.ToJson();
+  wrong["refine"]["ecc_levels"] = "three";
+  EXPECT_THROW(RegistrationOptions::FromJson(wrong), Error);
+}
+
+}  // namespace
+}  // namespace underloc
