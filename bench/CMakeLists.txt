@@ -11,3 +11,6 @@ foreach(extra change)
 endforeach()
 add_executable(bench_eval eval_bench.cc)
 target_link_libraries(bench_eval PRIVATE underloc_eval benchmark::benchmark)
+# Final registration (refinement steps) on a simulated survey against the exact truth.
+add_executable(bench_refine refine_bench.cc)
+target_link_libraries(bench_refine PRIVATE underloc_pipeline underloc_simulate)

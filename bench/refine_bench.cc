@@ -1,0 +1,104 @@
+// Final-registration accuracy and cost on a simulated two-visit survey, against the exact
+// homographies: the same index queried with the refinement steps switched on one at a time.
+//
+//   build/bench/bench_refine [preset] [seed] [images_per_visit] [size_m] [threads] [out_dir]
+//
+// Prints one row per configuration: queries accepted, how many of those are correct (corner error
+// < 10 px), corner error median / p90 of all accepted, how many were refined / used the fallback,
+// and the mean time per query of the final registration (verify stage) and of the refinement.
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <cstdlib>
+#include <filesystem>
+#include <string>
+#include <vector>
+
+#include "underloc/geometry/homography.h"
+#include "underloc/pipeline/query.h"
+#include "underloc/simulate/simulator.h"
+#include "underloc/simulate/truth.h"
+
+namespace fs = std::filesystem;
+using namespace underloc;
+
+namespace {
+double Quantile(std::vector<double> v, double q) {
+  if (v.empty()) return std::nan("");
+  std::sort(v.begin(), v.end());
+  return v[std::min(v.size() - 1, static_cast<std::size_t>(q * (v.size() - 1) + 0.5))];
+}
+}  // namespace
+
+int main(int argc, char** argv) {
+  const std::string preset = argc > 1 ? argv[1] : "default";
+  const int seed = argc > 2 ? std::atoi(argv[2]) : 1;
+  const int per_visit = argc > 3 ? std::atoi(argv[3]) : 40;
+  const double size_m = argc > 4 ? std::atof(argv[4]) : 8;
+  const int threads = argc > 5 ? std::atoi(argv[5]) : 2;
+  const fs::path out = argc > 6 ? fs::path(argv[6]) : fs::path("refine-bench");
+  simulate::SimulatorOptions so = simulate::PresetOptions(preset);
+  so.seed = seed;
+  so.site.size_m = size_m;
+  so.site.images_per_visit = per_visit;
+  const fs::path survey = out / "survey";
+  fs::remove_all(out);
+  simulate::Simulate(so, survey);
+  const auto truth = simulate::LoadSurveyTruth(survey);
+  IndexOptions io;
+  io.quiet = true;
+  io.threads = threads;
+  BuildIndex(ImageItemsFromFolder(survey / "visit_1" / "rgb_0"), out / "index", io);
+  const Index index = Index::Open(out / "index");
+  const auto queries = ImageItemsFromFolder(survey / "visit_2" / "rgb_0");
+
+  struct Config {
+    const char* name;
+    bool full;
+    const char* photometric;
+    const char* fallback;
+  };
+  const std::vector<Config> configs = {{"features only", false, "none", "none"},
+                                       {"+ full resolution", true, "none", "none"},
+                                       {"+ ECC", true, "ecc", "none"},
+                                       {"+ ECC + asift fallback (defaults)", true, "ecc", "asift"}};
+  std::printf(
+      "| %s seed %d, %zu queries | accepted | correct | corner median / p90 px | refined | "
+      "fallback used | final registration ms/query | refinement ms/query |\n",
+      preset.c_str(), seed, queries.size());
+  std::printf("|---|---|---|---|---|---|---|---|\n");
+  for (const auto& c : configs) {
+    QueryOptions qo;
+    qo.quiet = true;
+    qo.threads = threads;
+    qo.parallel = "within";  // latency: one query at a time on all threads
+    qo.registration.refine.full_resolution = c.full;
+    qo.registration.refine.photometric = c.photometric;
+    qo.registration.refine.fallback = c.fallback;
+    const QueryRun run = RunQueries(index, queries, qo);
+    std::vector<double> err;
+    int accepted = 0, correct = 0, refined = 0, fallback = 0;
+    double verify_ms = 0, refine_ms = 0;
+    for (const auto& r : run.results) {
+      verify_ms += r.times.verify_ms;
+      if (!r.ok || r.best < 0) continue;
+      const auto& reg = r.candidates[r.best].registration;
+      refine_ms += reg.refinement.ms;
+      if (!r.accepted()) continue;
+      ++accepted;
+      refined += reg.refinement.refined;
+      fallback += reg.refinement.fallback_applied;
+      const cv::Matx33d Ht = simulate::TrueHomography(truth, r.query.path.string(),
+                                                      index.path(r.candidates[r.best].db));
+      const double e = MeanCornerError(reg.H, Ht, truth.image_size.width, truth.image_size.height);
+      correct += e < 10;
+      err.push_back(e);
+    }
+    const double n = std::max<std::size_t>(1, run.results.size());
+    std::printf("| %s | %d | %d | %.3f / %.3f | %d | %d | %.1f | %.1f |\n", c.name, accepted,
+                correct, Quantile(err, 0.5), Quantile(err, 0.9), refined, fallback, verify_ms / n,
+                refine_ms / n);
+    std::fflush(stdout);
+  }
+  return 0;
+}
