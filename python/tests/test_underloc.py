@@ -109,6 +109,24 @@ def test_bad_option_value_raises_option_error():
         underloc.register(a, a, max_keypoints=-5)
 
 
+def test_final_registration_options_and_report():
+    a = synthetic_image(5)
+    b = warp(a)
+    r = underloc.register(a, b)  # the defaults refine the final registration
+    assert r.accepted, r.reason
+    assert {"refined", "refine_method", "fallback_applied", "full_resolution", "note"} <= set(
+        r.refinement)
+    assert r.refined == r.refinement["refined"]
+    off = underloc.register(a, b, refine="none", full_res=False, fallback="none", contrast="auto")
+    assert off.accepted, off.reason
+    assert not off.refined and off.refinement["refine_method"] == ""
+    assert corner_error(off.H, KNOWN_H) < 1.0
+    with pytest.raises(underloc.OptionError, match="photometric"):
+        underloc.register(a, b, refine="lk")
+    with pytest.raises(underloc.OptionError, match="contrast"):
+        underloc.register(a, b, contrast="sometimes")
+
+
 @pytest.fixture(scope="module")
 def database(tmp_path_factory):
     """A folder of 5 synthetic images and its index (built once for the tests below)."""

@@ -40,10 +40,28 @@ TEST(Features, RootSiftIsUnitNormAndDeterministic) {
   EXPECT_EQ(cv::norm(a.descriptors, b.descriptors, cv::NORM_INF), 0.0);
 }
 
+TEST(Features, AsiftFindsMoreThanSiftRootNormalisedAndStrongestFirst) {
+  FeatureOptions o;
+  o.type = "asift";
+  o.max_keypoints = 4000;
+  FeatureOptions s;
+  s.max_keypoints = 4000;
+  const auto img = Textured(3);
+  const LocalFeatures a = CreateFeatureExtractor(o)->Extract(img);
+  const LocalFeatures b = CreateFeatureExtractor(s)->Extract(img);
+  EXPECT_GT(a.size(), b.size());  // keypoints of the simulated tilts too
+  EXPECT_LE(a.size(), o.max_keypoints);
+  EXPECT_EQ(a.descriptors.cols, 128);
+  for (int i = 0; i < a.descriptors.rows; ++i)
+    EXPECT_NEAR(cv::norm(a.descriptors.row(i)), 1.0, 1e-4);
+  for (int i = 1; i < a.size(); ++i) ASSERT_GE(a.scores[i - 1], a.scores[i]);
+  EXPECT_NE(o.Tag(), s.Tag());
+}
+
 TEST(Features, AllBuiltinsRunAndBlankImageGivesZeroKeypoints) {
   cv::Mat blank(240, 320, CV_8UC3, cv::Scalar::all(128));
   const auto pb = Preprocess(blank, PreprocessOptions{});
-  for (const char* t : {"sift", "rootsift", "orb", "akaze"}) {
+  for (const char* t : {"sift", "rootsift", "orb", "akaze", "asift"}) {
     FeatureOptions o;
     o.type = t;
     o.max_keypoints = 500;

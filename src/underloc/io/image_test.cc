@@ -4,6 +4,7 @@
 
 #include <fstream>
 #include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
 
 #include "underloc/core/error.h"
 #include "underloc/core/expect_error.h"
@@ -301,6 +302,56 @@ TEST(ImageJson, PreprocessDerivedKeysAreIgnored) {
   EXPECT_NE(r.Tag(), j.at("tag"));
   // A wrong type in a derived key is not an error either.
   EXPECT_EQ(PreprocessOptions::FromJson({{"undistort", "yes"}, {"tag", 3}}), PreprocessOptions{});
+}
+
+// A 320x240 image of random grey blobs whose contrast around mid-grey is `amplitude`.
+cv::Mat Blobs(double amplitude) {
+  cv::RNG rng(5);
+  cv::Mat g(240, 320, CV_32F, cv::Scalar(0));
+  for (int i = 0; i < 300; ++i)
+    cv::circle(g, {rng.uniform(0, 320), rng.uniform(0, 240)}, rng.uniform(2, 8),
+               cv::Scalar(rng.uniform(-1.0, 1.0)), cv::FILLED);
+  cv::Mat u8, bgr;
+  g.convertTo(u8, CV_8U, amplitude, 128);
+  cv::cvtColor(u8, bgr, cv::COLOR_GRAY2BGR);
+  return bgr;
+}
+
+TEST(ImageContrast, AutoEqualisesOnlyLowContrastImages) {
+  const cv::Mat flat = Blobs(6), strong = Blobs(80);
+  EXPECT_LT(LocalContrast(Preprocess(flat, {}).gray), 6.0);
+  EXPECT_GT(LocalContrast(Preprocess(strong, {}).gray), 6.0);
+  PreprocessOptions a;
+  a.contrast = "auto";
+  const PreparedImage pf = Preprocess(flat, a), ps = Preprocess(strong, a);
+  EXPECT_TRUE(pf.clahe_applied);
+  EXPECT_FALSE(ps.clahe_applied);
+  EXPECT_GT(ps.local_contrast, a.contrast_auto_below);
+  // Where it equalises, the result is that of contrast "clahe"; elsewhere that of "none".
+  PreprocessOptions c;
+  c.contrast = "clahe";
+  EXPECT_EQ(cv::norm(pf.gray, Preprocess(flat, c).gray, cv::NORM_INF), 0);
+  EXPECT_EQ(cv::norm(ps.gray, Preprocess(strong, {}).gray, cv::NORM_INF), 0);
+  EXPECT_FALSE(Preprocess(flat, {}).clahe_applied);
+}
+
+TEST(ImageContrast, OptionsTagsAndTheClaheAlias) {
+  PreprocessOptions legacy;
+  legacy.clahe = true;
+  PreprocessOptions named;
+  named.contrast = "clahe";
+  EXPECT_EQ(legacy.ContrastMode(), "clahe");
+  EXPECT_EQ(legacy.Tag(), named.Tag());  // one pixel recipe, one tag
+  PreprocessOptions a;
+  a.contrast = "auto";
+  EXPECT_NE(a.Tag(), PreprocessOptions{}.Tag());
+  EXPECT_EQ(PreprocessOptions::FromJson(a.ToJson()), a);
+  EXPECT_EQ(PreprocessOptions::FromJson(a.ToJson()).Tag(), a.Tag());
+  a.contrast = "sometimes";
+  EXPECT_THROW(a.Check(), OptionError);
+  a.contrast = "auto";
+  a.contrast_auto_below = 0;
+  EXPECT_THROW(a.Check(), OptionError);
 }
 
 }  // namespace

@@ -139,6 +139,35 @@ TEST(Refine, GuardRefusesAPhotometricOptimumTheFeaturesDisagreeWith) {
   EXPECT_FALSE(with_guard.refinement.note.empty());
 }
 
+// Oxford graf (real images, exact homographies; ../shared/data, absent on a fresh clone).
+TEST(RefineGraf, FullResolutionAndEccImproveOrKeepTheFeatureEstimate) {
+  const fs::path g = fs::path(UNDERLOC_SHARED_DATA) / "graf";
+  if (!fs::exists(g / "img1.png"))
+    GTEST_SKIP() << g << " not present: skipping the real-image refinement test";
+  const cv::Mat first = cv::imread((g / "img1.png").string());
+  RegisterOptions full_only = Unrefined();
+  full_only.registration.refine.full_resolution = true;
+  RegisterOptions defaults;
+  defaults.registration.refine.fallback = "none";  // graf2-4 are accepted without it
+  for (int n : {2, 3, 4}) {
+    const std::string name = "img" + std::to_string(n) + ".png";
+    const cv::Mat second = cv::imread((g / name).string());
+    const cv::Matx33d truth = ReadHomographyFile(g / ("H1to" + std::to_string(n) + "p"));
+    const Registration base = RegisterImages(first, second, Unrefined());
+    const Registration full = RegisterImages(first, second, full_only);
+    const Registration fine = RegisterImages(first, second, defaults);
+    ASSERT_TRUE(base.accepted && full.accepted && fine.accepted) << name;
+    const double e0 = MeanCornerError(base.H, truth, 800, 640);
+    const double e1 = MeanCornerError(full.H, truth, 800, 640);
+    const double e2 = MeanCornerError(fine.H, truth, 800, 640);
+    std::cout << "graf1->graf" << n << ": working " << e0 << ", full resolution " << e1
+              << ", + ECC " << e2 << " px\n";
+    EXPECT_TRUE(full.detail.refinement.full_resolution) << name;
+    EXPECT_LE(e2, e1 + 1e-9) << name << ": " << fine.detail.refinement.ToJson().dump();
+    EXPECT_LT(e2, 1.5) << name;  // measured 0.98 / 1.29 / 0.74 px (docs/accuracy.md)
+  }
+}
+
 TEST(Refine, OptionsRoundTripAndCheck) {
   RegistrationOptions o;
   o.refine.photometric = "none";
