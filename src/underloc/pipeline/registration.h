@@ -11,8 +11,10 @@
 
 namespace underloc {
 
-// The final registration of an accepted pair, after the working-resolution one (RefineRegistration;
-// the rerank's candidate passes do not use it). Each step is kept only when its own checks pass.
+// The final registration of a pair, after the working-resolution one (RefineRegistration; the
+// rerank's candidate passes do not use it): the fallback for rejected or weak pairs, then, for
+// accepted ones, full resolution and photometric refinement. Each step is kept only when its own
+// checks pass.
 struct RefineOptions {
   // Re-register from features extracted at the images' original resolution (after undistortion)
   // when a working image is smaller than its original; classical extractors only. The keypoints
