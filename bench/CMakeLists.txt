@@ -13,3 +13,6 @@ add_executable(bench_eval eval_bench.cc)
 target_link_libraries(bench_eval PRIVATE underloc_eval benchmark::benchmark)
 add_executable(bench_search search_bench.cc)
 target_link_libraries(bench_search PRIVATE underloc_retrieval OpenMP::OpenMP_CXX)
+# Final registration (refinement steps) on a simulated survey against the exact truth.
+add_executable(bench_refine refine_bench.cc)
+target_link_libraries(bench_refine PRIVATE underloc_pipeline underloc_simulate)
