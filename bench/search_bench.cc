@@ -45,17 +45,28 @@ int main(int argc, char** argv) {
   underloc::SearchOptions so;
   for (int i = 1; i + 1 < argc; i += 2) {
     const std::string a = argv[i], v = argv[i + 1];
-    if (a == "--n") n = std::stol(v);
-    else if (a == "--d") d = std::stoi(v);
-    else if (a == "--queries") nq = std::stol(v);
-    else if (a == "--k") k = std::stoi(v);
-    else if (a == "--threads") threads = std::stoi(v);
-    else if (a == "--backends") backends = v;
-    else if (a == "--nprobe") so.nprobe = std::stoi(v);
-    else if (a == "--refine") so.refine = std::stoi(v);
-    else if (a == "--pca-dim") so.pca_dim = std::stoi(v);
-    else if (a == "--ef-search") so.hnsw_ef_search = std::stoi(v);
-    else if (a == "--train-max") so.train_max = std::stoi(v);
+    if (a == "--n")
+      n = std::stol(v);
+    else if (a == "--d")
+      d = std::stoi(v);
+    else if (a == "--queries")
+      nq = std::stol(v);
+    else if (a == "--k")
+      k = std::stoi(v);
+    else if (a == "--threads")
+      threads = std::stoi(v);
+    else if (a == "--backends")
+      backends = v;
+    else if (a == "--nprobe")
+      so.nprobe = std::stoi(v);
+    else if (a == "--refine")
+      so.refine = std::stoi(v);
+    else if (a == "--pca-dim")
+      so.pca_dim = std::stoi(v);
+    else if (a == "--ef-search")
+      so.hnsw_ef_search = std::stoi(v);
+    else if (a == "--train-max")
+      so.train_max = std::stoi(v);
     else {
       std::cerr << "unknown option " << a << "\n";
       return 2;
@@ -82,7 +93,11 @@ int main(int argc, char** argv) {
     queries.row(q).normalize();
   }
 
-  nlohmann::json out = {{"n", n}, {"d", d}, {"queries", nq}, {"k", k}, {"threads", threads},
+  nlohmann::json out = {{"n", n},
+                        {"d", d},
+                        {"queries", nq},
+                        {"k", k},
+                        {"threads", threads},
                         {"search_options", so.ToJson()}};
   std::vector<std::vector<underloc::Neighbour>> exact;
   auto one_by_one = [&](auto&& search) {
@@ -97,18 +112,23 @@ int main(int argc, char** argv) {
       r1 += !res[q].empty() && res[q][0].index == truth[q];
       if (exact.empty()) continue;
       std::set<int> e;
-      for (int i = 0; i < k && i < static_cast<int>(exact[q].size()); ++i) e.insert(exact[q][i].index);
-      for (int i = 0; i < k && i < static_cast<int>(res[q].size()); ++i) r10 += e.count(res[q][i].index);
+      for (int i = 0; i < k && i < static_cast<int>(exact[q].size()); ++i)
+        e.insert(exact[q][i].index);
+      for (int i = 0; i < k && i < static_cast<int>(res[q].size()); ++i)
+        r10 += e.count(res[q][i].index);
     }
     return std::pair{r1 / nq, exact.empty() ? 1.0 : r10 / (double(nq) * k)};
   };
   for (const std::string& b : Split(backends)) {
     nlohmann::json r;
     if (b == "exact") {
-      auto [res, ms] = one_by_one([&](const RowMatrixXf& q) { return underloc::ExactTopK(db, q, k); });
+      auto [res, ms] =
+          one_by_one([&](const RowMatrixXf& q) { return underloc::ExactTopK(db, q, k); });
       exact = res;
       const auto [r1, r10] = score(res);
-      r = {{"ms_per_query", ms}, {"recall_at_1", r1}, {"recall_at_10_vs_exact", r10},
+      r = {{"ms_per_query", ms},
+           {"recall_at_1", r1},
+           {"recall_at_10_vs_exact", r10},
            {"bytes", static_cast<double>(db.size()) * sizeof(float)}};
     } else {
       underloc::SearchOptions o = so;
@@ -119,8 +139,8 @@ int main(int argc, char** argv) {
       const std::size_t bytes = ann.Serialize().size();
       auto [res, ms] = one_by_one([&](const RowMatrixXf& q) { return ann.Search(db, q, k); });
       const auto [r1, r10] = score(res);
-      r = {{"factory", ann.Description()}, {"build_s", build_s},     {"bytes", bytes},
-           {"ms_per_query", ms},          {"recall_at_1", r1},      {"recall_at_10_vs_exact", r10}};
+      r = {{"factory", ann.Description()}, {"build_s", build_s}, {"bytes", bytes},
+           {"ms_per_query", ms},           {"recall_at_1", r1},  {"recall_at_10_vs_exact", r10}};
     }
     out["backends"][b] = r;
     std::cerr << b << ": " << r.dump() << "\n";

@@ -41,7 +41,7 @@ struct RefineOptions {
   // Fallback when the working registration is rejected or weak (fewer than
   // fallback_below_inliers inliers): "asift" (affine-covariant RootSIFT, cv::AffineFeature around
   // SIFT, at working resolution; kept when it is accepted with more inliers) or "none".
-  std::string fallback = "asift";
+  std::string fallback = "none";
   int fallback_below_inliers = 40;    // >= 0 (0: only rejected pairs)
   int fallback_max_keypoints = 8192;  // strongest affine-covariant keypoints per image, >= 16
 

@@ -16,6 +16,7 @@
 #include <numeric>
 #include <opencv2/core.hpp>
 #include <random>
+#include <regex>
 
 #include "underloc/core/error.h"
 #include "underloc/core/json_fields.h"
@@ -145,11 +146,18 @@ AnnIndex AnnIndex::Train(const RowMatrixXf& db, const SearchOptions& o) {
   const int64_t n = db.rows();
   std::vector<int64_t> order(static_cast<std::size_t>(n));
   std::iota(order.begin(), order.end(), 0);
+  // k-means wants ~39 training points per inverted list: more than train_max when there are many.
+  int64_t train_max = o.train_max;
+  {
+    std::smatch m;
+    if (train_max > 0 && std::regex_search(a.description_, m, std::regex("IVF([0-9]+)")))
+      train_max = std::max<int64_t>(train_max, 40 * std::stoll(m[1]));
+  }
   int64_t nt = n;
-  if (o.train_max > 0 && n > o.train_max) {
+  if (train_max > 0 && n > train_max) {
     std::mt19937_64 rng(o.seed);
     std::shuffle(order.begin(), order.end(), rng);
-    nt = o.train_max;
+    nt = train_max;
     std::sort(order.begin(), order.begin() + nt);
   }
   std::vector<float> train(static_cast<std::size_t>(nt) * d);
