@@ -180,7 +180,7 @@ void AddSearchQueryFlags(CLI::App& app, IndexOpenOptions& o) {
       ->capture_default_str();
   app.add_option("--ef-search", o.ef_search, "hnsw index: search breadth (0 = the index's)")
       ->capture_default_str();
-  app.add_option("--refine", o.refine,
+  app.add_option("--search-refine", o.refine,
                  "approximate index: candidates re-scored exactly per result (0 = the index's)")
       ->capture_default_str();
 }
