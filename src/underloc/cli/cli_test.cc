@@ -12,6 +12,7 @@
 #include "underloc/core/fs.h"
 #include "underloc/geometry/homography.h"
 #include "underloc/pipeline/synthetic_views.h"
+#include "underloc/report/browser_check.h"
 
 namespace underloc {
 namespace {
@@ -147,6 +148,13 @@ TEST(Cli, IndexAndQuery) {
   const std::string ccsv = ReadFileToString(cout_dir / "change.csv");
   EXPECT_EQ(std::count(ccsv.begin(), ccsv.end(), '\n'), 3) << ccsv;  // header + 2 pairs
   EXPECT_TRUE(fs::exists(cout_dir / "change" / "0"));
+  // Its page (the table and the drawn pairs) renders in a real browser (skipped without one).
+  const report::BrowserCheck page = report::RenderInChromium(
+      cout_dir / "report.html", cout_dir / "shot.png", {1000, 1400}, false);
+  if (page.available) {
+    EXPECT_EQ(page.status, "ok") << page.status_text << page.console << page.message;
+    EXPECT_NE(page.status_text.find(" 2 sliders"), std::string::npos) << page.status_text;
+  }
   // `change --register` estimates H itself; an unrelated pair is refused with the reason.
   r = Cli("change --register --query " + (s.queries / "q_02.jpg").string() + " --db " +
           (s.db / "db_02.jpg").string() + " --out " + Tmp("change_reg").string());
