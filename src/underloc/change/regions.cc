@@ -321,11 +321,12 @@ VisitRegions RegionsFromInstances(const cv::Mat& instances, const cv::Mat& label
   return Compact(std::move(ids), std::move(regions), valid, o, visit);
 }
 
-std::vector<Transition> MatchRegions(VisitRegions& a, VisitRegions& b, const TrackOptions& o) {
-  o.Check();
-  if (a.ids.size() != b.ids.size()) throw Error("region tracking: visits differ in size");
+namespace {
+
+// MatchRegions given the visits' intersections (Intersections(a.ids, b.ids)).
+std::vector<Transition> MatchGroups(VisitRegions& a, VisitRegions& b, const TrackOptions& o,
+                                    const PairCounts& inter) {
   const int na = static_cast<int>(a.regions.size()), nb = static_cast<int>(b.regions.size());
-  const PairCounts inter = Intersections(a.ids, b.ids);
   Groups g(na + nb);
   const auto by_identity = [&](const Region& ra, const Region& rb) {
     return ra.instance > 0 && rb.instance > 0;
@@ -401,6 +402,14 @@ std::vector<Transition> MatchRegions(VisitRegions& a, VisitRegions& b, const Tra
   return out;
 }
 
+}  // namespace
+
+std::vector<Transition> MatchRegions(VisitRegions& a, VisitRegions& b, const TrackOptions& o) {
+  o.Check();
+  if (a.ids.size() != b.ids.size()) throw Error("region tracking: visits differ in size");
+  return MatchGroups(a, b, o, Intersections(a.ids, b.ids));
+}
+
 TrackResult TrackRegions(std::vector<VisitRegions> visits, const TrackOptions& o) {
   o.Check();
   if (visits.size() < 2) throw Error("region tracking needs at least 2 visits");
@@ -411,9 +420,10 @@ TrackResult TrackRegions(std::vector<VisitRegions> visits, const TrackOptions& o
   for (std::size_t v = 0; v + 1 < visits.size(); ++v) {
     VisitRegions& a = visits[v];
     VisitRegions& b = visits[v + 1];
-    std::vector<Transition> ts = MatchRegions(a, b, o);
-    // Intersection of every (earlier, later) pair, to pick who inherits a track.
+    if (a.ids.size() != b.ids.size()) throw Error("region tracking: visits differ in size");
+    // Intersection of every (earlier, later) pair: what matches, and who inherits a track.
     const PairCounts inter = Intersections(a.ids, b.ids);
+    std::vector<Transition> ts = MatchGroups(a, b, o, inter);
     const auto overlap = [&](int ia, int ib) {
       const auto it = inter.find({ia, ib});
       return it == inter.end() ? int64_t{0} : it->second;
@@ -688,17 +698,20 @@ std::optional<RegionLabel> Event(const Region& r, bool later) {
                                                     : std::nullopt;
 }
 
-// For each region of `from` (index id - 1), the region of `to` sharing the most pixels with it
-// when that is at least half of its area, else 0.
-std::vector<int> Cover(const VisitRegions& from, const VisitRegions& to) {
-  const PairCounts inter = Intersections(from.ids, to.ids);
+// For each region of `from` (index id - 1), the region of the other visit sharing the most
+// pixels with it when that is at least half of its area, else 0. `inter` counts (first, second)
+// pairs; `from_first` says which side `from` is.
+std::vector<int> Cover(const PairCounts& inter, const VisitRegions& from, bool from_first) {
   std::vector<int> best(from.regions.size(), 0);
   std::vector<int64_t> best_n(from.regions.size(), 0);
-  for (const auto& [pair, n] : inter)
-    if (n > best_n[pair.first - 1]) {
-      best_n[pair.first - 1] = n;
-      best[pair.first - 1] = pair.second;
+  for (const auto& [pair, n] : inter) {
+    const int f = from_first ? pair.first : pair.second;
+    const int t = from_first ? pair.second : pair.first;
+    if (n > best_n[f - 1]) {
+      best_n[f - 1] = n;
+      best[f - 1] = t;
     }
+  }
   for (std::size_t i = 0; i < best.size(); ++i)
     if (2 * best_n[i] < from.regions[i].area_px) best[i] = 0;
   return best;
@@ -720,7 +733,8 @@ TrackingScores ScoreTracking(const TrackResult& predicted, const TrackResult& tr
       const VisitRegions& pv = predicted.visits[later ? v + 1 : v];
       if (tv.ids.size() != pv.ids.size())
         throw Error("tracking scores: the prediction and the truth differ in size");
-      const std::vector<int> t_to_p = Cover(tv, pv), p_to_t = Cover(pv, tv);
+      const PairCounts inter = Intersections(tv.ids, pv.ids);
+      const std::vector<int> t_to_p = Cover(inter, tv, true), p_to_t = Cover(inter, pv, false);
       for (const Region& rt : tv.regions) {
         const auto e = Event(rt, later);
         if (!e || rt.touches_edge) continue;

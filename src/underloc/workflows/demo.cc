@@ -17,6 +17,7 @@
 #include "underloc/datasets/open_dataset.h"
 #include "underloc/geometry/homography.h"
 #include "underloc/report/html.h"
+#include "underloc/report/markdown.h"
 #include "underloc/simulate/simulator.h"
 #include "underloc/simulate/truth.h"
 #include "underloc/workflows/bench.h"
@@ -45,11 +46,6 @@ double Quantile(std::vector<double> v, double q) {
   const std::size_t i = static_cast<std::size_t>(pos);
   const double f = pos - i;
   return i + 1 < v.size() ? v[i] * (1 - f) + v[i + 1] * f : v[i];
-}
-std::string Fixed2(double v) {
-  char b[32];
-  std::snprintf(b, sizeof b, "%.2f", v);
-  return b;
 }
 nlohmann::json Num(double v) {
   return std::isfinite(v) ? nlohmann::json(v) : nlohmann::json(nullptr);
@@ -169,9 +165,9 @@ nlohmann::json RunDemo(const DemoOptions& opt) {
       WriteFileAtomic(pdir / "regions.csv", change::RegionsCsv(tr, cr.classes, {"db", "query"}));
       WriteFileAtomic(pdir / "transitions.csv",
                       change::TransitionsCsv(tr, cr.classes, {"db", "query"}));
-      change::WritePngAtomic(pdir / "region_labels.png", change::DrawRegionLabels(dbb, tr, 1));
-      report::HtmlPair hp = change::HtmlPairOf(
-          "visit 2 " + qim.name + " -> visit 1 " + dim.name, qb, dbb, cr, &tr);
+      report::HtmlPair hp =
+          change::HtmlPairOf("visit 2 " + qim.name + " -> visit 1 " + dim.name, qb, dbb, cr, &tr);
+      change::WritePngAtomic(pdir / "region_labels.png", hp.region_labels);
       char reg[160];
       std::snprintf(reg, sizeof reg,
                     "%d inliers of %d matches, %.2f px (corner error vs truth %.2f px)",
@@ -262,8 +258,8 @@ nlohmann::json RunDemo(const DemoOptions& opt) {
     for (const auto& [label, ls] : sc->labels) {
       if (ls.truth == 0 && ls.predicted == 0) continue;
       char cell[96];
-      const std::string p = ls.predicted ? Fixed2(ls.precision) : "-";
-      const std::string r = ls.truth ? Fixed2(ls.recall) : "-";
+      const std::string p = ls.predicted ? report::FormatFixed(ls.precision, 2) : "-";
+      const std::string r = ls.truth ? report::FormatFixed(ls.recall, 2) : "-";
       std::snprintf(cell, sizeof cell, "%s%s P %s R %s (%lld)", cells.empty() ? "" : "; ",
                     change::RegionLabelName(label).c_str(), p.c_str(), r.c_str(),
                     static_cast<long long>(ls.truth));
