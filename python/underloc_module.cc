@@ -25,6 +25,7 @@
 #include "underloc/core/fs.h"
 #include "underloc/datasets/open_dataset.h"
 #include "underloc/datasets/squidle.h"
+#include "underloc/datasets/vslamlab.h"
 #include "underloc/underloc.h"
 #include "underloc/workflows/bench.h"
 #include "underloc/workflows/plan.h"
@@ -76,6 +77,10 @@ const std::vector<OptionKey> kPreprocessKeys = {
     {"clahe", "/preprocess/clahe"},
     {"contrast", "/preprocess/contrast"},
     {"contrast_auto_below", "/preprocess/contrast_auto_below"},
+    {"normalize", "/preprocess/normalize"},
+    {"normalize_altitude", "/preprocess/normalize_altitude_m"},
+    {"heading_offset", "/preprocess/normalize_heading_offset_deg"},
+    {"upright", "/preprocess/normalize_upright"},
 };
 const std::vector<OptionKey> kFeatureKeys = {
     {"features", "/features/type"},
@@ -213,6 +218,14 @@ underloc::RegisterOptions RegisterOptionsFrom(const py::kwargs& kwargs) {
   nlohmann::json j = defaults.ToJson();
   ApplyOptions("register", kwargs, keys, {}, j);
   return underloc::RegisterOptions::FromJson(j);
+}
+
+// The images of a folder (key = file name) or of a VSLAM-LAB sequence (key = its rgb.csv path,
+// with the navigation of nav.csv / groundtruth.csv).
+std::vector<underloc::ImageItem> ItemsOf(const fs::path& dir) {
+  if (underloc::datasets::IsVslamLabSequence(dir))
+    return underloc::workflows::SequenceItems(underloc::datasets::OpenDataset(dir));
+  return underloc::ImageItemsFromFolder(dir);
 }
 
 underloc::IndexOptions IndexOptionsFrom(const py::kwargs& kwargs) {
@@ -470,7 +483,7 @@ PYBIND11_MODULE(underloc, m) {
             auto out = std::make_unique<Index>();
             {
               py::gil_scoped_release release;
-              const auto items = underloc::ImageItemsFromFolder(images_dir);
+              const auto items = ItemsOf(images_dir);
               const auto summary = underloc::Index::Build(items, index_dir, options);
               out->index = underloc::Index::Open(index_dir);
               out->build_summary = summary.ToJson();
@@ -479,8 +492,10 @@ PYBIND11_MODULE(underloc, m) {
           },
           py::arg("images_dir"), py::arg("index_dir"),
           "build(images_dir, index_dir, **options) -> Index\n\n"
-          "Builds (or resumes) the index of every image in images_dir and opens it. Options (CLI\n"
+          "Builds (or resumes) the index of every image in images_dir (a folder, or a VSLAM-LAB\n"
+          "sequence with its navigation) and opens it. Options (CLI\n"
           "flag names): max_long_side, max_short_side, clahe, contrast, contrast_auto_below,\n"
+          "normalize, normalize_altitude, heading_offset, upright,\n"
           "features, max_keypoints, models,\n"
           "global_ (or global_descriptor), vlad_clusters, vlad_seed, global_model, global_width,\n"
           "global_height, global_multiple, global_mean, global_std, global_channel_order,\n"
@@ -559,32 +574,39 @@ PYBIND11_MODULE(underloc, m) {
            "fallback_below_inliers, fallback_keypoints.")
       .def(
           "query",
-          [](const Relocalizer& r, const py::array& image, const std::string& key) {
+          [](const Relocalizer& r, const py::array& image, const std::string& key,
+             std::optional<double> heading, std::optional<double> altitude) {
             py::object keep;
             const cv::Mat bgr = ImageFromArray(image, "image", keep);
+            std::optional<underloc::ImageNav> nav;
+            if (heading || altitude) nav = underloc::ImageNav{heading, altitude};
             underloc::QueryResult result;
             {
               py::gil_scoped_release release;
-              result = r.relocalizer->Query(bgr, key);
+              result = r.relocalizer->Query(bgr, key, nav);
             }
             return Convert(result, r.index->index);
           },
-          py::arg("image"), py::arg("key") = "query",
-          "query(image, key='query') -> QueryResult: one BGR image, original pixels")
+          py::arg("image"), py::arg("key") = "query", py::arg("heading") = py::none(),
+          py::arg("altitude") = py::none(),
+          "query(image, key='query', heading=None, altitude=None) -> QueryResult: one BGR image,\n"
+          "original pixels; heading (radians clockwise from north) and altitude (m) for an index\n"
+          "with navigation-normalised views")
       .def(
           "run",
           [](const Relocalizer& r, const fs::path& images_dir) {
             underloc::QueryRun run;
             {
               py::gil_scoped_release release;
-              run = r.relocalizer->Run(underloc::ImageItemsFromFolder(images_dir));
+              run = r.relocalizer->Run(ItemsOf(images_dir));
             }
             std::vector<QueryResult> out;
             for (const auto& q : run.results) out.push_back(Convert(q, r.index->index));
             return out;
           },
           py::arg("images_dir"),
-          "run(images_dir) -> list of QueryResult: every image of a folder (key = file name); a "
+          "run(images_dir) -> list of QueryResult: every image of a folder (key = file name) or "
+          "VSLAM-LAB sequence; a "
           "bad image gives a result with ok False unless strict");
 
   // ---- change --------------------------------------------------------------------------------

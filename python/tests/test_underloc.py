@@ -196,6 +196,33 @@ def test_errors_carry_the_cpp_message(tmp_path):
         underloc.register(np.zeros((0, 0, 3), np.uint8), synthetic_image(5))
 
 
+def test_navigation_normalised_index_and_query(tmp_path):
+    """A VSLAM-LAB sequence with headings in nav.csv: the index turns its views north-up, and a
+    query turned a quarter (its heading says so) registers in original pixels."""
+    seq = tmp_path / "seq"
+    (seq / "rgb_0").mkdir(parents=True)
+    rgb, nav = ["ts_rgb_0 (ns),path_rgb_0"], ["ts (ns),heading (rad),altitude (m)"]
+    for i in range(4):
+        assert cv2.imwrite(str(seq / "rgb_0" / f"{i}.png"), synthetic_image(30 + i))
+        rgb.append(f"{i},rgb_0/{i}.png")
+        nav.append(f"{i},0.0,2.0")
+    (seq / "rgb.csv").write_text("\n".join(rgb) + "\n")
+    (seq / "nav.csv").write_text("\n".join(nav) + "\n")
+    index = underloc.Index.build(seq, tmp_path / "index", normalize="auto", max_keypoints=1024,
+                                 vlad_clusters=16, quiet=True)
+    assert index.build_summary["normalize"] == "nav"
+    assert index.options["preprocess"]["normalize"] == "nav"
+    assert index.options["preprocess"]["normalize_altitude_m"] == 2.0
+    # Turned 90 degrees clockwise on screen, the image's up points west: heading -90 degrees.
+    query = cv2.rotate(synthetic_image(32), cv2.ROTATE_90_CLOCKWISE)
+    result = underloc.Relocalizer(index, top_k=2, quiet=True).query(
+        query, "q", heading=-np.pi / 2, altitude=2.0)
+    assert result.accepted and result.best.db == "rgb_0/2.png"
+    h = SIZE[1]
+    truth = np.array([[0.0, 1.0, 0.0], [-1.0, 0.0, h - 1.0], [0.0, 0.0, 1.0]])
+    assert corner_error(result.best.H, truth, size=(SIZE[1], SIZE[0])) < 1.0
+
+
 SQUIDLE_EXPORT = (
     ",path_best,timestamp_start,pose.alt,pose.data.roll,pose.data.pitch,pose.data.heading,"
     "pose.lat,pose.dep,pose.lon\n"

@@ -197,6 +197,7 @@ CommandRegistrar reg(
           ->default_val(1);
       app.add_flag("--quiet", o.quiet, "No progress output");
       AddPreprocessFlags(app, o.index.preprocess);
+      AddViewNormalizeFlags(app, o.index.preprocess);
       AddFeatureFlags(app, o.index.features);
       AddGlobalFlags(app, o.index.global);
       AddPcaFlags(app, o.index.pca);

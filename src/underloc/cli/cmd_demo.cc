@@ -31,6 +31,8 @@ CommandRegistrar reg(
           ->delimiter(',')
           ->expected(5);
       AddGlobalFlags(app, o->global);
+      AddViewNormalizeFlags(app, o->preprocess);
+      AddPcaFlags(app, o->pca);
       app.add_option("--models", o->global.model.model_dir,
                      "Folder with the learned global model's .onnx file");
       return [o]() {

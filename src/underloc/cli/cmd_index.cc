@@ -62,6 +62,7 @@ int Run(IndexArgs& a) {
             << " reused, " << summary.failed << " failed) in " << summary.total_ms / 1000 << " s\n";
   for (const auto& e : summary.errors)
     std::cout << "  failed: " << e.key << ": " << e.error << "\n";
+  for (const auto& w : summary.warnings) spdlog::warn("{}", w);
   return 0;
 }
 
@@ -90,6 +91,7 @@ CommandRegistrar reg(
                      "finish the index from the same images")
           ->delimiter(',');
       AddPreprocessFlags(app, a->options.preprocess);
+      AddViewNormalizeFlags(app, a->options.preprocess);
       AddFeatureFlags(app, a->options.features);
       AddGlobalFlags(app, a->options.global);
       AddPcaFlags(app, a->options.pca);

@@ -24,6 +24,25 @@ void AddPreprocessFlags(CLI::App& app, PreprocessOptions& o) {
       ->default_val(o.contrast_auto_below);
 }
 
+void AddViewNormalizeFlags(CLI::App& app, PreprocessOptions& o) {
+  app.add_option("--normalize", o.normalize,
+                 "Navigation-normalised views: nav (rotate each image north-up by its heading, "
+                 "rescale by altitude) | none | auto (nav when the database images have headings)")
+      ->check(CLI::IsMember({"none", "nav", "auto"}))
+      ->default_val(o.normalize);
+  app.add_option("--normalize-altitude", o.normalize_altitude_m,
+                 "Altitude the views are rescaled to, m (0: the database's median; < 0: rotate "
+                 "only)")
+      ->default_val(o.normalize_altitude_m);
+  app.add_option("--heading-offset", o.normalize_heading_offset_deg,
+                 "Camera mount yaw: the image's up direction minus the vehicle heading, degrees "
+                 "clockwise")
+      ->default_val(o.normalize_heading_offset_deg);
+  app.add_flag("--upright,!--no-upright", o.normalize_upright,
+               "Describe north-up views with upright SIFT (orientation from the heading)")
+      ->default_val(o.normalize_upright);
+}
+
 void AddRerankFlags(CLI::App& app, QueryOptions& o) {
   app.add_option("--rerank-keypoints", o.rerank_keypoints,
                  "Rerank with the strongest N keypoints, then register the winner with all "

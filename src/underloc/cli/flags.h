@@ -8,6 +8,9 @@
 namespace underloc::cli {
 
 void AddPreprocessFlags(CLI::App& app, PreprocessOptions& o);
+// --normalize, --normalize-altitude, --heading-offset, --upright: navigation-normalised views of
+// the images of a dataset (index, bench, demo); a query uses its index's.
+void AddViewNormalizeFlags(CLI::App& app, PreprocessOptions& o);
 void AddFeatureFlags(CLI::App& app, FeatureOptions& o);
 void AddMatcherFlags(CLI::App& app, MatcherOptions& o);
 void AddRegistrationFlags(CLI::App& app, RegistrationOptions& o);

@@ -2,6 +2,7 @@
 
 #include "underloc/core/error.h"
 #include "underloc/datasets/open_dataset.h"
+#include "underloc/workflows/bench.h"
 
 namespace underloc::cli {
 namespace fs = std::filesystem;
@@ -15,9 +16,7 @@ std::vector<ImageItem> CollectImages(const std::string& images_dir, const std::s
   if (seq.images.empty()) throw Error("dataset lists no images: " + sequence_dir);
   if (preprocess && seq.calibration && seq.calibration->HasDistortion())
     preprocess->calibration = seq.calibration;
-  std::vector<ImageItem> items;
-  for (const auto& im : seq.images) items.push_back({im.name, im.path});
-  return items;
+  return workflows::SequenceItems(seq);
 }
 
 }  // namespace underloc::cli

@@ -90,6 +90,39 @@ TEST(VslamLab, CurrentLayout) {
   EXPECT_EQ(s.PlanarPositions().size(), 2u);
 }
 
+TEST(VslamLab, NavCsvGivesHeadingAndAltitude) {
+  const fs::path d = WriteCurrent("nav");
+  // a: full navigation; b: 3 ms off, heading only (altitude empty); c: none within 10 ms.
+  WriteFileAtomic(d / "nav.csv",
+                  "ts (ns),tx (m),ty (m),tz (m),heading (rad),pitch (rad),roll (rad),altitude (m)\n"
+                  "1000000000,9,9,2.1,1.25,0.01,-0.02,2.1\n"
+                  "2003000000,9,9,,-3.0,0,0,\n"
+                  "3050000000,9,9,2.2,0.5,0,0,2.2\n");
+  const Sequence s = ReadVslamLab(d);
+  ASSERT_TRUE(s.images[0].navigation);
+  EXPECT_EQ(*s.images[0].navigation, (ImageNav{1.25, 2.1}));
+  EXPECT_EQ(s.images[0].Nav(), s.images[0].navigation);
+  // The ground truth keeps its own values: positions from groundtruth.csv, no attitude there.
+  ASSERT_TRUE(s.images[0].position);
+  EXPECT_DOUBLE_EQ(s.images[0].position->x_m, 1.5);
+  EXPECT_FALSE(s.images[0].heading_rad);
+  EXPECT_FALSE(s.images[0].altitude_m);
+  ASSERT_TRUE(s.images[1].navigation);
+  EXPECT_EQ(*s.images[1].navigation, (ImageNav{-3.0, std::nullopt}));
+  EXPECT_FALSE(s.images[2].navigation);
+  EXPECT_FALSE(s.images[2].Nav());
+  // Nav() completes the navigation with the ground truth's values.
+  SequenceImage im = s.images[1];
+  im.altitude_m = 1.9;
+  EXPECT_EQ(im.Nav(), (ImageNav{-3.0, 1.9}));
+  int said = 0;
+  for (const auto& w : s.warnings) said += w.find("no navigation in nav.csv") != std::string::npos;
+  EXPECT_EQ(said, 1);
+  // A malformed row names the file and row.
+  WriteFileAtomic(d / "nav.csv", "ts (ns),heading (rad)\n1000000000,1,2\n");
+  ExpectErrorWith([&] { ReadVslamLab(d); }, {"nav.csv", "2", "fields"});
+}
+
 TEST(VslamLab, LegacyLayoutTumAndOpenCvYaml) {
   const fs::path d = Fresh("legacy");
   fs::create_directories(d / "rgb");

@@ -28,6 +28,14 @@ std::string Num(double v) {
 }
 }  // namespace
 
+std::optional<ImageNav> SequenceImage::Nav() const {
+  ImageNav n = navigation.value_or(ImageNav{});
+  if (!n.heading_rad) n.heading_rad = heading_rad;
+  if (!n.altitude_m) n.altitude_m = altitude_m;
+  if (!n.heading_rad && !n.altitude_m) return std::nullopt;
+  return n;
+}
+
 std::size_t Sequence::NumWithPosition() const {
   std::size_t n = 0;
   for (const auto& im : images) n += im.position ? 1 : 0;

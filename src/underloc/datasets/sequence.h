@@ -41,6 +41,12 @@ struct SequenceImage {
   std::optional<double> heading_rad = std::nullopt, pitch_rad = std::nullopt,
                         roll_rad = std::nullopt;
   std::string source = {};  // where the image came from (export URL or path), if known
+  // The vehicle's own navigation when the dataset has it apart from the ground truth (VSLAM-LAB
+  // nav.csv, e.g. the simulator's noisy compass): what a survey knows at query time.
+  std::optional<ImageNav> navigation = std::nullopt;
+  // Heading and altitude for navigation-normalised views: `navigation`'s, each completed by the
+  // ground truth's heading_rad / altitude_m; nullopt when there is neither.
+  std::optional<ImageNav> Nav() const;
 };
 
 struct Sequence {

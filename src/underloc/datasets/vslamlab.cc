@@ -34,6 +34,32 @@ double NeedNumber(const CsvTable& t, const CsvRow& row, int col) {
   return *v;
 }
 
+// The optional navigation columns of groundtruth.csv and nav.csv.
+struct NavColumns {
+  int depth = -1, altitude = -1, heading = -1, pitch = -1, roll = -1;
+  explicit NavColumns(const CsvTable& t)
+      : depth(t.Column("depth (m)")),
+        altitude(t.Column("altitude (m)")),
+        heading(t.Column("heading (rad)")),
+        pitch(t.Column("pitch (rad)")),
+        roll(t.Column("roll (rad)")) {}
+  // Checks the row's field count and reads the columns there are into r.
+  void Read(const CsvTable& t, const CsvRow& row, TruthRow& r) const {
+    if (row.fields.size() != t.header.size()) {
+      throw Error(t.Where(row) + ": " + std::to_string(row.fields.size()) + " fields, header has " +
+                  std::to_string(t.header.size()));
+    }
+    const auto get = [&](int c) {
+      return c >= 0 ? ParseFiniteDouble(t.Field(row, c)) : std::optional<double>();
+    };
+    r.depth = get(depth);
+    r.altitude = get(altitude);
+    r.heading = get(heading);
+    r.pitch = get(pitch);
+    r.roll = get(roll);
+  }
+};
+
 std::vector<TruthRow> ReadTruthCsv(const fs::path& path) {
   const CsvTable t = ReadCsv(path);
   // Current header has units "(ns)"/"(m)"; legacy has plain names and seconds.
@@ -43,16 +69,11 @@ std::vector<TruthRow> ReadTruthCsv(const fs::path& path) {
   const int ts_col = t.RequireColumn(ns ? "ts (ns)" : "ts");
   int cols[7];
   for (int i = 0; i < 7; ++i) cols[i] = t.RequireColumn(ns ? cur[i] : leg[i]);
-  const int dep = t.Column("depth (m)"), alt = t.Column("altitude (m)");
-  const int head = t.Column("heading (rad)"), pitch = t.Column("pitch (rad)"),
-            roll = t.Column("roll (rad)");
+  const NavColumns nav(t);
   std::vector<TruthRow> out;
   for (const CsvRow& row : t.rows) {
-    if (row.fields.size() != t.header.size()) {
-      throw Error(t.Where(row) + ": " + std::to_string(row.fields.size()) + " fields, header has " +
-                  std::to_string(t.header.size()));
-    }
     TruthRow r;
+    nav.Read(t, row, r);
     if (ns) {
       const auto v = ParseInt64(t.Field(row, ts_col));
       if (!v)
@@ -62,11 +83,25 @@ std::vector<TruthRow> ReadTruthCsv(const fs::path& path) {
       r.ts_ns = SecondsToNs(NeedNumber(t, row, ts_col));
     }
     for (int i = 0; i < 7; ++i) r.v[i] = NeedNumber(t, row, cols[i]);
-    if (dep >= 0) r.depth = ParseFiniteDouble(t.Field(row, dep));
-    if (alt >= 0) r.altitude = ParseFiniteDouble(t.Field(row, alt));
-    if (head >= 0) r.heading = ParseFiniteDouble(t.Field(row, head));
-    if (pitch >= 0) r.pitch = ParseFiniteDouble(t.Field(row, pitch));
-    if (roll >= 0) r.roll = ParseFiniteDouble(t.Field(row, roll));
+    out.push_back(r);
+  }
+  return out;
+}
+
+// nav.csv: `ts (ns)` and any of `heading (rad)`, `altitude (m)` (what views use; other columns,
+// e.g. the navigation position or pitch and roll, are checked for their count only).
+std::vector<TruthRow> ReadNavCsv(const fs::path& path) {
+  const CsvTable t = ReadCsv(path);
+  const int ts_col = t.RequireColumn("ts (ns)");
+  const NavColumns nav(t);
+  std::vector<TruthRow> out;
+  for (const CsvRow& row : t.rows) {
+    TruthRow r;
+    nav.Read(t, row, r);
+    const auto v = ParseInt64(t.Field(row, ts_col));
+    if (!v)
+      throw Error(t.Where(row) + ": 'ts (ns)' is not an integer: '" + t.Field(row, ts_col) + "'");
+    r.ts_ns = *v;
     out.push_back(r);
   }
   return out;
@@ -99,6 +134,28 @@ std::vector<TruthRow> ReadTumTxt(const fs::path& path) {
     out.push_back(r);
   }
   return out;
+}
+
+// Gives each image the row with the nearest timestamp within the tolerance (apply(image, row));
+// a warning says how many images have none.
+template <typename Apply>
+void AssociateRows(const std::vector<TruthRow>& rows, const std::vector<std::int64_t>& image_ts,
+                   std::int64_t tolerance_ns, const std::string& what, Sequence& seq, Apply apply) {
+  std::vector<std::int64_t> ts;
+  for (const auto& r : rows) ts.push_back(r.ts_ns);
+  const auto assoc = AssociateByTimestamp(image_ts, ts, tolerance_ns);
+  std::size_t missing = 0;
+  for (std::size_t i = 0; i < seq.images.size(); ++i) {
+    if (assoc[i] < 0)
+      ++missing;
+    else
+      apply(seq.images[i], rows[assoc[i]]);
+  }
+  if (missing) {
+    seq.warnings.push_back(std::to_string(missing) + " of " + std::to_string(seq.images.size()) +
+                           " images have no " + what + " within " + std::to_string(tolerance_ns) +
+                           " ns");
+  }
 }
 
 std::vector<double> YamlVector(const YAML::Node& n, const fs::path& path, const std::string& key) {
@@ -301,29 +358,24 @@ Sequence ReadVslamLab(const fs::path& dir_in, const VslamLabOptions& options) {
     seq.warnings.push_back("no groundtruth.csv / groundtruth.txt: images have no positions");
   }
   if (!truth.empty()) {
-    std::vector<std::int64_t> truth_ts;
-    for (const auto& r : truth) truth_ts.push_back(r.ts_ns);
-    const auto assoc = AssociateByTimestamp(image_ts, truth_ts, options.association_tolerance_ns);
-    std::size_t missing = 0;
-    for (std::size_t i = 0; i < seq.images.size(); ++i) {
-      if (assoc[i] < 0) {
-        ++missing;
-        continue;
-      }
-      const TruthRow& r = truth[assoc[i]];
-      seq.images[i].position = Position{r.v[0], r.v[1], r.v[2]};
-      seq.images[i].orientation_xyzw = std::array<double, 4>{r.v[3], r.v[4], r.v[5], r.v[6]};
-      seq.images[i].depth_m = r.depth;
-      seq.images[i].altitude_m = r.altitude;
-      seq.images[i].heading_rad = r.heading;
-      seq.images[i].pitch_rad = r.pitch;
-      seq.images[i].roll_rad = r.roll;
-    }
-    if (missing) {
-      seq.warnings.push_back(std::to_string(missing) + " of " + std::to_string(seq.images.size()) +
-                             " images have no ground truth within " +
-                             std::to_string(options.association_tolerance_ns) + " ns");
-    }
+    AssociateRows(truth, image_ts, options.association_tolerance_ns, "ground truth", seq,
+                  [](SequenceImage& im, const TruthRow& r) {
+                    im.position = Position{r.v[0], r.v[1], r.v[2]};
+                    im.orientation_xyzw = std::array<double, 4>{r.v[3], r.v[4], r.v[5], r.v[6]};
+                    im.depth_m = r.depth;
+                    im.altitude_m = r.altitude;
+                    im.heading_rad = r.heading;
+                    im.pitch_rad = r.pitch;
+                    im.roll_rad = r.roll;
+                  });
+  }
+  // Navigation (what the vehicle measured) is kept apart from the ground truth: views use it,
+  // evaluation (footprints) keeps the truth.
+  if (fs::is_regular_file(dir / "nav.csv")) {
+    AssociateRows(ReadNavCsv(dir / "nav.csv"), image_ts, options.association_tolerance_ns,
+                  "navigation in nav.csv", seq, [](SequenceImage& im, const TruthRow& r) {
+                    if (r.heading || r.altitude) im.navigation = ImageNav{r.heading, r.altitude};
+                  });
   }
   seq.calibration = ReadCalibrationYaml(dir / "calibration.yaml");
   if (!meta.is_null()) {

@@ -2,7 +2,9 @@
 // VSLAM-LAB sequences (reference.md §4), both layouts:
 //  - current: rgb_0/, rgb.csv `ts_rgb_0 (ns),path_rgb_0[,...]`, groundtruth.csv
 //    `ts (ns),tx (m),ty (m),tz (m),qx,qy,qz,qw` (optional `depth (m)`, `altitude (m)`),
-//    calibration.yaml YAML 1.2 with a `cameras:` list;
+//    calibration.yaml YAML 1.2 with a `cameras:` list; optional nav.csv `ts (ns)` with any of
+//    `heading (rad)`, `altitude (m)` (the vehicle's navigation, e.g. the simulator's noisy one:
+//    SequenceImage::navigation, apart from the ground truth);
 //  - legacy: rgb/, rgb.txt `<timestamp_s> rgb/<file>`, groundtruth.txt TUM `ts tx ty tz qx qy qz
 //  qw`
 //    or groundtruth.csv `ts,tx,ty,tz,qx,qy,qz,qw` (seconds), OpenCV-style calibration.yaml

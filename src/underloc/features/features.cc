@@ -8,7 +8,9 @@
 #include <mutex>
 #include <numeric>
 #include <opencv2/features2d.hpp>
+#include <set>
 #include <sstream>
+#include <tuple>
 
 #include "underloc/core/error.h"
 #include "underloc/core/fs.h"
@@ -129,7 +131,25 @@ class OpenCvExtractor : public FeatureExtractor {
   LocalFeatures Extract(const PreparedImage& img) override {
     std::vector<cv::KeyPoint> kps;
     cv::Mat desc;
-    detector_->detectAndCompute(img.gray, cv::noArray(), kps, desc);
+    const cv::Mat& mask = img.mask;  // empty: everywhere
+    if (img.upright && (opt_.type == "sift" || opt_.type == "rootsift")) {
+      // Upright SIFT: orientation fixed to the image's up. SIFT lists a point once per dominant
+      // orientation; fixed to one, the copies are one keypoint (the strongest is kept).
+      detector_->detect(img.gray, kps, mask);
+      for (auto& k : kps) k.angle = 0;
+      std::stable_sort(kps.begin(), kps.end(), [](const cv::KeyPoint& a, const cv::KeyPoint& b) {
+        return a.response > b.response;
+      });
+      std::vector<cv::KeyPoint> unique;
+      std::set<std::tuple<float, float, float, int>> seen;
+      for (const auto& k : kps)
+        if (seen.insert({k.pt.x, k.pt.y, k.size, k.octave}).second) unique.push_back(k);
+      kps.swap(unique);
+      if (static_cast<int>(kps.size()) > opt_.max_keypoints) kps.resize(opt_.max_keypoints);
+      detector_->compute(img.gray, kps, desc);
+    } else {
+      detector_->detectAndCompute(img.gray, mask, kps, desc);
+    }
     if (!kps.empty()) KeepStrongest(kps, &desc, opt_.max_keypoints);
     if ((opt_.type == "rootsift" || opt_.type == "asift") && !desc.empty()) {
       // RootSIFT (Arandjelovic & Zisserman 2012): L1-normalise, then element-wise sqrt; the result
@@ -171,6 +191,34 @@ std::map<std::string, FeatureExtractorFactory>& Registry() {
 }
 
 }  // namespace
+
+LocalFeatures ExtractFeatures(FeatureExtractor& extractor, const PreparedImage& image) {
+  LocalFeatures f = extractor.Extract(image);
+  if (!image.is_view()) return f;
+  // Back from view pixels to working pixels; keypoints off the working image (learned extractors
+  // do not read the mask) are dropped.
+  const cv::Matx33d w = image.view_from_working.inv();
+  const double xmax = image.frame.work_width - 0.5, ymax = image.frame.work_height - 0.5;
+  std::vector<int> keep;
+  for (int i = 0; i < f.size(); ++i) {
+    const cv::Point2f p = f.keypoints[i];
+    const double x = w(0, 0) * p.x + w(0, 1) * p.y + w(0, 2);
+    const double y = w(1, 0) * p.x + w(1, 1) * p.y + w(1, 2);
+    f.keypoints[i] = cv::Point2f(static_cast<float>(x), static_cast<float>(y));
+    if (x >= -0.5 && y >= -0.5 && x <= xmax && y <= ymax) keep.push_back(i);
+  }
+  if (static_cast<int>(keep.size()) == f.size()) return f;
+  LocalFeatures g;
+  g.type = f.type;
+  g.frame = f.frame;
+  g.descriptors.create(static_cast<int>(keep.size()), f.descriptors.cols, f.descriptors.type());
+  for (std::size_t j = 0; j < keep.size(); ++j) {
+    g.keypoints.push_back(f.keypoints[keep[j]]);
+    g.scores.push_back(f.scores[keep[j]]);
+    f.descriptors.row(keep[j]).copyTo(g.descriptors.row(static_cast<int>(j)));
+  }
+  return g;
+}
 
 void SortByScore(LocalFeatures* f) {
   const int n = f->size();

@@ -79,6 +79,11 @@ LocalFeatures Strongest(const LocalFeatures& f, int n);
 
 using FeatureExtractorFactory =
     std::function<std::unique_ptr<FeatureExtractor>(const FeatureOptions&)>;
+// Local features of a prepared image in working-image pixels, the one way the pipeline extracts:
+// the extractor runs on the image as prepared (its navigation-normalised view when it has one,
+// io/image.h) and keypoints are mapped back to the working image; those off it are dropped.
+LocalFeatures ExtractFeatures(FeatureExtractor& extractor, const PreparedImage& image);
+
 // Registers an extractor type (used by optional stages such as onnx); built-ins are always there.
 void RegisterFeatureExtractor(const std::string& type, FeatureExtractorFactory factory);
 std::vector<std::string> FeatureExtractorTypes();

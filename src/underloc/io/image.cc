@@ -146,6 +146,12 @@ void PreprocessOptions::Check() const {
   if (uses_clahe && !(clahe_clip > 0)) throw OptionError("preprocess.clahe_clip must be > 0");
   if (uses_clahe && (clahe_tiles < 1 || clahe_tiles > 64))
     throw OptionError("preprocess.clahe_tiles must be in [1, 64]");
+  if (normalize != "none" && normalize != "nav" && normalize != "auto")
+    throw OptionError("preprocess.normalize must be none, nav or auto, got '" + normalize + "'");
+  if (!std::isfinite(normalize_altitude_m) || normalize_altitude_m > 10000)
+    throw OptionError("preprocess.normalize_altitude_m must be finite and at most 10000 m");
+  if (!std::isfinite(normalize_heading_offset_deg) || std::abs(normalize_heading_offset_deg) > 360)
+    throw OptionError("preprocess.normalize_heading_offset_deg must be in [-360, 360]");
 }
 
 std::string PreprocessOptions::Tag() const {
@@ -156,6 +162,13 @@ std::string PreprocessOptions::Tag() const {
   if (mode == "auto")
     s << ",contrast-auto<" << contrast_auto_below << ",clahe" << clahe_clip << "/" << clahe_tiles;
   if (calibration && calibration->HasDistortion()) s << ",undistort";
+  if (normalize != "none") {
+    s << ",view-" << normalize;
+    if (normalize_altitude_m > 0) s << ",alt" << normalize_altitude_m;
+    if (normalize_altitude_m < 0) s << ",noscale";
+    if (normalize_heading_offset_deg != 0) s << ",mount" << normalize_heading_offset_deg;
+    if (normalize_upright) s << ",upright";
+  }
   return s.str();
 }
 
@@ -170,6 +183,10 @@ nlohmann::json PreprocessOptions::ToJson() const {
           {"clahe_clip", clahe_clip},
           {"clahe_tiles", clahe_tiles},
           {"calibration", calibration ? calibration->ToJson() : nlohmann::json(nullptr)},
+          {"normalize", normalize},
+          {"normalize_altitude_m", normalize_altitude_m},
+          {"normalize_heading_offset_deg", normalize_heading_offset_deg},
+          {"normalize_upright", normalize_upright},
           {"undistort", calibration.has_value() && calibration->HasDistortion()},
           {"tag", Tag()}};
 }
@@ -186,6 +203,10 @@ PreprocessOptions PreprocessOptions::FromJson(const nlohmann::json& j) {
   f.Get("clahe", o.clahe);
   f.Get("clahe_clip", o.clahe_clip);
   f.Get("clahe_tiles", o.clahe_tiles);
+  f.Get("normalize", o.normalize);
+  f.Get("normalize_altitude_m", o.normalize_altitude_m);
+  f.Get("normalize_heading_offset_deg", o.normalize_heading_offset_deg);
+  f.Get("normalize_upright", o.normalize_upright);
   if (const nlohmann::json* c = f.Find("calibration"); c && !c->is_null())
     o.calibration = CalibrationFromJson(*c, f.Name("calibration"));
   o.Check();
@@ -218,7 +239,72 @@ ImageFrame ImageFrame::FromJson(const nlohmann::json& j) {
   return f;
 }
 
-PreparedImage Preprocess(const cv::Mat& bgr_in, const PreprocessOptions& opt) {
+cv::Matx33d NorthUpRotation(cv::Size size, double heading_rad, double scale) {
+  const double c = std::cos(heading_rad) * scale, s = std::sin(heading_rad) * scale;
+  const double cx = (size.width - 1) / 2.0, cy = (size.height - 1) / 2.0;
+  // p' = S·R·(p − centre): R = [c −s; s c] turns image content clockwise on screen (y down).
+  return {c, -s, -(c * cx - s * cy), s, c, -(s * cx + c * cy), 0, 0, 1};
+}
+
+namespace {
+
+// Views are rescaled by at most this factor either way: an altitude far from the reference (or
+// a wrong one) must not blow the canvas up or shrink the image to nothing.
+constexpr double kMaxViewScale = 2.0;
+// Keypoints are kept this far (px) from the edge of the working image inside the view, as SIFT
+// keeps them from an image border.
+constexpr int kViewEdgePx = 5;
+
+// Turns `out` (the working image) into its navigation-normalised view.
+void MakeView(PreparedImage& out, const ImageNav& nav, const PreprocessOptions& opt) {
+  const bool rotate = nav.heading_rad.has_value() && std::isfinite(*nav.heading_rad);
+  const bool rescale = opt.normalize_altitude_m > 0 && nav.altitude_m.has_value() &&
+                       std::isfinite(*nav.altitude_m) && *nav.altitude_m > 0;
+  if (!rotate && !rescale) return;
+  const double heading =
+      rotate ? *nav.heading_rad + opt.normalize_heading_offset_deg * (CV_PI / 180.0) : 0.0;
+  const double scale = rescale ? std::clamp(*nav.altitude_m / opt.normalize_altitude_m,
+                                            1 / kMaxViewScale, kMaxViewScale)
+                               : 1.0;
+  const cv::Size work = out.gray.size();
+  cv::Matx33d m = NorthUpRotation(work, heading, scale);
+  // The canvas: the bounding box of the working image's pixel area in the view.
+  double x0 = 1e300, y0 = 1e300, x1 = -1e300, y1 = -1e300;
+  for (const cv::Point2d p :
+       {cv::Point2d(-0.5, -0.5), cv::Point2d(work.width - 0.5, -0.5),
+        cv::Point2d(-0.5, work.height - 0.5), cv::Point2d(work.width - 0.5, work.height - 0.5)}) {
+    const double x = m(0, 0) * p.x + m(0, 1) * p.y + m(0, 2);
+    const double y = m(1, 0) * p.x + m(1, 1) * p.y + m(1, 2);
+    x0 = std::min(x0, x), y0 = std::min(y0, y), x1 = std::max(x1, x), y1 = std::max(y1, y);
+  }
+  const cv::Size canvas(std::max(1, static_cast<int>(std::ceil(x1 - x0))),
+                        std::max(1, static_cast<int>(std::ceil(y1 - y0))));
+  // Pixel centres: the canvas pixel (0, 0) covers [x0, x0 + 1) x [y0, y0 + 1).
+  m = cv::Matx33d(1, 0, -x0 - 0.5, 0, 1, -y0 - 0.5, 0, 0, 1) * m;
+  const cv::Matx23d a(m(0, 0), m(0, 1), m(0, 2), m(1, 0), m(1, 1), m(1, 2));
+  cv::Mat bgr, gray, mask;
+  cv::warpAffine(out.bgr, bgr, a, canvas, cv::INTER_LINEAR, cv::BORDER_CONSTANT);
+  cv::warpAffine(out.gray, gray, a, canvas, cv::INTER_LINEAR, cv::BORDER_CONSTANT);
+  cv::warpAffine(cv::Mat(work, CV_8U, cv::Scalar(255)), mask, a, canvas, cv::INTER_NEAREST,
+                 cv::BORDER_CONSTANT);
+  // Outside the canvas counts as outside the image.
+  cv::erode(
+      mask, mask,
+      cv::getStructuringElement(cv::MORPH_RECT, cv::Size(2 * kViewEdgePx + 1, 2 * kViewEdgePx + 1)),
+      cv::Point(-1, -1), 1, cv::BORDER_CONSTANT, cv::Scalar(0));
+  out.bgr = bgr;
+  out.gray = gray;
+  out.mask = mask;
+  out.view_from_working = m;
+  out.rotated = rotate;
+  out.rescaled = rescale;
+  out.upright = rotate && opt.normalize_upright;
+}
+
+}  // namespace
+
+PreparedImage Preprocess(const cv::Mat& bgr_in, const PreprocessOptions& opt,
+                         const std::optional<ImageNav>& nav) {
   if (bgr_in.empty()) throw Error("Preprocess: empty image");
   cv::Mat bgr = bgr_in;
   if (opt.calibration && opt.calibration->HasDistortion()) {
@@ -269,6 +355,7 @@ PreparedImage Preprocess(const cv::Mat& bgr_in, const PreprocessOptions& opt) {
     clahe->apply(out.gray, eq);
     out.gray = eq;
   }
+  if (nav && opt.normalize != "none") MakeView(out, *nav, opt);
   return out;
 }
 

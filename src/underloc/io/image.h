@@ -58,6 +58,15 @@ struct PinholeCalibration {
   bool operator==(const PinholeCalibration&) const = default;
 };
 
+// Navigation of one image, what a navigation-normalised view needs (PreprocessOptions::normalize).
+struct ImageNav {
+  // Compass heading of the vehicle, radians clockwise from north. The image's "up" direction
+  // points along heading + PreprocessOptions::normalize_heading_offset_deg.
+  std::optional<double> heading_rad;
+  std::optional<double> altitude_m;  // camera above the seabed, metres
+  bool operator==(const ImageNav&) const = default;
+};
+
 struct PreprocessOptions {
   int max_long_side = 640;     // working image fits in max_long_side x max_short_side (aspect kept)
   int max_short_side = 480;    //
@@ -76,6 +85,22 @@ struct PreprocessOptions {
   double clahe_clip = 2.0;                        // CLAHE clip limit (> 0)
   int clahe_tiles = 8;                            // CLAHE tile grid (tiles per side, >= 1)
   std::optional<PinholeCalibration> calibration;  // undistort first when set and distorted
+  // Navigation-normalised views: "nav" rotates every working image with a heading to north-up
+  // and rescales it by altitude to the common altitude below before features are extracted;
+  // "auto" is resolved by the index to "nav" when its database has headings, else "none";
+  // "none" leaves images as they are. Images without a heading (or altitude) are not rotated
+  // (or rescaled). Keypoints are mapped back to the working image, so every output stays in
+  // original pixels. Rescaling assumes database and queries share the camera's field of view.
+  std::string normalize = "none";
+  // Altitude the views are rescaled to (m): a view pixel then covers what a working pixel covers
+  // from this altitude. 0: the database's median altitude, resolved when the index is built;
+  // < 0: views are rotated only.
+  double normalize_altitude_m = 0;
+  // Image-up direction minus the vehicle heading (camera mount yaw), degrees clockwise.
+  double normalize_heading_offset_deg = 0;
+  // North-up views are described by upright SIFT (orientation fixed to the image's up): more
+  // distinctive than rotation-invariant descriptors when the heading is known to a few degrees.
+  bool normalize_upright = true;
 
   // "clahe" when clahe is set, else contrast.
   std::string ContrastMode() const { return clahe ? "clahe" : contrast; }
@@ -113,15 +138,35 @@ struct ImageFrame {
   static ImageFrame FromJson(const nlohmann::json& j);
 };
 
+// The image the features see. Without view normalisation bgr and gray are the working image
+// (after undistortion / resize); with it they are the navigation-normalised view of the working
+// image: view = view_from_working · working (a similarity), on a canvas that holds all of it,
+// with `mask` marking the pixels the working image covers. Extractors report keypoints in the
+// pixels of bgr/gray; features/features.h ExtractFeatures maps them back to working pixels.
 struct PreparedImage {
-  cv::Mat bgr;   // working-resolution colour image (after undistortion / resize)
-  cv::Mat gray;  // working-resolution grey image (after CLAHE when applied)
-  ImageFrame frame;
+  cv::Mat bgr;       // colour image the features see
+  cv::Mat gray;      // grey image the features see (after CLAHE when applied)
+  ImageFrame frame;  // working <-> original geometry
+  cv::Matx33d view_from_working = cv::Matx33d::eye();
+  cv::Mat mask;                // CV_8U, 255 where keypoints may be detected; empty = everywhere
+  bool rotated = false;        // view rotated north-up by the heading
+  bool rescaled = false;       // view rescaled by altitude
+  bool upright = false;        // describe keypoints with the view's up as orientation (SIFT kinds)
   bool clahe_applied = false;  // CLAHE was applied to gray (contrast clahe, or auto and low)
   double local_contrast = 0;   // LocalContrast of the grey image before CLAHE (auto only)
+  bool is_view() const { return rotated || rescaled; }
 };
 
-PreparedImage Preprocess(const cv::Mat& bgr, const PreprocessOptions& opt);
+// Undistorts, resizes and (contrast) normalises one 8-bit BGR image; with `nav` and
+// opt.normalize "nav" or "auto" also makes its navigation-normalised view.
+PreparedImage Preprocess(const cv::Mat& bgr, const PreprocessOptions& opt,
+                         const std::optional<ImageNav>& nav = std::nullopt);
+
+// The similarity from working pixels to the navigation-normalised view of a working image of
+// `size`, before the translation onto the view's canvas: rotation about the image centre by
+// `heading_rad` (+ the mount offset) so that north is up, scale `scale`. In image coordinates
+// (y down), content is turned clockwise by the heading.
+cv::Matx33d NorthUpRotation(cv::Size size, double heading_rad, double scale);
 
 // Local contrast of an 8-bit grey image: the RMS difference, in grey levels, between the image
 // and its Gaussian blur (sigma 2 px) on a copy shrunk to fit 320 px (not enlarged), so vignetting

@@ -13,3 +13,5 @@ underloc_add_test(pipeline/shard_test SOURCES shard_test.cc
   DEPS underloc_pipeline underloc_testsupport)
 underloc_add_test(pipeline/refine_test SOURCES refine_test.cc
   DEPS underloc_pipeline underloc_simulate)
+underloc_add_test(pipeline/normalize_test SOURCES normalize_test.cc
+  DEPS underloc_pipeline underloc_simulate underloc_datasets)

@@ -83,6 +83,8 @@ nlohmann::json IndexSummary::ToJson() const {
       {"reused", reused},
       {"failed", failed},
       {"errors", e},
+      {"warnings", warnings},
+      {"normalize", normalize},
       {"timing_ms",
        {{"extract", extract_ms}, {"train", train_ms}, {"encode", encode_ms}, {"total", total_ms}}}};
 }
@@ -187,12 +189,73 @@ IndexSummary BuildIndexUnlocked(const std::vector<ImageItem>& images, const fs::
 
 }  // namespace
 
+std::string MissingNavWarning(const std::vector<std::string>& keys, std::size_t total,
+                              const std::string& what) {
+  if (keys.empty()) return {};
+  std::string w = std::to_string(keys.size()) + " of " + std::to_string(total) + " images " + what;
+  w += ": ";
+  for (std::size_t i = 0; i < keys.size() && i < 5; ++i) w.append(i ? ", " : "").append(keys[i]);
+  if (keys.size() > 5) w += ", ...";
+  return w;
+}
+
+PreprocessOptions ResolveViewNormalization(const std::vector<ImageItem>& images,
+                                           PreprocessOptions p,
+                                           std::vector<std::string>* warnings) {
+  if (p.normalize == "none") return p;
+  std::vector<std::string> no_heading, no_altitude;
+  std::vector<double> altitudes;
+  for (const auto& it : images) {
+    const bool h = it.nav && it.nav->heading_rad && std::isfinite(*it.nav->heading_rad);
+    const bool a = it.nav && it.nav->altitude_m && std::isfinite(*it.nav->altitude_m) &&
+                   *it.nav->altitude_m > 0;
+    if (!h) no_heading.push_back(it.key);
+    if (a)
+      altitudes.push_back(*it.nav->altitude_m);
+    else
+      no_altitude.push_back(it.key);
+  }
+  if (p.normalize == "auto") {
+    if (no_heading.size() == images.size()) {
+      p.normalize = "none";
+      return p;
+    }
+    p.normalize = "nav";
+  }
+  if (p.normalize_altitude_m == 0) {
+    if (altitudes.empty()) {
+      p.normalize_altitude_m = -1;
+    } else {
+      auto mid = altitudes.begin() + static_cast<std::ptrdiff_t>(altitudes.size() / 2);
+      std::nth_element(altitudes.begin(), mid, altitudes.end());
+      // Rounded to the millimetre: the value is part of the index's producer tag.
+      p.normalize_altitude_m = std::max(0.001, std::round(*mid * 1000) / 1000);
+    }
+  }
+  if (warnings) {
+    if (auto w = MissingNavWarning(no_heading, images.size(), "have no heading (not rotated)");
+        !w.empty())
+      warnings->push_back(w);
+    if (p.normalize_altitude_m > 0)
+      if (auto w = MissingNavWarning(no_altitude, images.size(), "have no altitude (not rescaled)");
+          !w.empty())
+        warnings->push_back(w);
+  }
+  return p;
+}
+
 IndexSummary BuildIndex(const std::vector<ImageItem>& images, const fs::path& dir,
-                        const IndexOptions& opt) {
-  opt.Check();
+                        const IndexOptions& options) {
+  options.Check();
   if (images.empty()) throw Error("no images to index");
+  IndexOptions opt = options;
+  std::vector<std::string> warnings;
+  opt.preprocess = ResolveViewNormalization(images, options.preprocess, &warnings);
   const auto lock = LockIndexFolder(dir, opt.features_only || opt.shards > 1);
-  return BuildIndexUnlocked(images, dir, opt);
+  IndexSummary s = BuildIndexUnlocked(images, dir, opt);
+  s.warnings.insert(s.warnings.begin(), warnings.begin(), warnings.end());
+  s.normalize = opt.preprocess.normalize;
+  return s;
 }
 
 namespace {
@@ -289,8 +352,8 @@ IndexSummary BuildIndexUnlocked(const std::vector<ImageItem>& images, const fs::
               extractor = omp_get_thread_num() == 0 ? std::move(first_extractor)
                                                     : CreateFeatureExtractor(opt.features);
             const cv::Mat bgr = LoadImageBgr(images[i].path, &hashes[i]);
-            const auto prepared = Preprocess(bgr, opt.preprocess);
-            auto feats = extractor->Extract(prepared);
+            const auto prepared = Preprocess(bgr, opt.preprocess, images[i].nav);
+            auto feats = ExtractFeatures(*extractor, prepared);
             SortByScore(&feats);
             for (int r = 0; r < feats.descriptors.rows && !feats.binary(); ++r)
               if (!cv::checkRange(feats.descriptors.row(r)))
@@ -440,7 +503,8 @@ IndexSummary BuildIndexUnlocked(const std::vector<ImageItem>& images, const fs::
         try {
           if (descriptor->UsesImage()) {
             const auto& item = images[good[g]];
-            const PreparedImage prepared = Preprocess(LoadImageBgr(item.path), opt.preprocess);
+            const PreparedImage prepared =
+                Preprocess(LoadImageBgr(item.path), opt.preprocess, item.nav);
             rows[g] = descriptor->Describe(prepared, LocalFeatures{});
           } else {
             rows[g] = descriptor->Describe(PreparedImage{}, feats[g]);
@@ -530,9 +594,13 @@ IndexSummary BuildIndexUnlocked(const std::vector<ImageItem>& images, const fs::
 
 IndexSummary MergeShards(const std::vector<fs::path>& shard_dirs,
                          const std::vector<ImageItem>& images, const fs::path& dir,
-                         const IndexOptions& options) {
-  options.Check();
+                         const IndexOptions& given) {
+  given.Check();
   if (shard_dirs.empty()) throw OptionError("index merge: no shard folder given");
+  // Without the image list a view normalisation of "auto" or a median altitude cannot be
+  // resolved; the shards' reports are then checked against the options as given.
+  IndexOptions options = given;
+  if (!images.empty()) options.preprocess = ResolveViewNormalization(images, given.preprocess);
   const auto descriptor = CreateGlobalDescriptor(options.global);
   const auto extractor = CreateFeatureExtractor(options.features);
   const std::string expected = MakeProducerTags(options, *extractor, *descriptor).features;
@@ -589,7 +657,9 @@ IndexSummary MergeShards(const std::vector<fs::path>& shard_dirs,
     }
   }
   if (images.empty()) return {};
-  return BuildIndexUnlocked(images, dir, options);
+  IndexSummary s = BuildIndexUnlocked(images, dir, options);
+  s.normalize = options.preprocess.normalize;
+  return s;
 }
 
 IndexSummary Index::Build(const std::vector<ImageItem>& images, const fs::path& dir,

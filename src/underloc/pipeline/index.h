@@ -45,6 +45,9 @@ inline constexpr int kIndexSchema = 2;
 struct ImageItem {
   std::string key;  // e.g. the file name, or "rgb_0/000001.jpg" in a sequence
   std::filesystem::path path;
+  // Navigation (heading, altitude) when known: navigation-normalised views use it
+  // (PreprocessOptions::normalize).
+  std::optional<ImageNav> nav = std::nullopt;
 };
 // Items for every image in a folder (key = file name); non-image files are returned in `skipped`.
 std::vector<ImageItem> ImageItemsFromFolder(const std::filesystem::path& dir,
@@ -102,8 +105,22 @@ struct IndexSummary {
   std::vector<ItemError> errors;
   double extract_ms = 0, train_ms = 0, encode_ms = 0, total_ms = 0;
   std::vector<std::string> skipped_stages;  // stages whose artefacts were reused ("train", ...)
+  std::vector<std::string> warnings;        // summarised, e.g. images without a heading
+  std::string normalize;                    // the view normalisation used: none | nav
   nlohmann::json ToJson() const;
 };
+
+// The view normalisation an index of `images` uses: "auto" becomes "nav" when any image has a
+// heading, else "none"; with "nav", normalize_altitude_m 0 becomes the median altitude of the
+// images that have one (-1, rotation only, when none has). Appends to `warnings` how many (and
+// which) images have no heading or no altitude.
+PreprocessOptions ResolveViewNormalization(const std::vector<ImageItem>& images,
+                                           PreprocessOptions preprocess,
+                                           std::vector<std::string>* warnings = nullptr);
+// "N of M images have no heading (not rotated north-up): a, b, c, ..." for the keys of the
+// items with `missing` set; empty when none is.
+std::string MissingNavWarning(const std::vector<std::string>& keys, std::size_t total,
+                              const std::string& what);
 
 // Builds or extends (resumes) the index in `dir`. Throws Error on a producer mismatch, a schema
 // mismatch, when no image could be indexed, or on the first bad image in strict mode.

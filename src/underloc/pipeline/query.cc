@@ -143,10 +143,10 @@ void Relocalizer::State::Process(const cv::Mat& bgr, uint64_t hash, bool has_has
                                  FeatureExtractor& ex, const Matcher& final_matcher,
                                  const RegistrationOptions& winner, int inner, QueryResult& r,
                                  Stopwatch& sw) const {
-  const auto prepared = Preprocess(bgr, preprocess);
+  const auto prepared = Preprocess(bgr, preprocess, r.query.nav);
   r.times.load_ms = sw.ElapsedMs();
   sw.Reset();
-  LocalFeatures qf = ex.Extract(prepared);
+  LocalFeatures qf = ExtractFeatures(ex, prepared);
   SortByScore(&qf);
   const LocalFeatures q_coarse = Strongest(qf, opt.rerank_keypoints);
   r.times.extract_ms = sw.ElapsedMs();
@@ -239,7 +239,8 @@ void Relocalizer::State::Process(const cv::Mat& bgr, uint64_t hash, bool has_has
   r.ok = true;
 }
 
-QueryResult Relocalizer::Query(const cv::Mat& bgr, const std::string& key) const {
+QueryResult Relocalizer::Query(const cv::Mat& bgr, const std::string& key,
+                               const std::optional<ImageNav>& nav) const {
   const State& s = *state_;
   if (bgr.empty() || bgr.type() != CV_8UC3)
     throw Error("query " + key + ": expected a non-empty 8-bit BGR image (3 channels)");
@@ -248,7 +249,7 @@ QueryResult Relocalizer::Query(const cv::Mat& bgr, const std::string& key) const
   const ThreadScope threads(inner, 1);
   const auto final_matcher = s.FinalMatcher(inner);
   QueryResult r;
-  r.query = {key, {}};
+  r.query = {key, {}, nav};
   Stopwatch sw;
   s.Process(bgr, 0, false, *s.extractor, *final_matcher, s.FinalRegistration(inner), inner, r, sw);
   return r;
@@ -261,6 +262,23 @@ QueryRun Relocalizer::Run(const std::vector<ImageItem>& queries) const {
   run.results.resize(queries.size());
   run.top_k_used = s.k;
   run.warnings = s.warnings;
+  if (s.preprocess.normalize == "nav") {
+    // The index's views are north-up: queries without navigation are described as they are.
+    std::vector<std::string> no_heading, no_altitude;
+    for (const auto& q : queries) {
+      if (!q.nav || !q.nav->heading_rad) no_heading.push_back(q.key);
+      if (!q.nav || !q.nav->altitude_m) no_altitude.push_back(q.key);
+    }
+    if (auto w = MissingNavWarning(no_heading, queries.size(),
+                                   "have no heading (not rotated north-up like the index)");
+        !w.empty())
+      run.warnings.push_back(w);
+    if (s.preprocess.normalize_altitude_m > 0)
+      if (auto w =
+              MissingNavWarning(no_altitude, queries.size(), "have no altitude (not rescaled)");
+          !w.empty())
+        run.warnings.push_back(w);
+  }
   const bool within =
       opt.parallel == "within" ||
       (opt.parallel == "auto" && queries.size() < static_cast<std::size_t>(opt.threads));

@@ -102,9 +102,11 @@ class Relocalizer {
   Relocalizer(const Relocalizer&) = delete;
   Relocalizer& operator=(const Relocalizer&) = delete;
 
-  // One 8-bit BGR image in original pixels (undistorted with options.calibration when distorted).
+  // One 8-bit BGR image in original pixels (undistorted with options.calibration when distorted),
+  // with its navigation when the index uses navigation-normalised views.
   // Throws Error when the image is unusable. Serialised: concurrent calls wait for each other.
-  QueryResult Query(const cv::Mat& bgr, const std::string& key = "query") const;
+  QueryResult Query(const cv::Mat& bgr, const std::string& key = "query",
+                    const std::optional<ImageNav>& nav = std::nullopt) const;
   // Every query file; never throws for a bad query image unless options.strict.
   QueryRun Run(const std::vector<ImageItem>& queries) const;
 

@@ -59,7 +59,9 @@ TEST(SimulateCli, WritesVslamLabLayoutAndTruth) {
     EXPECT_EQ(std::count(gt[1].begin(), gt[1].end(), ','), 7);
     const auto nav = Lines(ReadFileToString(vd / "nav.csv"));
     ASSERT_EQ(nav.size(), 4u);
-    EXPECT_EQ(nav[0], "ts (ns),tx (m),ty (m),tz (m)");
+    EXPECT_EQ(nav[0],
+              "ts (ns),tx (m),ty (m),tz (m),heading (rad),pitch (rad),roll (rad),altitude (m)");
+    EXPECT_EQ(std::count(nav[1].begin(), nav[1].end(), ','), 7);
     // Timestamps agree between the files.
     EXPECT_EQ(rgb[2].substr(0, rgb[2].find(',')), gt[2].substr(0, gt[2].find(',')));
     const std::string cal = ReadFileToString(vd / "calibration.yaml");

@@ -178,6 +178,9 @@ std::vector<Field> Fields(SimulatorOptions& o) {
       F("nav.noise_m", o.nav.noise_m),
       F("nav.bias_m", o.nav.bias_m),
       F("nav.drift_m", o.nav.drift_m),
+      F("nav.heading_bias_deg", o.nav.heading_bias_deg),
+      F("nav.heading_noise_deg", o.nav.heading_noise_deg),
+      F("nav.altitude_noise_m", o.nav.altitude_noise_m),
       F("output.image_format", o.output.image_format),
       F("output.jpeg_quality", o.output.jpeg_quality),
       F("output.write_full_maps", o.output.write_full_maps),
@@ -322,6 +325,9 @@ void SimulatorOptions::Check() const {
   Range("nav.noise_m", nav.noise_m, 0, 100);
   Range("nav.bias_m", nav.bias_m, 0, 100);
   Range("nav.drift_m", nav.drift_m, 0, 100);
+  Range("nav.heading_bias_deg", nav.heading_bias_deg, 0, 45);
+  Range("nav.heading_noise_deg", nav.heading_noise_deg, 0, 45);
+  Range("nav.altitude_noise_m", nav.altitude_noise_m, 0, 5);
   if (output.image_format != "jpg" && output.image_format != "png")
     throw OptionError("simulate option 'output.image_format' = '" + output.image_format +
                       "' must be jpg or png");

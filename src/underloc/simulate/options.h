@@ -124,6 +124,10 @@ struct NavOptions {
   double noise_m = 0.15;  // std of white noise on navigation x/y [m], 0..100
   double bias_m = 0.5;    // std of the per-visit constant navigation offset [m], 0..100
   double drift_m = 0.3;   // std of the slowly varying navigation error [m], 0..100
+  // Compass: per-visit constant bias plus white noise on the heading [deg], 0..45 each.
+  double heading_bias_deg = 1.5;
+  double heading_noise_deg = 2.0;
+  double altitude_noise_m = 0.02;  // std of white noise on the navigation altitude [m], 0..5
 };
 
 struct OutputOptions {

@@ -244,11 +244,18 @@ SimulateStats Simulate(const SimulatorOptions& o, const fs::path& out_dir, bool 
     std::vector<cv::Vec3d> nav(poses.size());
     for (size_t i = 0; i < poses.size(); ++i) {
       const cv::Point2d white(o.nav.noise_m * g(nav_rng), o.nav.noise_m * g(nav_rng));
-      const double dz = 0.02 * g(nav_rng);
+      const double dz = o.nav.altitude_noise_m * g(nav_rng);
       nav[i] = {poses[i].centre_m[0] + bias.x + drift.x + white.x,
                 poses[i].centre_m[1] + bias.y + drift.y + white.y, poses[i].centre_m[2] + dz};
       drift = drift * rho + cv::Point2d(g(nav_rng), g(nav_rng)) * (k * o.nav.drift_m);
     }
+    // Compass and attitude sensors (their own stream: positions stay as they were).
+    std::mt19937_64 compass_rng(Derive(o.seed, 7, v));
+    const double heading_bias = o.nav.heading_bias_deg * g(compass_rng);
+    std::vector<double> nav_heading_deg(poses.size());
+    for (size_t i = 0; i < poses.size(); ++i)
+      nav_heading_deg[i] =
+          poses[i].heading_deg + heading_bias + o.nav.heading_noise_deg * g(compass_rng);
 
     // Render and write images (in parallel; each image has its own noise seed).
     Stopwatch render_watch;
@@ -287,7 +294,8 @@ SimulateStats Simulate(const SimulatorOptions& o, const fs::path& out_dir, bool 
     // CSVs, calibration, truth per image.
     std::string rgb = "ts_rgb_0 (ns),path_rgb_0\n";
     std::string gt = "ts (ns),tx (m),ty (m),tz (m),qx,qy,qz,qw\n";
-    std::string navcsv = "ts (ns),tx (m),ty (m),tz (m)\n";
+    std::string navcsv =
+        "ts (ns),tx (m),ty (m),tz (m),heading (rad),pitch (rad),roll (rad),altitude (m)\n";
     for (int i = 0; i < n; ++i) {
       const CameraPose& p = poses[i];
       const std::string ts = std::to_string(p.ts_ns);
@@ -296,8 +304,13 @@ SimulateStats Simulate(const SimulatorOptions& o, const fs::path& out_dir, bool 
       gt += ts + "," + Fmt("%.6f", p.centre_m[0]) + "," + Fmt("%.6f", p.centre_m[1]) + "," +
             Fmt("%.6f", p.centre_m[2]) + "," + Fmt("%.9f", q[0]) + "," + Fmt("%.9f", q[1]) + "," +
             Fmt("%.9f", q[2]) + "," + Fmt("%.9f", q[3]) + "\n";
-      navcsv += ts + "," + Fmt("%.6f", nav[i][0]) + "," + Fmt("%.6f", nav[i][1]) + "," +
-                Fmt("%.6f", nav[i][2]) + "\n";
+      const double heading_rad = std::remainder(nav_heading_deg[i], 360.0) * (CV_PI / 180);
+      navcsv.append(ts).append(",").append(Fmt("%.6f", nav[i][0])).append(",");
+      navcsv.append(Fmt("%.6f", nav[i][1])).append(",").append(Fmt("%.6f", nav[i][2])).append(",");
+      navcsv.append(Fmt("%.6f", heading_rad)).append(",");
+      navcsv.append(Fmt("%.6f", p.pitch_deg * (CV_PI / 180))).append(",");
+      navcsv.append(Fmt("%.6f", p.roll_deg * (CV_PI / 180))).append(",");
+      navcsv.append(Fmt("%.6f", nav[i][2])).append("\n");
       images[vname + "/rgb_0/" + files[i]] = {
           {"visit", v},
           {"index", i},
@@ -310,6 +323,7 @@ SimulateStats Simulate(const SimulatorOptions& o, const fs::path& out_dir, bool 
           {"quaternion_xyzw", {q[0], q[1], q[2], q[3]}},
           {"nav_position_m", {nav[i][0], nav[i][1]}},
           {"nav_altitude_m", nav[i][2]},
+          {"nav_heading_deg", nav_heading_deg[i]},
           {"H_map_to_image", MatJson(Hs[i])},
       };
     }
@@ -334,6 +348,7 @@ SimulateStats Simulate(const SimulatorOptions& o, const fs::path& out_dir, bool 
         {"line_spacing_m", plan.line_spacing_m},
         {"start_ns", plan.start_ns},
         {"nav_bias_m", {bias.x, bias.y}},
+        {"nav_heading_bias_deg", heading_bias},
         {"optics",
          {{"turbidity", vo.turbidity},
           {"attenuation_per_m_rgb", vo.beta_d},

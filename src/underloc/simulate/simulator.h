@@ -11,7 +11,9 @@
 //   DIR/visit_<v>/rgb.csv                `ts_rgb_0 (ns),path_rgb_0` (paths relative to visit_<v>/)
 //   DIR/visit_<v>/groundtruth.csv        `ts (ns),tx (m),ty (m),tz (m),qx,qy,qz,qw`: camera centre
 //                                        (tz = altitude) and camera->world rotation
-//   DIR/visit_<v>/nav.csv                `ts (ns),tx (m),ty (m),tz (m)`: noisy navigation
+//   DIR/visit_<v>/nav.csv                `ts (ns),tx (m),ty (m),tz (m),heading (rad),pitch (rad),
+//                                        roll (rad),altitude (m)`: noisy navigation (compass
+//                                        bias and noise on the heading of the image's up)
 //   DIR/visit_<v>/calibration.yaml       VSLAM-LAB YAML 1.2 `cameras:` list
 //   DIR/truth/manifest.json              schema, generator, seed, preset, all options, map
 //   transform,

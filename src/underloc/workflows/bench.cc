@@ -136,6 +136,17 @@ BenchOptions BenchProtocol(const std::string& name) {
   throw OptionError("unknown benchmark protocol '" + name + "' (known: " + list + ")");
 }
 
+std::vector<ImageItem> SequenceItems(const datasets::Sequence& seq, bool with_position_only,
+                                     std::vector<std::size_t>* source) {
+  std::vector<ImageItem> items;
+  for (std::size_t i = 0; i < seq.images.size(); ++i) {
+    if (with_position_only && !seq.images[i].position) continue;
+    items.push_back({seq.images[i].name, seq.images[i].path, seq.images[i].Nav()});
+    if (source) source->push_back(i);
+  }
+  return items;
+}
+
 double BenchProtocolRadius(const std::string& name) {
   BenchProtocol(name);  // validates the name
   return name == "vpr-eval" ? 25.0 : 0.0;
@@ -145,17 +156,6 @@ namespace {
 
 bool Has(const std::vector<std::string>& v, const std::string& s) {
   return std::find(v.begin(), v.end(), s) != v.end();
-}
-
-// Images with a position, as pipeline items, plus their index in the sequence.
-std::vector<ImageItem> Items(const datasets::Sequence& seq, std::vector<std::size_t>* src) {
-  std::vector<ImageItem> items;
-  for (std::size_t i = 0; i < seq.images.size(); ++i) {
-    if (!seq.images[i].position) continue;
-    items.push_back({seq.images[i].name, seq.images[i].path});
-    src->push_back(i);
-  }
-  return items;
 }
 
 eval::Point2 Xy(const datasets::SequenceImage& im) { return {im.position->x_m, im.position->y_m}; }
@@ -260,7 +260,8 @@ eval::MethodRun BruteForceRun(const Index& index, const std::vector<ImageItem>& 
     Stopwatch sw;
     LocalFeatures qf;
     try {
-      qf = extractor->Extract(Preprocess(LoadImageBgr(queries[q].path), preprocess));
+      qf = ExtractFeatures(*extractor,
+                           Preprocess(LoadImageBgr(queries[q].path), preprocess, queries[q].nav));
     } catch (const std::exception&) {
       progress.Tick(index.size());
       continue;  // reported by the hierarchical run already
@@ -505,8 +506,8 @@ BenchOutcome RunBench(const datasets::Sequence& db, const datasets::Sequence& qu
   opt.Check();
   BenchOutcome o;
   std::vector<std::size_t> db_src, q_src;
-  const auto db_items = Items(db, &db_src);
-  const auto q_items = Items(queries, &q_src);
+  const auto db_items = SequenceItems(db, true, &db_src);
+  const auto q_items = SequenceItems(queries, true, &q_src);
   if (db_items.empty())
     throw Error("bench: no database image has a position (" + db.root.string() + ")");
   if (q_items.empty())

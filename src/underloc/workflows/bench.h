@@ -62,6 +62,12 @@ struct BenchOptions {
   eval::EvalOptions Evaluation() const;  // the metric settings above, chi from the registration
 };
 
+// The images of a dataset as pipeline items: key = the image's name, its navigation (heading,
+// altitude) kept for navigation-normalised views. with_position_only: only the images that have
+// a position (benchmarks), their indices in the sequence into `source` when given.
+std::vector<ImageItem> SequenceItems(const datasets::Sequence& seq, bool with_position_only = false,
+                                     std::vector<std::size_t>* source = nullptr);
+
 // Named benchmark protocols (docs/benchmark.md lists every setting and difference):
 //  underloc        our defaults;
 //  underloc-code   the authors' public code (bev-gorry/underloc) exactly: K 1..100, queries with

@@ -88,6 +88,8 @@ nlohmann::json RunDemo(const DemoOptions& opt) {
   bo.methods = {"global", "rerank", "rerank_gate", "random"};
   bo.index.threads = opt.threads;
   bo.index.global = opt.global;
+  bo.index.preprocess = opt.preprocess;
+  bo.index.pca = opt.pca;
   bo.query.threads = opt.threads;
   bo.quiet = opt.quiet;
   sw.Reset();

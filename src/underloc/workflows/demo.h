@@ -6,7 +6,9 @@
 #include <string>
 #include <vector>
 
+#include "underloc/io/image.h"
 #include "underloc/retrieval/global_descriptor.h"
+#include "underloc/retrieval/pca.h"
 
 namespace underloc::workflows {
 
@@ -19,6 +21,10 @@ struct DemoOptions {
   double radius_m = 2.0;           // localisation radius of the ground truth
   int threads = 2;
   GlobalOptions global;  // the index's global descriptor (default VLAD)
+  // The index's preprocessing (its navigation-normalised views: normalize, ...); the simulator's
+  // nav.csv gives every image a heading and an altitude.
+  PreprocessOptions preprocess;
+  PcaWhiteningOptions pca;  // the index's PCA-whitening of the global descriptors (dim 0: off)
   // Lens distortion of the simulated camera, OpenCV's k1 k2 p1 p2 k3 (all 0: ideal pinhole). The
   // images are written distorted and undistorted by the pipeline with calibration.yaml.
   std::vector<double> lens_distortion;
