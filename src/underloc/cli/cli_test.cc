@@ -195,6 +195,49 @@ TEST(Cli, IndexAndQueryAVslamLabSequence) {
   EXPECT_NE(ReadFileToString(qout / "matches.csv").find("rgb_0/db_03.jpg,"), std::string::npos);
 }
 
+TEST(Cli, NavigationNormalisedViewsFromNavCsv) {
+  const auto s = testing::WriteSyntheticSurvey(Tmp("survey_nav"), 5, {2});
+  const fs::path seq = Tmp("nav_seq");
+  fs::create_directories(seq / "rgb_0");
+  std::string rgb = "ts_rgb_0 (ns),path_rgb_0\n", nav = "ts (ns),heading (rad),altitude (m)\n";
+  int i = 0;
+  for (const auto& e : fs::directory_iterator(s.db)) {
+    const std::string name = "rgb_0/" + e.path().filename().string();
+    fs::copy_file(e.path(), seq / name);
+    const std::string ts = std::to_string(1000000000LL * ++i);
+    rgb += ts + "," + name + "\n";
+    nav += ts + ",0.0," + (i % 2 ? "2.0" : "2.5") + "\n";
+  }
+  WriteFileAtomic(seq / "rgb.csv", rgb);
+  WriteFileAtomic(seq / "nav.csv", nav);
+  const fs::path idx = Tmp("nav_idx");
+  auto r = Cli("index --quiet --vlad-clusters 8 --normalize auto --dataset " + seq.string() +
+               " --out " + idx.string());
+  ASSERT_EQ(r.code, 0) << r.out;
+  const auto m = ReadJsonFile(idx / "index.json");
+  const auto& pre = m.at("producer").at("options").at("preprocess");
+  EXPECT_EQ(pre.at("normalize"), "nav") << pre.dump();
+  EXPECT_DOUBLE_EQ(pre.at("normalize_altitude_m").get<double>(), 2.0);  // the median
+  EXPECT_EQ(ReadJsonFile(idx / "index_summary.json").at("normalize"), "nav");
+  // Queries without navigation are described as they are, with a warning that says what that
+  // costs against upright views.
+  const fs::path qout = Tmp("nav_out");
+  r = Cli("query --quiet --top-k 2 --index " + idx.string() + " --images " + s.queries.string() +
+          " --out " + qout.string());
+  ASSERT_EQ(r.code, 0) << r.out;
+  EXPECT_NE(r.out.find("1 of 1 images have no heading"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("--no-upright"), std::string::npos) << r.out;
+  // A folder has no navigation: --normalize auto is none, --normalize nav says what it lacks.
+  r = Cli("index --quiet --vlad-clusters 8 --normalize nav --images " + s.db.string() + " --out " +
+          Tmp("nav_folder_idx").string());
+  ASSERT_EQ(r.code, 0) << r.out;
+  EXPECT_NE(r.out.find("5 of 5 images have no heading (not rotated)"), std::string::npos) << r.out;
+  r = Cli("index --quiet --vlad-clusters 8 --normalize sometimes --images " + s.db.string() +
+          " --out " + Tmp("nav_bad_idx").string());
+  EXPECT_NE(r.code, 0);
+  EXPECT_NE(r.out.find("--normalize"), std::string::npos) << r.out;
+}
+
 TEST(Cli, BadInputsGiveClearErrors) {
   const auto s = testing::WriteSyntheticSurvey(Tmp("survey_bad"), 6, {1});
   const fs::path empty = Tmp("empty_dir");

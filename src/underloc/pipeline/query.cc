@@ -269,9 +269,13 @@ QueryRun Relocalizer::Run(const std::vector<ImageItem>& queries) const {
       if (!q.nav || !q.nav->heading_rad) no_heading.push_back(q.key);
       if (!q.nav || !q.nav->altitude_m) no_altitude.push_back(q.key);
     }
-    if (auto w = MissingNavWarning(no_heading, queries.size(),
-                                   "have no heading (not rotated north-up like the index)");
-        !w.empty())
+    const std::string what =
+        s.preprocess.normalize_upright
+            ? "have no heading (not rotated north-up like the index; rotation-invariant "
+              "descriptors match its upright ones poorly: give them headings, or use an index "
+              "built with --no-upright)"
+            : "have no heading (not rotated north-up like the index)";
+    if (auto w = MissingNavWarning(no_heading, queries.size(), what); !w.empty())
       run.warnings.push_back(w);
     if (s.preprocess.normalize_altitude_m > 0)
       if (auto w =
