@@ -127,6 +127,7 @@ CommandRegistrar reg(
       app.add_option("--global-model", a->open.global_model,
                      "The index's global model file, when it moved since indexing");
       AddSearchQueryFlags(app, a->open);
+      AddFeatureCacheFlag(app, a->open);
       app.add_option("--threads", a->options.threads, "Worker threads")
           ->default_val(a->options.threads);
       app.add_option("--parallel", a->options.parallel,

@@ -185,6 +185,18 @@ void AddSearchQueryFlags(CLI::App& app, IndexOpenOptions& o) {
       ->capture_default_str();
 }
 
+void AddFeatureCacheFlag(CLI::App& app, IndexOpenOptions& o) {
+  app.add_option_function<int64_t>(
+         "--feature-cache-mb",
+         [&o](const int64_t& mib) {
+           if (mib < 0 || mib > (int64_t{1} << 30))
+             throw CLI::ValidationError("--feature-cache-mb", "must be in [0, 2^30] MiB");
+           o.feature_cache_bytes = mib << 20;
+         },
+         "Memory of the database features kept between queries, MiB (0: none)")
+      ->default_str(std::to_string(o.feature_cache_bytes >> 20));
+}
+
 void AddPcaFlags(CLI::App& app, PcaWhiteningOptions& o) {
   app.add_option("--pca-dim", o.dim,
                  "PCA-whitening of the global descriptors to this many dimensions, learned on "

@@ -21,5 +21,7 @@ void AddPcaFlags(CLI::App& app, PcaWhiteningOptions& o);
 void AddSearchFlags(CLI::App& app, SearchOptions& o);
 // Query-time settings of an approximate search index (query, bench).
 void AddSearchQueryFlags(CLI::App& app, IndexOpenOptions& o);
+// --feature-cache-mb: the bound of an opened index's cache of database features (query).
+void AddFeatureCacheFlag(CLI::App& app, IndexOpenOptions& o);
 
 }  // namespace underloc::cli

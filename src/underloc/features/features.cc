@@ -245,23 +245,52 @@ void Append(std::string& s, const T& v) {
 }
 }  // namespace
 
+double DescriptorQuantisationScale(const cv::Mat& descriptors) {
+  if (descriptors.type() != CV_32F || descriptors.empty()) return 0;
+  float hi = 0;
+  for (int r = 0; r < descriptors.rows; ++r) {
+    const float* p = descriptors.ptr<float>(r);
+    for (int c = 0; c < descriptors.cols; ++c) {
+      if (!(p[c] >= 0.f && p[c] <= 1.f)) return 0;  // negative, above 1 or NaN
+      hi = std::max(hi, p[c]);
+    }
+  }
+  return hi > 0 ? 255.0 / hi : 255.0;
+}
+
 void WriteFeatureFile(const std::filesystem::path& path, const LocalFeatures& f,
                       const nlohmann::json& provenance) {
   cv::Mat desc = f.descriptors.isContinuous() ? f.descriptors : f.descriptors.clone();
+  const double scale = f.binary() ? 0 : DescriptorQuantisationScale(desc);
   nlohmann::json h = {{"schema_version", kFeatureFileSchema},
                       {"type", f.type},
                       {"num_keypoints", f.size()},
                       {"descriptor_dim", desc.cols},
                       {"descriptor_dtype", f.binary() ? "uint8" : "float32"},
+                      {"descriptor_encoding", scale > 0 ? "uint8_scaled" : "raw"},
                       {"frame", f.frame.ToJson()},
                       {"provenance", provenance}};
+  if (scale > 0) h["descriptor_scale"] = scale;
   const std::string header = h.dump();
   std::string out(kMagic, sizeof(kMagic));
   Append(out, static_cast<uint32_t>(header.size()));
   out += header;
   out.append(reinterpret_cast<const char*>(f.keypoints.data()), f.keypoints.size() * 8);
   out.append(reinterpret_cast<const char*>(f.scores.data()), f.scores.size() * 4);
-  out.append(reinterpret_cast<const char*>(desc.data), desc.total() * desc.elemSize());
+  if (scale > 0) {
+    // value = byte / scale: round to nearest, so the error is at most 0.5 / scale per value.
+    std::string q(desc.total(), '\0');
+    std::size_t k = 0;
+    for (int r = 0; r < desc.rows; ++r) {
+      const float* p = desc.ptr<float>(r);
+      for (int c = 0; c < desc.cols; ++c)
+        q[k++] = static_cast<char>(
+            static_cast<uint8_t>(std::min(255.0, std::round(static_cast<double>(p[c]) * scale))));
+    }
+    out += q;
+  } else {
+    out.append(reinterpret_cast<const char*>(desc.data), desc.total() * desc.elemSize());
+  }
   WriteFileAtomic(path, out);
 }
 
@@ -282,13 +311,15 @@ LocalFeatures ReadFeatureFile(const std::filesystem::path& path, nlohmann::json*
   }
   if (!h.is_object()) throw fail("header is not a JSON object");
   const nlohmann::json version = h.value("schema_version", nlohmann::json(-1));
-  if (version != kFeatureFileSchema)
+  // Schema 1 is schema 2 with every descriptor stored raw (no "descriptor_encoding").
+  if (version != kFeatureFileSchema && version != 1)
     throw Error("feature file " + path.string() + " has schema version " + version.dump() +
-                ", this build reads version " + std::to_string(kFeatureFileSchema) +
+                ", this build reads versions 1 and " + std::to_string(kFeatureFileSchema) +
                 ": rebuild the index");
   LocalFeatures f;
   int64_t n = 0, d = 0;
   bool binary = false;
+  double scale = 0;  // > 0: float descriptors stored as bytes, value = byte / scale
   try {
     // Counts are range-checked and the file size is checked against them before anything is
     // allocated, so a corrupt header cannot ask for more memory than the file holds.
@@ -306,12 +337,23 @@ LocalFeatures ReadFeatureFile(const std::filesystem::path& path, nlohmann::json*
     if (dtype != "uint8" && dtype != "float32")
       throw fail("descriptor_dtype \"" + dtype + "\" is neither uint8 nor float32");
     binary = dtype == "uint8";
+    const std::string encoding =
+        version == 1 ? "raw" : h.value("descriptor_encoding", std::string("raw"));
+    if (encoding == "uint8_scaled") {
+      const nlohmann::json& v = h.at("descriptor_scale");
+      if (binary || !v.is_number() || !(v.get<double>() > 0) || !std::isfinite(v.get<double>()))
+        throw fail("descriptor_scale " + v.dump() + " of a " + dtype +
+                   " uint8_scaled encoding is not a positive number of float descriptors");
+      scale = v.get<double>();
+    } else if (encoding != "raw") {
+      throw fail("descriptor_encoding \"" + encoding + "\" is neither raw nor uint8_scaled");
+    }
     f.type = h.at("type");
     f.frame = ImageFrame::FromJson(h.at("frame"));
   } catch (const nlohmann::json::exception& e) {
     throw fail(e.what());
   }
-  const std::size_t esz = binary ? 1 : 4;
+  const std::size_t esz = binary || scale > 0 ? 1 : 4;
   const std::size_t need = 12 + hlen + static_cast<std::size_t>(n) * (12 + d * esz);
   if (s.size() != need)
     throw fail("size " + std::to_string(s.size()) + " != " + std::to_string(need));
@@ -325,7 +367,14 @@ LocalFeatures ReadFeatureFile(const std::filesystem::path& path, nlohmann::json*
     p += n * 4;
   }
   f.descriptors.create(n, d, binary ? CV_8U : CV_32F);
-  if (n > 0) std::memcpy(f.descriptors.data, p, n * d * esz);
+  if (scale > 0 && n > 0) {
+    const float inv = static_cast<float>(1.0 / scale);
+    const auto* q = reinterpret_cast<const uint8_t*>(p);
+    auto* out = f.descriptors.ptr<float>();
+    for (std::size_t k = 0; k < static_cast<std::size_t>(n * d); ++k) out[k] = q[k] * inv;
+  } else if (n > 0) {
+    std::memcpy(f.descriptors.data, p, n * d * esz);
+  }
   if (provenance) *provenance = h.value("provenance", nlohmann::json::object());
   return f;
 }

@@ -85,9 +85,21 @@ std::vector<std::string> FeatureExtractorTypes();
 // Throws OptionError naming the type and the known types when it is unknown.
 std::unique_ptr<FeatureExtractor> CreateFeatureExtractor(const FeatureOptions& options);
 
-// Feature file (.ulf): magic "ULFEAT", schema version, JSON header (type, tag, frame, counts),
-// then raw keypoints (float32 x,y), scores (float32) and descriptors. Written atomically.
-inline constexpr int kFeatureFileSchema = 1;
+// Feature file (.ulf): magic "ULFEAT", uint32 header length, JSON header (schema_version, type,
+// frame, num_keypoints, descriptor_dim, descriptor_dtype, descriptor_encoding, provenance), then
+// raw keypoints (float32 x,y), scores (float32) and descriptors. Written atomically.
+// descriptor_dtype is the type in memory (uint8: binary, float32: float); descriptor_encoding how
+// the descriptors are stored: "raw" (as in memory) or "uint8_scaled" (float descriptors with every
+// value in [0, 1], e.g. RootSIFT: one byte per value, value = byte / descriptor_scale, read back
+// as CV_32F). WriteFeatureFile picks uint8_scaled whenever DescriptorQuantisationScale allows it,
+// so float descriptors with negative or larger values (learned extractors) stay float32.
+// ReadFeatureFile also reads schema 1, the same layout with every descriptor raw.
+inline constexpr int kFeatureFileSchema = 2;
+// The descriptor_scale WriteFeatureFile stores CV_32F descriptors with: 255 / (largest value) when
+// every value is in [0, 1] (255 when all are 0), so the largest maps to byte 255 and a value read
+// back differs from the one written by at most 0.5 / scale <= 0.5 / 255; 0 (stored raw) when a
+// value is outside [0, 1] or not finite, for empty descriptors and for other types.
+double DescriptorQuantisationScale(const cv::Mat& descriptors);
 void WriteFeatureFile(const std::filesystem::path& path, const LocalFeatures& f,
                       const nlohmann::json& provenance);
 // Throws Error naming the file when it is corrupt or of another schema version.

@@ -2,11 +2,14 @@
 
 #include <gtest/gtest.h>
 
+#include <cstring>
 #include <fstream>
+#include <limits>
 #include <opencv2/imgproc.hpp>
 
 #include "underloc/core/error.h"
 #include "underloc/core/expect_error.h"
+#include "underloc/core/fs.h"
 
 using underloc::testing::ExpectJsonError;
 using underloc::testing::ExpectOptionError;
@@ -84,6 +87,18 @@ TEST(Features, UnknownTypeNamesKnownOnes) {
   }
 }
 
+// The JSON header length a feature file records.
+std::size_t HeaderLength(const fs::path& p) {
+  const std::string s = ReadFileToString(p);
+  uint32_t hlen = 0;
+  std::memcpy(&hlen, s.data() + 8, 4);
+  return hlen;
+}
+
+nlohmann::json Header(const fs::path& p) {
+  return nlohmann::json::parse(ReadFileToString(p).substr(12, HeaderLength(p)));
+}
+
 TEST(Features, FileRoundTripAndCorruption) {
   const fs::path d = fs::path(UNDERLOC_TEST_TMP) / "features";
   fs::create_directories(d);
@@ -96,7 +111,13 @@ TEST(Features, FileRoundTripAndCorruption) {
   ASSERT_EQ(g.size(), f.size());
   EXPECT_EQ(g.type, "rootsift");
   EXPECT_EQ(g.keypoints[7], f.keypoints[7]);
-  EXPECT_EQ(cv::norm(g.descriptors, f.descriptors, cv::NORM_INF), 0.0);
+  EXPECT_EQ(g.scores, f.scores);
+  // RootSIFT is stored as bytes: back within half a quantisation step of the values written.
+  EXPECT_EQ(g.descriptors.type(), CV_32F);
+  const double scale = DescriptorQuantisationScale(f.descriptors);
+  ASSERT_GE(scale, 255.0);
+  EXPECT_LE(cv::norm(g.descriptors, f.descriptors, cv::NORM_INF), 0.5 / scale + 1e-7);
+  EXPECT_EQ(fs::file_size(d / "a.ulf"), 12 + HeaderLength(d / "a.ulf") + f.size() * (12 + 128));
   EXPECT_EQ(g.frame.work_width, f.frame.work_width);
   // Truncate the file: reading must fail with the file name.
   fs::resize_file(d / "a.ulf", fs::file_size(d / "a.ulf") - 10);
@@ -108,9 +129,76 @@ TEST(Features, FileRoundTripAndCorruption) {
   }
 }
 
-// A feature file with this header and `body_bytes` zero bytes after it.
+LocalFeatures FloatFeatures(int n, int dim, float lo, float hi) {
+  LocalFeatures f;
+  f.type = "test";
+  cv::RNG rng(7);
+  for (int i = 0; i < n; ++i) {
+    f.keypoints.emplace_back(static_cast<float>(i), 2.f * i);
+    f.scores.push_back(static_cast<float>(n - i));
+  }
+  f.descriptors.create(n, dim, CV_32F);
+  rng.fill(f.descriptors, cv::RNG::UNIFORM, lo, hi);
+  return f;
+}
+
+TEST(Features, QuantisationScaleMapsTheLargestValueToByte255) {
+  EXPECT_EQ(DescriptorQuantisationScale(cv::Mat(2, 2, CV_32F, cv::Scalar(0.5f))), 510.0);
+  EXPECT_EQ(DescriptorQuantisationScale(cv::Mat(2, 2, CV_32F, cv::Scalar(0.f))), 255.0);
+  EXPECT_EQ(DescriptorQuantisationScale(cv::Mat(2, 2, CV_32F, cv::Scalar(1.f))), 255.0);
+  cv::Mat m(2, 2, CV_32F, cv::Scalar(0.25f));
+  m.at<float>(1, 1) = -0.01f;  // negative: stays float
+  EXPECT_EQ(DescriptorQuantisationScale(m), 0.0);
+  m.at<float>(1, 1) = 1.01f;  // above 1
+  EXPECT_EQ(DescriptorQuantisationScale(m), 0.0);
+  m.at<float>(1, 1) = std::numeric_limits<float>::quiet_NaN();
+  EXPECT_EQ(DescriptorQuantisationScale(m), 0.0);
+  EXPECT_EQ(DescriptorQuantisationScale(cv::Mat(0, 128, CV_32F)), 0.0);
+  EXPECT_EQ(DescriptorQuantisationScale(cv::Mat(2, 32, CV_8U, cv::Scalar(3))), 0.0);
+}
+
+// The header records the encoding chosen from the values: bytes for [0, 1], float32 (bit-exact)
+// for descriptors with other values, binary ones as they are.
+TEST(Features, FileEncodingIsChosenFromTheDescriptorValues) {
+  const fs::path d = fs::path(UNDERLOC_TEST_TMP) / "features";
+  fs::create_directories(d);
+  const LocalFeatures unit = FloatFeatures(300, 64, 0.f, 0.4f);
+  WriteFeatureFile(d / "unit.ulf", unit, {});
+  const auto hu = Header(d / "unit.ulf");
+  EXPECT_EQ(hu["schema_version"], kFeatureFileSchema);
+  EXPECT_EQ(hu["descriptor_dtype"], "float32");
+  EXPECT_EQ(hu["descriptor_encoding"], "uint8_scaled");
+  const double scale = hu["descriptor_scale"].get<double>();
+  EXPECT_EQ(scale, DescriptorQuantisationScale(unit.descriptors));
+  EXPECT_GT(scale, 255.0 / 0.4 - 1e-9);
+  const LocalFeatures u = ReadFeatureFile(d / "unit.ulf");
+  ASSERT_EQ(u.descriptors.type(), CV_32F);
+  EXPECT_LE(cv::norm(u.descriptors, unit.descriptors, cv::NORM_INF), 0.5 / scale + 1e-7);
+  EXPECT_EQ(fs::file_size(d / "unit.ulf"), 12 + HeaderLength(d / "unit.ulf") + 300 * (12 + 64));
+
+  const LocalFeatures learned = FloatFeatures(50, 64, -0.3f, 0.3f);
+  WriteFeatureFile(d / "learned.ulf", learned, {});
+  EXPECT_EQ(Header(d / "learned.ulf")["descriptor_encoding"], "raw");
+  EXPECT_FALSE(Header(d / "learned.ulf").contains("descriptor_scale"));
+  EXPECT_EQ(
+      cv::norm(ReadFeatureFile(d / "learned.ulf").descriptors, learned.descriptors, cv::NORM_INF),
+      0.0);
+
+  FeatureOptions o;
+  o.type = "orb";
+  const LocalFeatures orb = CreateFeatureExtractor(o)->Extract(Textured(2));
+  ASSERT_GT(orb.size(), 10);
+  WriteFeatureFile(d / "orb.ulf", orb, {});
+  EXPECT_EQ(Header(d / "orb.ulf")["descriptor_dtype"], "uint8");
+  EXPECT_EQ(Header(d / "orb.ulf")["descriptor_encoding"], "raw");
+  const LocalFeatures b = ReadFeatureFile(d / "orb.ulf");
+  ASSERT_TRUE(b.binary());
+  EXPECT_EQ(cv::norm(b.descriptors, orb.descriptors, cv::NORM_HAMMING), 0.0);
+}
+
+// A feature file with this header and these body bytes.
 fs::path CraftedFeatureFile(const std::string& name, const nlohmann::json& header,
-                            std::size_t body_bytes) {
+                            const std::string& body) {
   const fs::path d = fs::path(UNDERLOC_TEST_TMP) / "features";
   fs::create_directories(d);
   const std::string h = header.dump();
@@ -118,9 +206,15 @@ fs::path CraftedFeatureFile(const std::string& name, const nlohmann::json& heade
   const uint32_t hlen = static_cast<uint32_t>(h.size());
   s.append(reinterpret_cast<const char*>(&hlen), 4);
   s += h;
-  s.append(body_bytes, '\0');
+  s += body;
   std::ofstream(d / name, std::ios::binary) << s;
   return d / name;
+}
+
+// A feature file with this header and `body_bytes` zero bytes after it.
+fs::path CraftedFeatureFile(const std::string& name, const nlohmann::json& header,
+                            std::size_t body_bytes) {
+  return CraftedFeatureFile(name, header, std::string(body_bytes, '\0'));
 }
 
 nlohmann::json FeatureHeader(const nlohmann::json& num_keypoints,
@@ -157,8 +251,43 @@ TEST(Features, FileHeadersWithBadCountsAreRefused) {
   auto no_type = FeatureHeader(0, 0);
   no_type.erase("type");
   ExpectCorruptFeatureFile(CraftedFeatureFile("no_type.ulf", no_type, 0), "type");
+  auto encoding = FeatureHeader(1, 2);
+  encoding["descriptor_encoding"] = "float16";
+  ExpectCorruptFeatureFile(CraftedFeatureFile("encoding.ulf", encoding, 20), "float16");
+  auto scale = FeatureHeader(1, 2);
+  scale["descriptor_encoding"] = "uint8_scaled";
+  ExpectCorruptFeatureFile(CraftedFeatureFile("no_scale.ulf", scale, 14), "descriptor_scale");
+  scale["descriptor_scale"] = -1;
+  ExpectCorruptFeatureFile(CraftedFeatureFile("neg_scale.ulf", scale, 14), "descriptor_scale -1");
+  scale["descriptor_scale"] = 255;
+  // 1 keypoint of 2 bytes is 14 bytes; the 20 of a float32 body are refused.
+  ExpectCorruptFeatureFile(CraftedFeatureFile("scaled_size.ulf", scale, 20), "size");
+  EXPECT_EQ(ReadFeatureFile(CraftedFeatureFile("scaled.ulf", scale, 14)).descriptors.type(),
+            CV_32F);
   // The limits themselves are accepted: a well-formed empty file reads back.
   EXPECT_EQ(ReadFeatureFile(CraftedFeatureFile("empty.ulf", FeatureHeader(0, 128), 0)).size(), 0);
+}
+
+// Schema 1 (every descriptor raw, no descriptor_encoding) is read as it was written; a newer
+// schema is refused with the file's name.
+TEST(Features, SchemaOneFilesAreReadAndNewerOnesRefused) {
+  auto h = FeatureHeader(2, 2);
+  h["schema_version"] = 1;
+  // A schema-1 file cannot claim an encoding: the field is ignored, the body read as float32.
+  h["descriptor_encoding"] = "uint8_scaled";
+  std::string body;
+  const float values[] = {1.f, 2.f, 3.f, 4.f, 0.5f, 0.25f, 0.75f, 1.5f, -2.f, 8.f};
+  body.append(reinterpret_cast<const char*>(values), sizeof(values));
+  ASSERT_EQ(body.size(), 2u * (12 + 2 * 4));
+  const LocalFeatures f = ReadFeatureFile(CraftedFeatureFile("v1.ulf", h, body));
+  ASSERT_EQ(f.size(), 2);
+  EXPECT_EQ(f.keypoints[1], cv::Point2f(3.f, 4.f));
+  EXPECT_EQ(f.scores[1], 0.25f);
+  EXPECT_EQ(f.descriptors.at<float>(1, 0), -2.f);
+  EXPECT_EQ(f.descriptors.at<float>(1, 1), 8.f);
+  h["schema_version"] = kFeatureFileSchema + 1;
+  ExpectJsonError([&] { ReadFeatureFile(CraftedFeatureFile("v3.ulf", h, body)); },
+                  {"v3.ulf", "schema version " + std::to_string(kFeatureFileSchema + 1)});
 }
 
 // ---- options <-> JSON -------------------------------------------------------------------------

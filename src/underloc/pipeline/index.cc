@@ -383,14 +383,10 @@ IndexSummary BuildIndexUnlocked(const std::vector<ImageItem>& images, const fs::
                                {"training_set", training_set},
                                {"underloc_version", Version()}};
 
-  // Local features of the good images, read once and only when a later stage needs them.
-  std::vector<LocalFeatures> feats;
-  auto load_features = [&] {
-    if (!feats.empty()) return;
-    feats.resize(good.size());
-#pragma omp parallel for num_threads(opt.threads) schedule(dynamic, 4)
-    for (std::size_t g = 0; g < good.size(); ++g)
-      feats[g] = ReadFeatureFile(dir / "features" / files[good[g]]);
+  // The database's local features are read from their files where a stage needs them, never all
+  // held at once: memory stays bounded by the vocabulary's training sample and global.bin.
+  const auto read_features = [&](std::size_t g) {
+    return ReadFeatureFile(dir / "features" / files[good[g]]);
   };
   // Training and encoding (and OpenBLAS behind them) honour --threads.
   const ThreadScope threads(cv::getNumThreads(), opt.threads);
@@ -401,9 +397,14 @@ IndexSummary BuildIndexUnlocked(const std::vector<ImageItem>& images, const fs::
     if (SameProducer(descriptor->Load(dir), global_stage_tag, training_set)) {
       s.skipped_stages.push_back("train");
     } else {
-      load_features();
+      // Only the part of every image the training reads (e.g. VLAD's sample) is kept.
+      std::vector<LocalFeatures> parts(good.size());
+      const int n = static_cast<int>(good.size());
+#pragma omp parallel for num_threads(opt.threads) schedule(dynamic, 4)
+      for (std::size_t g = 0; g < good.size(); ++g)
+        parts[g] = descriptor->TrainingPart(read_features(g), n);
       std::vector<const LocalFeatures*> ptrs;
-      for (const auto& f : feats) ptrs.push_back(&f);
+      for (const auto& f : parts) ptrs.push_back(&f);
       descriptor->Train(ptrs);
       descriptor->Save(dir, global_prov);
     }
@@ -417,7 +418,7 @@ IndexSummary BuildIndexUnlocked(const std::vector<ImageItem>& images, const fs::
     try {
       std::vector<std::string> have_names;
       nlohmann::json have;
-      ReadMatrixFile(dir / "global.bin", &have_names, &have);
+      MappedMatrixFile::Open(dir / "global.bin", &have_names, &have);  // reads the header only
       nlohmann::json pca_have = prov;
       if (opt.pca.dim > 0) PcaWhitening::Read(dir / "pca.bin", &pca_have);
       encoded = have_names == names && SameProducer(have, tags.producer, training_set) &&
@@ -429,7 +430,6 @@ IndexSummary BuildIndexUnlocked(const std::vector<ImageItem>& images, const fs::
   if (encoded) {
     s.skipped_stages.push_back("encode");
   } else {
-    if (!descriptor->UsesImage()) load_features();
     std::vector<Eigen::VectorXf> rows(good.size());
     std::vector<std::string> encode_errors(good.size());
     {
@@ -443,7 +443,7 @@ IndexSummary BuildIndexUnlocked(const std::vector<ImageItem>& images, const fs::
             const PreparedImage prepared = Preprocess(LoadImageBgr(item.path), opt.preprocess);
             rows[g] = descriptor->Describe(prepared, LocalFeatures{});
           } else {
-            rows[g] = descriptor->Describe(PreparedImage{}, feats[g]);
+            rows[g] = descriptor->Describe(PreparedImage{}, read_features(g));
           }
           if (!rows[g].allFinite()) throw Error("non-finite global descriptor");
         } catch (const std::exception& e) {
@@ -463,6 +463,7 @@ IndexSummary BuildIndexUnlocked(const std::vector<ImageItem>& images, const fs::
                     std::to_string(rows[g].size()) + " values for " + names[g] + " and " +
                     std::to_string(global.cols()) + " for " + names[0]);
       global.row(static_cast<Eigen::Index>(g)) = rows[g].transpose();
+      rows[g] = Eigen::VectorXf();  // the matrix holds it now: one copy of the rows at a time
     }
     if (opt.pca.dim > 0) {
       if (opt.pca.dim >= static_cast<int>(good.size()))
@@ -597,11 +598,20 @@ IndexSummary Index::Build(const std::vector<ImageItem>& images, const fs::path& 
   return BuildIndex(images, dir, options);
 }
 
+void IndexOpenOptions::Check() const {
+  if (model_threads < 0) throw OptionError("model_threads must be >= 0");
+  if (nprobe < 0 || ef_search < 0 || refine < 0)
+    throw OptionError("nprobe, ef_search and refine must be >= 0");
+  if (feature_cache_bytes < 0) throw OptionError("feature_cache_bytes must be >= 0");
+}
+
 Index Index::Open(const fs::path& dir, const IndexOpenOptions& open) {
+  open.Check();
   const fs::path mp = dir / "index.json";
   if (!fs::exists(mp)) throw Error("no index at " + dir.string() + " (index.json missing)");
   Index idx;
   idx.dir_ = dir;
+  idx.cache_->capacity = open.feature_cache_bytes;
   idx.manifest_ = ReadJsonFile(mp);
   CheckSchema(idx.manifest_, dir);
   std::string training_set;
@@ -652,7 +662,7 @@ Index Index::Open(const fs::path& dir, const IndexOpenOptions& open) {
                 "(vocabulary.bin) is missing or does not belong to index.json (rebuild)");
   std::vector<std::string> names;
   nlohmann::json prov;
-  idx.global_ = ReadMatrixFile(dir / "global.bin", &names, &prov);
+  idx.global_ = MappedMatrixFile::Open(dir / "global.bin", &names, &prov);
   if (names != idx.keys_ || !SameProducer(prov, idx.tags_.producer, training_set))
     throw Error("index " + dir.string() + ": global.bin does not belong to index.json (rebuild)");
   if (idx.options_.pca.dim > 0) {
@@ -686,7 +696,7 @@ Index Index::Open(const fs::path& dir, const IndexOpenOptions& open) {
 }
 
 std::vector<std::vector<Neighbour>> Index::Search(const RowMatrixXf& queries, int k) const {
-  return ann_ ? ann_->Search(global_, queries, k) : ExactTopK(global_, queries, k);
+  return ann_ ? ann_->Search(global(), queries, k) : ExactTopK(global(), queries, k);
 }
 
 std::string Index::SearchDescription() const { return ann_ ? ann_->Description() : "exact"; }
@@ -703,26 +713,46 @@ PreprocessOptions Index::QueryPreprocess(
   return p;
 }
 
+namespace {
+// Bytes of memory the features take (their vectors and descriptor matrix).
+int64_t FeatureBytes(const LocalFeatures& f) {
+  return static_cast<int64_t>(
+      sizeof(LocalFeatures) + f.type.size() + f.keypoints.capacity() * sizeof(cv::Point2f) +
+      f.scores.capacity() * sizeof(float) + f.descriptors.total() * f.descriptors.elemSize());
+}
+}  // namespace
+
 std::shared_ptr<const LocalFeatures> Index::Features(int i) const {
   {
     std::lock_guard lock(cache_->mu);
     auto it = cache_->map.find(i);
     if (it != cache_->map.end()) {
-      cache_->order.splice(cache_->order.begin(), cache_->order, it->second.second);
-      return it->second.first;
+      cache_->order.splice(cache_->order.begin(), cache_->order, it->second.position);
+      return it->second.features;
     }
   }
   auto f =
       std::make_shared<const LocalFeatures>(ReadFeatureFile(dir_ / "features" / feature_files_[i]));
+  const int64_t bytes = FeatureBytes(*f);
   std::lock_guard lock(cache_->mu);
-  if (cache_->map.count(i)) return cache_->map[i].first;
-  cache_->order.push_front(i);
-  cache_->map[i] = {f, cache_->order.begin()};
-  if (cache_->map.size() > cache_->capacity) {
-    cache_->map.erase(cache_->order.back());
+  if (auto it = cache_->map.find(i); it != cache_->map.end()) return it->second.features;
+  if (bytes > cache_->capacity) return f;  // larger than the whole cache: not kept
+  // Least recently used out until the new entry fits.
+  while (cache_->bytes + bytes > cache_->capacity) {
+    const auto last = cache_->map.find(cache_->order.back());
+    cache_->bytes -= last->second.bytes;
+    cache_->map.erase(last);
     cache_->order.pop_back();
   }
+  cache_->order.push_front(i);
+  cache_->map[i] = {f, bytes, cache_->order.begin()};
+  cache_->bytes += bytes;
   return f;
+}
+
+int64_t Index::FeatureCacheBytes() const {
+  std::lock_guard lock(cache_->mu);
+  return cache_->bytes;
 }
 
 }  // namespace underloc

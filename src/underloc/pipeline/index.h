@@ -120,13 +120,18 @@ IndexSummary MergeShards(const std::vector<std::filesystem::path>& shard_dirs,
                          const std::vector<ImageItem>& images, const std::filesystem::path& dir,
                          const IndexOptions& options);
 
-// Where an index finds model files when they are no longer where it was built (another machine).
+// How an index is opened for querying: where it finds model files when they are no longer where
+// it was built (another machine), query-time search settings, and its memory.
 struct IndexOpenOptions {
   std::string models_dir;    // replaces the stored folder of learned features/matchers/models
   std::string global_model;  // replaces the stored global model file
   int model_threads = 0;     // > 0: ONNX Runtime intra-op threads of the global model
   // Query-time settings of an approximate search index (0: as stored in the index).
   int nprobe = 0, ef_search = 0, refine = 0;
+  // Bound of Index::Features' cache of database features, in bytes of the features in memory
+  // (a 2 048-keypoint RootSIFT image takes about 1 MiB there); 0: no cache.
+  int64_t feature_cache_bytes = int64_t{256} << 20;
+  void Check() const;  // throws OptionError naming the field
 };
 
 // A built index opened for querying.
@@ -145,7 +150,8 @@ class Index {
   const std::string& key(int i) const { return keys_[i]; }
   const std::string& path(int i) const { return paths_[i]; }
   uint64_t content_hash(int i) const { return hashes_[i]; }
-  const RowMatrixXf& global() const { return global_; }
+  // One global descriptor per row, mapped read-only from global.bin (retrieval/vlad.h).
+  Eigen::Map<const RowMatrixXf> global() const { return global_.matrix(); }
   // Top-k database images of each query descriptor row: exact, or through the index's approximate
   // search (then re-scored exactly; retrieval/ann.h). Same contract as ExactTopK.
   std::vector<std::vector<Neighbour>> Search(const RowMatrixXf& queries, int k) const;
@@ -161,8 +167,11 @@ class Index {
   // calibration (none: not undistorted), so database and queries may come from other cameras.
   PreprocessOptions QueryPreprocess(const std::optional<PinholeCalibration>& calibration) const;
   const nlohmann::json& manifest() const { return manifest_; }
-  // Cached local features of database image i (read from disk, small LRU cache; thread-safe).
+  // Local features of database image i, read from disk through an LRU cache that holds at most
+  // IndexOpenOptions::feature_cache_bytes of features (thread-safe).
   std::shared_ptr<const LocalFeatures> Features(int i) const;
+  // Bytes of features the cache holds now (<= feature_cache_bytes).
+  int64_t FeatureCacheBytes() const;
 
  private:
   std::filesystem::path dir_;
@@ -171,17 +180,21 @@ class Index {
   ProducerTags tags_;
   std::vector<std::string> keys_, paths_, feature_files_;
   std::vector<uint64_t> hashes_;
-  RowMatrixXf global_;
+  MappedMatrixFile global_;
   std::shared_ptr<GlobalDescriptor> descriptor_;
   PcaWhitening pca_;                     // dim() == 0: none
   std::shared_ptr<const AnnIndex> ann_;  // null: exact search
   struct Cache {
+    struct Entry {
+      std::shared_ptr<const LocalFeatures> features;
+      int64_t bytes = 0;
+      std::list<int>::iterator position;  // in `order`
+    };
     std::mutex mu;
-    std::list<int> order;
-    std::unordered_map<int,
-                       std::pair<std::shared_ptr<const LocalFeatures>, std::list<int>::iterator>>
-        map;
-    std::size_t capacity = 256;
+    std::list<int> order;  // most recently used first
+    std::unordered_map<int, Entry> map;
+    int64_t bytes = 0;     // sum of the entries' bytes
+    int64_t capacity = 0;  // bound of `bytes`
   };
   std::shared_ptr<Cache> cache_ = std::make_shared<Cache>();
 };

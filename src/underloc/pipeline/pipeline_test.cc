@@ -2,6 +2,7 @@
 #include <omp.h>
 
 #include <fstream>
+#include <numeric>
 #include <opencv2/core/utility.hpp>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
@@ -307,6 +308,67 @@ TEST(Pipeline, ResumeAfterInterruptionGivesTheSameIndex) {
   EXPECT_EQ(sum.extracted, s.n - 3);
   EXPECT_EQ(ReadFileToString(a / "global.bin"), ReadFileToString(b / "global.bin"));
   EXPECT_EQ(ReadFileToString(a / "vocabulary.bin"), ReadFileToString(b / "vocabulary.bin"));
+}
+
+TEST(Pipeline, FeatureCacheStaysWithinItsByteBound) {
+  const auto s = MakeSurvey("cache");
+  const fs::path idx = Tmp("cache_idx");
+  BuildIndex(ImageItemsFromFolder(s.db), idx, SmallIndex());
+  // Unbounded in effect: every image stays, and a second read is the cached object.
+  const Index all = Index::Open(idx);
+  std::vector<int64_t> bytes;
+  for (int i = 0; i < all.size(); ++i) {
+    const int64_t before = all.FeatureCacheBytes();
+    const auto f = all.Features(i);
+    bytes.push_back(all.FeatureCacheBytes() - before);
+    EXPECT_GE(bytes.back(), static_cast<int64_t>(f->descriptors.total() * 4)) << i;
+    EXPECT_EQ(all.Features(i), f);
+  }
+  // Bounded at two and a half of the largest: never more than the bound, the newest kept, the
+  // least recently used dropped.
+  const int64_t largest = *std::max_element(bytes.begin(), bytes.end());
+  IndexOpenOptions open;
+  open.feature_cache_bytes = largest * 5 / 2;
+  const Index bounded = Index::Open(idx, open);
+  const auto first = bounded.Features(0);
+  for (int i = 0; i < bounded.size(); ++i) {
+    const auto f = bounded.Features(i);
+    EXPECT_LE(bounded.FeatureCacheBytes(), open.feature_cache_bytes) << i;
+    EXPECT_EQ(bounded.Features(i), f) << i;
+    EXPECT_EQ(cv::norm(f->descriptors, all.Features(i)->descriptors, cv::NORM_INF), 0.0);
+  }
+  EXPECT_GE(bounded.FeatureCacheBytes(), bytes.back());
+  ASSERT_GT(std::accumulate(bytes.begin() + 1, bytes.end(), int64_t{0}), open.feature_cache_bytes);
+  EXPECT_NE(bounded.Features(0), first);  // dropped by the later images, read again
+  // No cache: nothing held, every call reads the file.
+  open.feature_cache_bytes = 0;
+  const Index none = Index::Open(idx, open);
+  const auto a = none.Features(1), b = none.Features(1);
+  EXPECT_NE(a, b);
+  EXPECT_EQ(none.FeatureCacheBytes(), 0);
+  EXPECT_EQ(a->keypoints, b->keypoints);
+  open.feature_cache_bytes = -1;
+  EXPECT_THROW(Index::Open(idx, open), OptionError);
+}
+
+TEST(Pipeline, TruncatedGlobalBinIsRefusedByName) {
+  const auto s = MakeSurvey("mapped");
+  const fs::path idx = Tmp("mapped_idx");
+  BuildIndex(ImageItemsFromFolder(s.db), idx, SmallIndex());
+  {
+    const Index index = Index::Open(idx);
+    EXPECT_EQ(index.global().rows(), s.n);
+    EXPECT_EQ(RowMatrixXf(index.global()), ReadMatrixFile(idx / "global.bin", nullptr, nullptr));
+  }
+  fs::resize_file(idx / "global.bin", fs::file_size(idx / "global.bin") - 64);
+  try {
+    Index::Open(idx);
+    FAIL();
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find((idx / "global.bin").string()), std::string::npos)
+        << e.what();
+    EXPECT_NE(std::string(e.what()).find("size"), std::string::npos) << e.what();
+  }
 }
 
 TEST(Pipeline, RefusesMixingAndOldSchemas) {

@@ -242,7 +242,7 @@ AnnIndex AnnIndex::Deserialize(const std::string& bytes, const SearchOptions& o,
 std::string AnnIndex::Description() const { return description_; }
 int64_t AnnIndex::size() const { return index_ ? index_->ntotal : 0; }
 
-std::vector<std::vector<Neighbour>> AnnIndex::Search(const RowMatrixXf& db,
+std::vector<std::vector<Neighbour>> AnnIndex::Search(const Eigen::Ref<const RowMatrixXf>& db,
                                                      const RowMatrixXf& queries, int k) const {
   if (!index_) throw Error("search: no ANN index");
   if (db.rows() != index_->ntotal || db.cols() != index_->d)

@@ -75,7 +75,7 @@ class AnnIndex {
 
   // Top-k database rows per query row, scored like ExactTopK (cosine on `database`, which must be
   // the matrix the index was built from). Non-finite query rows get no neighbours.
-  std::vector<std::vector<Neighbour>> Search(const RowMatrixXf& database,
+  std::vector<std::vector<Neighbour>> Search(const Eigen::Ref<const RowMatrixXf>& database,
                                              const RowMatrixXf& queries, int k) const;
   std::string Description() const;  // the factory string
   int64_t size() const;

@@ -120,6 +120,33 @@ cv::Mat DescriptorsAsFloat(const LocalFeatures& f) {
   return out;
 }
 
+namespace {
+// Descriptors VladTrainingSample takes from each of `n` images.
+Eigen::Index VladRowsPerImage(Eigen::Index n, int max_rows) {
+  return std::max<Eigen::Index>(1, (max_rows + n - 1) / n);
+}
+// The j-th of `take` rows VladTrainingSample takes of `rows`: evenly spaced over the keypoints.
+int VladSampleRow(Eigen::Index j, Eigen::Index rows, Eigen::Index take) {
+  return static_cast<int>(j * rows / take);
+}
+}  // namespace
+
+LocalFeatures VladTrainingPart(const LocalFeatures& f, int database_images, int max_rows) {
+  const Eigen::Index take =
+      std::min<Eigen::Index>(f.size(), VladRowsPerImage(std::max(1, database_images), max_rows));
+  LocalFeatures part;
+  part.type = f.type;
+  part.frame = f.frame;
+  part.descriptors.create(static_cast<int>(take), f.descriptors.cols, f.descriptors.type());
+  for (Eigen::Index j = 0; j < take; ++j) {
+    const int r = VladSampleRow(j, f.size(), take);
+    part.keypoints.push_back(f.keypoints[r]);
+    part.scores.push_back(f.scores[r]);
+    f.descriptors.row(r).copyTo(part.descriptors.row(static_cast<int>(j)));
+  }
+  return part;
+}
+
 RowMatrixXf VladTrainingSample(const std::vector<const LocalFeatures*>& db, int max_rows) {
   if (db.empty()) throw Error("VLAD training: no database image");
   const LocalFeatures& f0 = *db[0];
@@ -127,7 +154,7 @@ RowMatrixXf VladTrainingSample(const std::vector<const LocalFeatures*>& db, int 
   Eigen::Index total = 0;
   for (const auto* f : db) total += f->size();
   const auto n = static_cast<Eigen::Index>(db.size());
-  const Eigen::Index per_image = std::max<Eigen::Index>(1, (max_rows + n - 1) / n);
+  const Eigen::Index per_image = VladRowsPerImage(n, max_rows);
   RowMatrixXf train(std::min<Eigen::Index>(total, per_image * n), dim);
   Eigen::Index row = 0;
   for (const auto* f : db) {
@@ -138,7 +165,7 @@ RowMatrixXf VladTrainingSample(const std::vector<const LocalFeatures*>& db, int 
                   std::to_string(d.cols) + " and " + std::to_string(dim) + ")");
     const Eigen::Index take = std::min<Eigen::Index>(d.rows, per_image);
     for (Eigen::Index j = 0; j < take; ++j) {
-      const int r = static_cast<int>(j * d.rows / take);  // evenly spaced over the keypoints
+      const int r = VladSampleRow(j, d.rows, take);
       train.row(row++) = Eigen::Map<const Eigen::RowVectorXf>(d.ptr<float>(r), dim);
     }
   }
@@ -156,6 +183,10 @@ class VladGlobal final : public GlobalDescriptor {
   bool UsesImage() const override { return false; }
   int Dim() const override { return vocabulary_.dim(); }
   bool Trainable() const override { return true; }
+
+  LocalFeatures TrainingPart(const LocalFeatures& f, int database_images) const override {
+    return VladTrainingPart(f, database_images, options_.max_training_descriptors);
+  }
 
   void Train(const std::vector<const LocalFeatures*>& db) override {
     const RowMatrixXf train = VladTrainingSample(db, options_.max_training_descriptors);

@@ -71,6 +71,12 @@ class GlobalDescriptor {
   // Trainable descriptors learn from the database's local features before they can Describe.
   virtual bool Trainable() const { return false; }
   virtual void Train(const std::vector<const LocalFeatures*>& /*database*/) {}
+  // The part of one image's local features that Train reads when the database has
+  // `database_images` images: Train on these parts learns exactly what it learns on the whole
+  // features, so the index holds only them in memory while it reads the database. Default: all.
+  virtual LocalFeatures TrainingPart(const LocalFeatures& features, int /*database_images*/) const {
+    return features;
+  }
   // The trained state as files in an index folder; `provenance` is stored in them. Load returns
   // the stored provenance, or nullopt when the folder has no such state; throws Error naming the
   // file when it is corrupt. No-ops for untrained descriptors.
@@ -100,5 +106,8 @@ cv::Mat DescriptorsAsFloat(const LocalFeatures& features);
 // VLAD training sample: from every image the same share of `max_rows` descriptors, evenly spaced
 // over its (score-sorted) keypoints; deterministic.
 RowMatrixXf VladTrainingSample(const std::vector<const LocalFeatures*>& database, int max_rows);
+// The keypoints of `features` (one image of `database_images`) that VladTrainingSample takes, as
+// features of their own (a copy): the sample of these parts equals the sample of the whole ones.
+LocalFeatures VladTrainingPart(const LocalFeatures& features, int database_images, int max_rows);
 
 }  // namespace underloc

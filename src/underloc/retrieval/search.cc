@@ -8,7 +8,8 @@
 
 namespace underloc {
 
-std::vector<std::vector<Neighbour>> ExactTopK(const RowMatrixXf& db, const RowMatrixXf& q, int k) {
+std::vector<std::vector<Neighbour>> ExactTopK(const Eigen::Ref<const RowMatrixXf>& db,
+                                              const RowMatrixXf& q, int k) {
   if (db.cols() != q.cols() && db.rows() > 0 && q.rows() > 0)
     throw Error("ExactTopK: database descriptors are " + std::to_string(db.cols()) +
                 "-d, queries " + std::to_string(q.cols()) + "-d");

@@ -17,7 +17,8 @@ struct Neighbour {
 
 // Top-k database rows for every query row by one blocked GEMM (Eigen; threads from OpenMP).
 // k larger than the database is clamped to its size. Non-finite query rows get no neighbours.
-std::vector<std::vector<Neighbour>> ExactTopK(const RowMatrixXf& database,
+// `database` binds an owned matrix or a mapped one (MappedMatrixFile) without a copy.
+std::vector<std::vector<Neighbour>> ExactTopK(const Eigen::Ref<const RowMatrixXf>& database,
                                               const RowMatrixXf& queries, int k);
 
 }  // namespace underloc

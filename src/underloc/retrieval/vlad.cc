@@ -1,8 +1,13 @@
 #include "underloc/retrieval/vlad.h"
 
+#include <fcntl.h>
 #include <omp.h>
+#include <sys/mman.h>
+#include <sys/stat.h>
+#include <unistd.h>
 
 #include <algorithm>
+#include <cerrno>
 #include <cmath>
 #include <cstring>
 #include <limits>
@@ -215,17 +220,78 @@ namespace {
 constexpr char kMatMagic[8] = {'U', 'L', 'M', 'A', 'T', '\0', '\0', '\0'};
 // Largest rows or cols a matrix file header may claim; reading refuses more, naming the file.
 constexpr int64_t kMaxMatrixFileDimension = int64_t{1} << 31;
+// WriteMatrixFile starts the data at a multiple of this many bytes.
+constexpr std::size_t kMatDataAlignment = 64;
+
+// The header length stored after the magic in the first 16 bytes of a file of `file_size` bytes.
+uint64_t MatrixHeaderLength(const char* first16, std::size_t file_size,
+                            const std::filesystem::path& path) {
+  if (file_size < 16 || std::memcmp(first16, kMatMagic, 8) != 0)
+    throw Error("not an UnderLoc matrix file: " + path.string());
+  uint64_t hl;
+  std::memcpy(&hl, first16 + 8, 8);
+  if (hl > file_size - 16) throw Error("corrupt matrix file (header): " + path.string());
+  return hl;
+}
+
+struct MatrixHeader {
+  Eigen::Index rows = 0, cols = 0;
+  std::vector<std::string> names;
+  nlohmann::json provenance;
+};
+
+// Parses the JSON header and checks the file size against its dimensions, so a corrupt header
+// cannot ask for more memory than the file holds.
+MatrixHeader ParseMatrixHeader(const std::string& json, std::size_t file_size, bool want_names,
+                               const std::filesystem::path& path) {
+  const auto h = nlohmann::json::parse(json, nullptr, false);
+  if (h.is_discarded() || !h.is_object())
+    throw Error("corrupt matrix file (header JSON): " + path.string());
+  const auto dimension = [&](const char* key) {
+    const auto it = h.find(key);
+    const int64_t x = it != h.end() && it->is_number_integer() ? it->get<int64_t>() : int64_t{-1};
+    if (x < 0 || x > kMaxMatrixFileDimension)
+      throw Error("corrupt matrix file (" + std::string(key) + " is not an integer in [0, " +
+                  std::to_string(kMaxMatrixFileDimension) + "]): " + path.string());
+    return static_cast<Eigen::Index>(x);
+  };
+  MatrixHeader m;
+  m.rows = dimension("rows");
+  m.cols = dimension("cols");
+  const std::size_t data = file_size - 16 - json.size();
+  if (data / sizeof(float) != static_cast<std::size_t>(m.rows * m.cols) ||
+      data % sizeof(float) != 0)
+    throw Error("corrupt matrix file (size " + std::to_string(file_size) +
+                " bytes, the header says " + std::to_string(m.rows) + " x " +
+                std::to_string(m.cols) + " floats after " + std::to_string(16 + json.size()) +
+                "): " + path.string());
+  if (want_names) {
+    const auto it = h.find("row_names");
+    if (it == h.end() || !it->is_array())
+      throw Error("corrupt matrix file (row_names): " + path.string());
+    for (const auto& name : *it) {
+      if (!name.is_string()) throw Error("corrupt matrix file (row_names): " + path.string());
+      m.names.push_back(name.get<std::string>());
+    }
+  }
+  m.provenance = h.value("provenance", nlohmann::json::object());
+  return m;
+}
 }  // namespace
 
 void WriteMatrixFile(const std::filesystem::path& path, const RowMatrixXf& m,
                      const std::vector<std::string>& row_names, const nlohmann::json& provenance) {
   if (!row_names.empty() && static_cast<Eigen::Index>(row_names.size()) != m.rows())
     throw Error("WriteMatrixFile: row names do not match rows for " + path.string());
-  const std::string header = nlohmann::json{
+  std::string header = nlohmann::json{
       {"rows", m.rows()},
       {"cols", m.cols()},
       {"row_names", row_names},
-      {"provenance", provenance}}.dump();
+      {"provenance",
+       provenance}}.dump();
+  // JSON allows trailing white space: pad so the data starts aligned.
+  header.append((kMatDataAlignment - (16 + header.size()) % kMatDataAlignment) % kMatDataAlignment,
+                ' ');
   std::string out(kMatMagic, 8);
   const uint64_t hl = header.size();
   out.append(reinterpret_cast<const char*>(&hl), 8);
@@ -237,42 +303,71 @@ void WriteMatrixFile(const std::filesystem::path& path, const RowMatrixXf& m,
 RowMatrixXf ReadMatrixFile(const std::filesystem::path& path, std::vector<std::string>* row_names,
                            nlohmann::json* provenance) {
   const std::string s = ReadFileToString(path);
-  if (s.size() < 16 || std::memcmp(s.data(), kMatMagic, 8) != 0)
-    throw Error("not an UnderLoc matrix file: " + path.string());
-  uint64_t hl;
-  std::memcpy(&hl, s.data() + 8, 8);
-  if (hl > s.size() - 16) throw Error("corrupt matrix file (header): " + path.string());
-  const auto h = nlohmann::json::parse(s.substr(16, hl), nullptr, false);
-  if (h.is_discarded() || !h.is_object())
-    throw Error("corrupt matrix file (header JSON): " + path.string());
-  // Dimensions are range-checked and the data size checked against them before anything is
-  // allocated, so a corrupt header cannot ask for more memory than the file holds.
-  const auto dimension = [&](const char* key) {
-    const auto it = h.find(key);
-    const int64_t x = it != h.end() && it->is_number_integer() ? it->get<int64_t>() : int64_t{-1};
-    if (x < 0 || x > kMaxMatrixFileDimension)
-      throw Error("corrupt matrix file (" + std::string(key) + " is not an integer in [0, " +
-                  std::to_string(kMaxMatrixFileDimension) + "]): " + path.string());
-    return static_cast<Eigen::Index>(x);
-  };
-  const Eigen::Index rows = dimension("rows"), cols = dimension("cols");
-  if ((s.size() - 16 - hl) / sizeof(float) != static_cast<std::size_t>(rows * cols) ||
-      (s.size() - 16 - hl) % sizeof(float) != 0)
-    throw Error("corrupt matrix file (size): " + path.string());
-  std::vector<std::string> names;
-  if (row_names) {
-    const auto it = h.find("row_names");
-    if (it == h.end() || !it->is_array())
-      throw Error("corrupt matrix file (row_names): " + path.string());
-    for (const auto& name : *it) {
-      if (!name.is_string()) throw Error("corrupt matrix file (row_names): " + path.string());
-      names.push_back(name.get<std::string>());
-    }
-  }
-  RowMatrixXf m(rows, cols);
+  const uint64_t hl = MatrixHeaderLength(s.data(), s.size(), path);
+  MatrixHeader h = ParseMatrixHeader(s.substr(16, hl), s.size(), row_names != nullptr, path);
+  RowMatrixXf m(h.rows, h.cols);
   if (m.size() > 0) std::memcpy(m.data(), s.data() + 16 + hl, m.size() * sizeof(float));
-  if (row_names) *row_names = std::move(names);
-  if (provenance) *provenance = h.value("provenance", nlohmann::json::object());
+  if (row_names) *row_names = std::move(h.names);
+  if (provenance) *provenance = std::move(h.provenance);
+  return m;
+}
+
+MappedMatrixFile MappedMatrixFile::Open(const std::filesystem::path& path,
+                                        std::vector<std::string>* row_names,
+                                        nlohmann::json* provenance) {
+  const auto sys = [&](const char* what) {
+    return Error(std::string("cannot ") + what + " " + path.string() + ": " + std::strerror(errno));
+  };
+  const int fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC);
+  if (fd < 0) throw sys("open");
+  struct CloseOnExit {
+    int fd;
+    ~CloseOnExit() { ::close(fd); }
+  } const close_on_exit{fd};
+  struct stat st {};
+  if (::fstat(fd, &st) != 0) throw sys("stat");
+  const auto size = static_cast<std::size_t>(st.st_size);
+  // Reads exactly `n` bytes at `offset` (the size is known to cover them).
+  const auto read_at = [&](std::string& out, std::size_t n, std::size_t offset) {
+    out.resize(n);
+    std::size_t done = 0;
+    while (done < n) {
+      const ssize_t r = ::pread(fd, out.data() + done, n - done, static_cast<off_t>(offset + done));
+      if (r < 0 && errno == EINTR) continue;
+      if (r <= 0)
+        throw r < 0 ? sys("read") : Error("matrix file shrank while read: " + path.string());
+      done += static_cast<std::size_t>(r);
+    }
+  };
+  std::string first(16, '\0');
+  if (size >= 16) read_at(first, 16, 0);
+  const uint64_t hl = MatrixHeaderLength(first.data(), size, path);
+  std::string json;
+  read_at(json, hl, 16);
+  MatrixHeader h = ParseMatrixHeader(json, size, row_names != nullptr, path);
+  MappedMatrixFile m;
+  m.rows_ = h.rows;
+  m.cols_ = h.cols;
+  const std::size_t offset = 16 + hl, bytes = size - offset;
+  if (bytes == 0) {
+    // Nothing to map (mmap of 0 bytes fails).
+  } else if (offset % alignof(float) == 0) {
+    void* p = ::mmap(nullptr, size, PROT_READ, MAP_SHARED, fd, 0);
+    if (p == MAP_FAILED) throw sys("mmap");
+    m.storage_ = std::shared_ptr<const void>(
+        p, [size](const void* q) { ::munmap(const_cast<void*>(q), size); });
+    m.data_ = reinterpret_cast<const float*>(static_cast<const char*>(p) + offset);
+    m.mapped_ = true;
+  } else {
+    auto copy = std::make_shared<std::vector<float>>(bytes / sizeof(float));
+    std::string raw;
+    read_at(raw, bytes, offset);
+    std::memcpy(copy->data(), raw.data(), bytes);
+    m.data_ = copy->data();
+    m.storage_ = std::move(copy);
+  }
+  if (row_names) *row_names = std::move(h.names);
+  if (provenance) *provenance = std::move(h.provenance);
   return m;
 }
 

@@ -4,6 +4,7 @@
 #include <Eigen/Core>
 #include <cstdint>
 #include <filesystem>
+#include <memory>
 #include <nlohmann/json.hpp>
 #include <opencv2/core.hpp>
 #include <string>
@@ -63,11 +64,37 @@ class VladVocabulary {
   VladOptions options_;
 };
 
-// Float matrix file: magic "ULMAT", JSON header (rows, cols, row names, provenance), raw float32
-// row-major data. Written atomically; reading checks sizes and names the file on error.
+// Float matrix file: magic "ULMAT", uint64 header length, JSON header (rows, cols, row names,
+// provenance), raw float32 row-major data. WriteMatrixFile pads the header with spaces so the data
+// starts at a multiple of 64 bytes (a mapped file's rows are then aligned). Written atomically;
+// reading checks sizes and names the file on error.
 void WriteMatrixFile(const std::filesystem::path& path, const RowMatrixXf& m,
                      const std::vector<std::string>& row_names, const nlohmann::json& provenance);
 RowMatrixXf ReadMatrixFile(const std::filesystem::path& path, std::vector<std::string>* row_names,
                            nlohmann::json* provenance);
+
+// A matrix file opened read-only with POSIX mmap instead of read: opening reads only the header,
+// the rows are paged in from the page cache as a search touches them (and can be dropped by the
+// kernel under memory pressure), so a process's memory does not hold a private copy of them. The
+// header and the file size are checked as ReadMatrixFile does before anything is mapped. A file
+// whose data does not start at a multiple of 4 bytes (not written by this build's WriteMatrixFile)
+// is read into memory instead. Copies share the mapping; it is unmapped with the last copy. The
+// index files are replaced atomically (rename), so a mapped file is never rewritten under it.
+class MappedMatrixFile {
+ public:
+  MappedMatrixFile() = default;  // an empty 0 x 0 matrix
+  static MappedMatrixFile Open(const std::filesystem::path& path,
+                               std::vector<std::string>* row_names, nlohmann::json* provenance);
+  Eigen::Map<const RowMatrixXf> matrix() const { return {data_, rows_, cols_}; }
+  Eigen::Index rows() const { return rows_; }
+  Eigen::Index cols() const { return cols_; }
+  bool mapped() const { return mapped_; }  // false: held in memory (or empty)
+
+ private:
+  std::shared_ptr<const void> storage_;  // the mapping or the in-memory copy
+  const float* data_ = nullptr;
+  Eigen::Index rows_ = 0, cols_ = 0;
+  bool mapped_ = false;
+};
 
 }  // namespace underloc

@@ -3,11 +3,13 @@
 #include <gtest/gtest.h>
 #include <omp.h>
 
+#include <cstdint>
 #include <fstream>
 #include <random>
 
 #include "underloc/core/error.h"
 #include "underloc/core/expect_error.h"
+#include "underloc/retrieval/global_descriptor.h"
 #include "underloc/retrieval/search.h"
 
 using underloc::testing::ExpectJsonError;
@@ -174,6 +176,81 @@ TEST(MatrixFile, HeadersWithBadDimensionsAreRefused) {
       ReadMatrixFile(CraftedMatrixFile("empty.bin", header(0, 3), 0), nullptr, nullptr).cols(), 3);
 }
 
+// The mapped reader refuses the same files, with the file's name, before mapping anything.
+TEST(MatrixFile, MappedReaderRefusesWhatTheReaderRefuses) {
+  const auto header = [](const nlohmann::json& rows, const nlohmann::json& cols) {
+    return nlohmann::json{{"rows", rows}, {"cols", cols}, {"row_names", nlohmann::json::array()}};
+  };
+  const auto expect_corrupt = [](const std::filesystem::path& p, const std::string& fragment) {
+    std::vector<std::string> names;
+    ExpectJsonError([&] { MappedMatrixFile::Open(p, &names, nullptr); },
+                    {p.filename().string(), fragment});
+  };
+  expect_corrupt(CraftedMatrixFile("m_neg.bin", header(-1, -1), 4), "rows is not");
+  expect_corrupt(CraftedMatrixFile("m_size.bin", header(2, 2), 12), "size");
+  expect_corrupt(CraftedMatrixFile("m_hl.bin", header(0, 0), 0, ~uint64_t{0}), "header");
+  expect_corrupt(CraftedMatrixFile("m_array.bin", nlohmann::json::array(), 0), "header JSON");
+  const auto missing = std::filesystem::path(UNDERLOC_TEST_TMP) / "retrieval" / "m_missing.bin";
+  expect_corrupt(missing, "cannot open");
+  const auto tiny = std::filesystem::path(UNDERLOC_TEST_TMP) / "retrieval" / "m_tiny.bin";
+  std::ofstream(tiny, std::ios::binary) << "ULMAT";
+  expect_corrupt(tiny, "not an UnderLoc matrix file");
+  EXPECT_EQ(
+      MappedMatrixFile::Open(CraftedMatrixFile("m_empty.bin", header(0, 3), 0), nullptr, nullptr)
+          .cols(),
+      3);
+}
+
+TEST(MatrixFile, MappedReaderSeesTheWrittenRowsAlignedAndRefusesATruncatedFile) {
+  const auto p = std::filesystem::path(UNDERLOC_TEST_TMP) / "retrieval" / "mapped.bin";
+  RowMatrixXf m(5, 7);
+  for (Eigen::Index i = 0; i < m.size(); ++i) m.data()[i] = 0.5f * static_cast<float>(i) - 3.f;
+  WriteMatrixFile(p, m, {"a", "b", "c", "d", "e"}, {{"x", 2}});
+  std::vector<std::string> names;
+  nlohmann::json prov;
+  const MappedMatrixFile mapped = MappedMatrixFile::Open(p, &names, &prov);
+  EXPECT_TRUE(mapped.mapped());
+  EXPECT_EQ(RowMatrixXf(mapped.matrix()), m);
+  EXPECT_EQ(reinterpret_cast<std::uintptr_t>(mapped.matrix().data()) % 64, 0u);
+  EXPECT_EQ(names[4], "e");
+  EXPECT_EQ(prov["x"], 2);
+  // Copies share the mapping; it outlives the original.
+  MappedMatrixFile copy;
+  {
+    const MappedMatrixFile again = MappedMatrixFile::Open(p, nullptr, nullptr);
+    copy = again;
+  }
+  EXPECT_EQ(RowMatrixXf(copy.matrix()), m);
+  // The reader of the whole file agrees.
+  EXPECT_EQ(ReadMatrixFile(p, nullptr, nullptr), m);
+  // Truncated by a float: refused naming the file, before anything is mapped.
+  std::filesystem::resize_file(p, std::filesystem::file_size(p) - 4);
+  ExpectJsonError([&] { MappedMatrixFile::Open(p, nullptr, nullptr); }, {"mapped.bin", "size"});
+}
+
+// A file whose data does not start at a multiple of 4 bytes (its header length is not padded)
+// is read into memory, with the same values.
+TEST(MatrixFile, UnalignedDataIsReadIntoMemory) {
+  const auto p = std::filesystem::path(UNDERLOC_TEST_TMP) / "retrieval" / "unaligned.bin";
+  std::string h = nlohmann::json{{"rows", 2}, {"cols", 2}, {"row_names", {"a", "b"}}}.dump();
+  if ((16 + h.size()) % 4 == 0) h += ' ';
+  std::string s("ULMAT\0\0\0", 8);
+  const uint64_t hl = h.size();
+  s.append(reinterpret_cast<const char*>(&hl), 8);
+  s += h;
+  const float v[] = {1.f, -2.f, 3.5f, 4.f};
+  s.append(reinterpret_cast<const char*>(v), sizeof(v));
+  std::ofstream(p, std::ios::binary) << s;
+  std::vector<std::string> names;
+  const MappedMatrixFile m = MappedMatrixFile::Open(p, &names, nullptr);
+  EXPECT_FALSE(m.mapped());
+  ASSERT_EQ(m.rows(), 2);
+  EXPECT_EQ(m.matrix()(1, 0), 3.5f);
+  EXPECT_EQ(m.matrix()(0, 1), -2.f);
+  EXPECT_EQ(names[1], "b");
+  EXPECT_EQ(ReadMatrixFile(p, nullptr, nullptr), RowMatrixXf(m.matrix()));
+}
+
 // ---- options <-> JSON -------------------------------------------------------------------------
 
 VladOptions NonDefaultVlad() {
@@ -253,6 +330,43 @@ TEST(VladJson, WrongTypesNameTheField) {
         VladOptions::FromJson({{"num_clusters", 0}});
       },
       "vlad.num_clusters must be in [1, 4096]");
+}
+
+// The index keeps only TrainingPart of every image while it reads the database; the training
+// sample of those parts is the sample of the whole features, row for row.
+TEST(Vlad, TrainingPartsGiveTheSameSample) {
+  std::vector<LocalFeatures> db;
+  cv::RNG rng(3);
+  for (const int n : {3, 0, 100, 2048, 700, 1}) {
+    LocalFeatures f;
+    f.type = "rootsift";
+    for (int i = 0; i < n; ++i) {
+      f.keypoints.emplace_back(static_cast<float>(i), 0.f);
+      f.scores.push_back(static_cast<float>(n - i));
+    }
+    f.descriptors.create(n, 16, CV_32F);
+    if (n > 0) rng.fill(f.descriptors, cv::RNG::UNIFORM, 0.f, 1.f);
+    db.push_back(std::move(f));
+  }
+  const auto vlad = CreateGlobalDescriptor(GlobalOptions{});
+  for (const int max_rows : {30, 1000, 100000}) {
+    std::vector<LocalFeatures> parts;
+    for (const auto& f : db)
+      parts.push_back(VladTrainingPart(f, static_cast<int>(db.size()), max_rows));
+    std::vector<const LocalFeatures*> whole_ptrs, part_ptrs;
+    for (std::size_t i = 0; i < db.size(); ++i) {
+      whole_ptrs.push_back(&db[i]);
+      part_ptrs.push_back(&parts[i]);
+      EXPECT_LE(parts[i].size(), std::max(1, (max_rows + 5) / 6)) << max_rows;
+      EXPECT_EQ(parts[i].descriptors.rows, parts[i].size());
+    }
+    EXPECT_EQ(VladTrainingSample(part_ptrs, max_rows), VladTrainingSample(whole_ptrs, max_rows))
+        << max_rows;
+  }
+  // The vlad descriptor's own part uses its max_training_descriptors.
+  const LocalFeatures p = vlad->TrainingPart(db[3], 2);
+  EXPECT_EQ(p.size(), 2048);  // 100 000 / 2 rows per image: all of them
+  EXPECT_EQ(vlad->TrainingPart(db[3], 1000).size(), 100);
 }
 
 }  // namespace
