@@ -488,11 +488,14 @@ PYBIND11_MODULE(underloc, m) {
       .def_static(
           "open",
           [](const fs::path& index_dir, std::optional<fs::path> models,
-             std::optional<fs::path> global_model, int model_threads) {
+             std::optional<fs::path> global_model, int model_threads, int64_t feature_cache_mb) {
             underloc::IndexOpenOptions open;
             if (models) open.models_dir = fs::absolute(*models).string();
             if (global_model) open.global_model = fs::absolute(*global_model).string();
             open.model_threads = model_threads;
+            if (feature_cache_mb < 0 || feature_cache_mb > (int64_t{1} << 30))
+              throw underloc::OptionError("feature_cache_mb must be in [0, 2^30] MiB");
+            open.feature_cache_bytes = feature_cache_mb << 20;
             auto out = std::make_unique<Index>();
             py::gil_scoped_release release;
             out->index = underloc::Index::Open(index_dir, open);
@@ -500,8 +503,11 @@ PYBIND11_MODULE(underloc, m) {
           },
           py::arg("index_dir"), py::arg("models") = py::none(),
           py::arg("global_model") = py::none(), py::arg("model_threads") = 0,
-          "open(index_dir, models=None, global_model=None, model_threads=0) -> Index\n\n"
-          "Opens a built index; models / global_model replace the stored model locations.")
+          py::arg("feature_cache_mb") = underloc::IndexOpenOptions{}.feature_cache_bytes >> 20,
+          "open(index_dir, models=None, global_model=None, model_threads=0, feature_cache_mb=256)"
+          " -> Index\n\n"
+          "Opens a built index; models / global_model replace the stored model locations;\n"
+          "feature_cache_mb bounds the database features kept between queries (0: none).")
       .def_property_readonly("size", [](const Index& i) { return i.index.size(); })
       .def("__len__", [](const Index& i) { return i.index.size(); })
       .def(

@@ -150,6 +150,10 @@ def test_index_build(database):
     opened = underloc.Index.open(root / "index")
     assert opened.keys() == index.keys()
     assert opened.build_summary is None
+    uncached = underloc.Index.open(root / "index", feature_cache_mb=0)
+    assert uncached.keys() == index.keys()
+    with pytest.raises(underloc.Error, match="feature_cache_mb"):
+        underloc.Index.open(root / "index", feature_cache_mb=-1)
 
 
 def test_query_finds_the_right_image(database):

@@ -237,6 +237,11 @@ TEST(Cli, BadInputsGiveClearErrors) {
           Tmp("sim_deep").string());
   EXPECT_EQ(r.code, 2) << r.out;
   EXPECT_NE(r.out.find("deep.yaml: nested deeper than 64 levels"), std::string::npos) << r.out;
+  // The feature cache's bound is a number of MiB, not below 0.
+  r = Cli("query --index " + idx.string() + " --images " + s.queries.string() + " --out " +
+          Tmp("q_cache").string() + " --feature-cache-mb -1");
+  EXPECT_NE(r.code, 0);
+  EXPECT_NE(r.out.find("--feature-cache-mb"), std::string::npos) << r.out;
   // An index folder from an older schema.
   auto m = ReadJsonFile(idx / "index.json");
   m["schema_version"] = 0;

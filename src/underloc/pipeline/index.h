@@ -9,7 +9,7 @@
 //                     file that exists is complete: a killed run resumes where it stopped
 //   vocabulary.bin    trained state of a trainable global descriptor (VLAD centres)
 //   global.bin        one global descriptor per indexed image, rows named by image key (after
-//                     PCA-whitening when the index has it)
+//                     PCA-whitening when the index has it); Index::Open maps it read-only
 //   pca.bin           only with PCA-whitening (--pca-dim): mean and projection learned on the
 //                     database's global descriptors (retrieval/pca.h)
 //   search.faiss      only with an approximate search (--search ivfpq|hnsw): the FAISS index of

@@ -77,8 +77,8 @@ RowMatrixXf ReadMatrixFile(const std::filesystem::path& path, std::vector<std::s
 // the rows are paged in from the page cache as a search touches them (and can be dropped by the
 // kernel under memory pressure), so a process's memory does not hold a private copy of them. The
 // header and the file size are checked as ReadMatrixFile does before anything is mapped. A file
-// whose data does not start at a multiple of 4 bytes (not written by this build's WriteMatrixFile)
-// is read into memory instead. Copies share the mapping; it is unmapped with the last copy. The
+// whose data does not start at a multiple of 4 bytes (a header WriteMatrixFile did not pad) is
+// read into memory instead. Copies share the mapping; it is unmapped with the last copy. The
 // index files are replaced atomically (rename), so a mapped file is never rewritten under it.
 class MappedMatrixFile {
  public:
