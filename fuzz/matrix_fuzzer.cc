@@ -1,5 +1,5 @@
-// Float matrix files (retrieval/vlad.h): global.bin, vocabulary.bin (through the vlad global
-// descriptor's Load) and pca.bin (PcaWhitening::Read).
+// Float matrix files (retrieval/vlad.h): global.bin (read, and mapped as Index::Open does),
+// vocabulary.bin (through the vlad global descriptor's Load) and pca.bin (PcaWhitening::Read).
 #include "fuzz/fuzz_support.h"
 #include "underloc/retrieval/global_descriptor.h"
 #include "underloc/retrieval/pca.h"
@@ -13,6 +13,14 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
     std::vector<std::string> names;
     nlohmann::json provenance;
     (void)underloc::ReadMatrixFile(dir / "global.bin", &names, &provenance);
+  });
+  // The mapped reader (Index::Open's) touches every value it maps: a wrong size is a crash.
+  underloc::fuzz::RefuseCleanly("MappedMatrixFile::Open", [&] {
+    std::vector<std::string> names;
+    nlohmann::json provenance;
+    const auto m = underloc::MappedMatrixFile::Open(dir / "global.bin", &names, &provenance);
+    volatile float sum = m.matrix().sum();
+    (void)sum;
   });
   underloc::fuzz::RefuseCleanly("PcaWhitening::Read",
                                 [&] { (void)underloc::PcaWhitening::Read(dir / "global.bin"); });
