@@ -194,6 +194,14 @@ nlohmann::json RunDemo(const DemoOptions& opt) {
     change_j[name] = {
         {"precision", s.precision}, {"recall", s.recall}, {"f1", s.f1}, {"iou", s.iou}};
   const std::size_t nq = bench.ground_truth.num_queries();
+  // The preprocessing the index resolved (navigation-normalised views: mode and altitude).
+  const nlohmann::json pre = ReadJsonFile(opt.out / "report" / "index" / "index.json")
+                                 .at("producer")
+                                 .at("options")
+                                 .at("preprocess");
+  const nlohmann::json views = {{"normalize", pre.at("normalize")},
+                                {"normalize_altitude_m", pre.at("normalize_altitude_m")},
+                                {"upright", pre.at("normalize_upright")}};
   nlohmann::json summary = {
       {"preset", opt.preset},
       {"seed", opt.seed},
@@ -202,6 +210,7 @@ nlohmann::json RunDemo(const DemoOptions& opt) {
       {"radius_m", opt.radius_m},
       {"queries", nq},
       {"queries_with_positive", bench.ground_truth.NumQueriesWithPositive()},
+      {"views", views},
       {"recall_global",
        {{"R@1", recall("global", 0)}, {"R@5", recall("global", 1)}, {"R@10", recall("global", 2)}}},
       {"recall_rerank",
@@ -241,6 +250,15 @@ nlohmann::json RunDemo(const DemoOptions& opt) {
   std::snprintf(buf, sizeof buf, "%.1f / %.1f / %.1f %%", 100 * recall("rerank", 0),
                 100 * recall("rerank", 1), 100 * recall("rerank", 2));
   row("R@1/5/10, global + rerank", buf);
+  if (views["normalize"] == "nav") {
+    const double alt = views["normalize_altitude_m"].get<double>();
+    std::string v = views["upright"].get<bool>() ? "north-up, upright RootSIFT" : "north-up";
+    if (alt > 0) {
+      std::snprintf(buf, sizeof buf, ", rescaled to %.3g m altitude", alt);
+      v += buf;
+    }
+    row("navigation-normalised views", v);
+  }
   std::snprintf(buf, sizeof buf, "%d / %zu (%d true)", accepted, nq, accepted_true);
   row("accepted registrations", buf);
   std::snprintf(buf, sizeof buf, "%.2f / %.2f px (%d > 10 px)", Quantile(corner_err, 0.5),

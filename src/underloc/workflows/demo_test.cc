@@ -23,6 +23,7 @@ TEST(Demo, TinyEndToEndThroughTheCli) {
   ASSERT_EQ(pclose(p), 0) << log;
   const auto s = ReadJsonFile(out / "summary.json");
   EXPECT_EQ(s["queries"], 12);
+  EXPECT_EQ(s["views"]["normalize"], "none");  // the default: no navigation-normalised views
   // Every number is a measurement of this run; the checks are structural and against truth.
   EXPECT_GE(s["recall_rerank"]["R@1"].get<double>(),
             s["recall_global"]["R@1"].get<double>() - 1e-9);
