@@ -1,7 +1,5 @@
 // Integration tests through the `underloc` binary.
 #include <gtest/gtest.h>
-#include <sys/wait.h>
-#include <unistd.h>
 
 #include <algorithm>
 #include <cstdio>
@@ -10,6 +8,7 @@
 #include <opencv2/imgcodecs.hpp>
 
 #include "underloc/core/fs.h"
+#include "underloc/core/shell_for_tests.h"
 #include "underloc/geometry/homography.h"
 #include "underloc/pipeline/synthetic_views.h"
 #include "underloc/report/browser_check.h"
@@ -18,21 +17,11 @@ namespace underloc {
 namespace {
 namespace fs = std::filesystem;
 
-struct Result {
-  int code = -1;
-  std::string out;
-};
+using Result = testing::ShellResult;
 
 // Runs the CLI with `args` (shell-quoted by the caller), capturing stdout and stderr.
 Result Cli(const std::string& args) {
-  const std::string cmd = std::string(UNDERLOC_CLI_PATH) + " " + args + " 2>&1";
-  Result r;
-  FILE* p = popen(cmd.c_str(), "r");
-  char buf[4096];
-  while (std::fgets(buf, sizeof(buf), p)) r.out += buf;
-  const int st = pclose(p);
-  r.code = WIFEXITED(st) ? WEXITSTATUS(st) : -1;
-  return r;
+  return testing::RunShell(std::string(UNDERLOC_CLI_PATH) + " " + args);
 }
 
 fs::path Tmp(const std::string& n) {

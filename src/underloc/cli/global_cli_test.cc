@@ -1,7 +1,6 @@
 // Learned global descriptors end to end through the `underloc` binary: index, query and bench with
 // small ONNX models of the real contracts (written at build time, see onnx/testdata_gen).
 #include <gtest/gtest.h>
-#include <sys/wait.h>
 
 #include <cstdio>
 #include <map>
@@ -10,6 +9,7 @@
 #include <sstream>
 
 #include "underloc/core/fs.h"
+#include "underloc/core/shell_for_tests.h"
 #include "underloc/pipeline/synthetic_views.h"
 
 namespace underloc {
@@ -18,20 +18,11 @@ namespace fs = std::filesystem;
 
 const fs::path kModels = UNDERLOC_ONNX_TESTDATA;
 
-struct Result {
-  int code = -1;
-  std::string out;
-};
+using Result = testing::ShellResult;
 
+// Runs the CLI with `args` (shell-quoted by the caller), capturing stdout and stderr.
 Result Cli(const std::string& args) {
-  const std::string cmd = std::string(UNDERLOC_CLI_PATH) + " " + args + " 2>&1";
-  Result r;
-  FILE* p = popen(cmd.c_str(), "r");
-  char buf[4096];
-  while (std::fgets(buf, sizeof(buf), p)) r.out += buf;
-  const int st = pclose(p);
-  r.code = WIFEXITED(st) ? WEXITSTATUS(st) : -1;
-  return r;
+  return testing::RunShell(std::string(UNDERLOC_CLI_PATH) + " " + args);
 }
 
 fs::path Tmp(const std::string& n) {
