@@ -101,6 +101,21 @@ TEST(PreprocessView, QuarterTurnCanvasHoldsTheWholeImageExactly) {
   EXPECT_FALSE(Preprocess(bgr, PreprocessOptions{}, ImageNav{1.0, 2.0}).is_view());
 }
 
+TEST(PreprocessView, MountOffsetAddsToTheHeading) {
+  const cv::Mat bgr = Texture({64, 48}, 4);
+  PreprocessOptions o;
+  o.normalize = "nav";
+  o.normalize_altitude_m = -1;
+  const PreparedImage a = Preprocess(bgr, o, ImageNav{30 * kDeg, {}});
+  o.normalize_heading_offset_deg = 20;
+  const PreparedImage b = Preprocess(bgr, o, ImageNav{10 * kDeg, {}});
+  EXPECT_LT(cv::norm(a.view_from_working, b.view_from_working, cv::NORM_INF), 1e-9);
+  EXPECT_EQ(cv::norm(a.gray, b.gray, cv::NORM_INF), 0.0);
+  // The offset is part of what the index records.
+  EXPECT_NE(o.Tag().find("mount20"), std::string::npos) << o.Tag();
+  EXPECT_EQ(PreprocessOptions::FromJson(o.ToJson()), o);
+}
+
 TEST(PreprocessView, AltitudeRescalesWithinBounds) {
   const cv::Mat bgr = Texture({64, 48}, 2);
   PreprocessOptions o;
