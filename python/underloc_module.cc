@@ -137,7 +137,7 @@ const std::vector<OptionKey> kQueryKeys = {
     {"top_k", "/top_k"},     {"retrieve_k", "/retrieve_k"},
     {"rerank", "/rerank"},   {"rerank_keypoints", "/rerank_keypoints"},
     {"threads", "/threads"}, {"parallel", "/parallel"},
-    {"strict", "/strict"},
+    {"strict", "/strict"},   {"heading_search", "/heading_search"},
 };
 
 std::vector<OptionKey> Concat(std::initializer_list<const std::vector<OptionKey>*> parts) {
@@ -572,7 +572,8 @@ PYBIND11_MODULE(underloc, m) {
            py::arg("index"), py::keep_alive<1, 2>(),
            "Relocalizer(index, **options)\n\n"
            "Options (CLI flag names): top_k, retrieve_k, rerank, rerank_keypoints, threads,\n"
-           "parallel, strict, quiet, matcher, ratio, match_backend, matcher_models, homography,\n"
+           "parallel, strict, quiet, heading_search, matcher, ratio, match_backend, "
+           "matcher_models, homography,\n"
            "ransac_threshold, magsac_restarts, min_inliers, chi, min_inlier_ratio,\n"
            "reprojection_over, full_res, full_res_keypoints, refine, ecc_levels, ecc_iterations,\n"
            "ecc_max_long_side, ecc_highpass, refine_max_shift, refine_max_error_increase, "

@@ -208,13 +208,19 @@ TEST(Cli, NavigationNormalisedViewsFromNavCsv) {
   EXPECT_EQ(pre.at("normalize"), "nav") << pre.dump();
   EXPECT_DOUBLE_EQ(pre.at("normalize_altitude_m").get<double>(), 2.0);  // the median
   EXPECT_EQ(ReadJsonFile(idx / "index_summary.json").at("normalize"), "nav");
-  // Queries without navigation are described as they are, with a warning that says what that
-  // costs against upright views.
+  // A query without navigation is tried at 24 headings against the upright views (and found);
+  // without that search it is described as it is, with a warning that says what that costs.
   const fs::path qout = Tmp("nav_out");
   r = Cli("query --quiet --top-k 2 --index " + idx.string() + " --images " + s.queries.string() +
           " --out " + qout.string());
   ASSERT_EQ(r.code, 0) << r.out;
-  EXPECT_NE(r.out.find("1 of 1 images have no heading"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("1 of 1 images have no heading (each tried north-up at 24 headings"),
+            std::string::npos)
+      << r.out;
+  EXPECT_NE(ReadFileToString(qout / "matches.csv").find("rgb_0/db_02.jpg,"), std::string::npos);
+  r = Cli("query --quiet --top-k 2 --heading-search 0 --index " + idx.string() + " --images " +
+          s.queries.string() + " --out " + Tmp("nav_out_plain").string());
+  ASSERT_EQ(r.code, 0) << r.out;
   EXPECT_NE(r.out.find("--no-upright"), std::string::npos) << r.out;
   // A folder has no navigation: --normalize auto is none, --normalize nav says what it lacks.
   r = Cli("index --quiet --vlad-clusters 8 --normalize nav --images " + s.db.string() + " --out " +

@@ -120,6 +120,11 @@ CommandRegistrar reg(
       app.add_flag("--rerank,!--no-rerank", a->options.rerank, "Rerank candidates by inlier count")
           ->default_val(true);
       AddRerankFlags(app, a->options);
+      app.add_option(
+             "--heading-search", a->options.heading_search,
+             "Queries without a heading against an index of upright north-up views: tried "
+             "at N evenly spaced headings, the most similar kept (0: described as they are)")
+          ->default_val(a->options.heading_search);
       app.add_option("--features", a->features,
                      "Expected local features (must match the index; default: the index's)");
       app.add_option("--models", a->open.models_dir,

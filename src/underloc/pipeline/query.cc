@@ -22,6 +22,8 @@ namespace fs = std::filesystem;
 void QueryOptions::Check() const {
   if (top_k < 1) throw OptionError("top_k must be >= 1, got " + std::to_string(top_k));
   if (rerank_keypoints < 0) throw OptionError("rerank_keypoints must be >= 0");
+  if (heading_search < 0 || heading_search > 72)
+    throw OptionError("heading_search must be in [0, 72], got " + std::to_string(heading_search));
   if (rerank_score != "inliers" && rerank_score != "matches")
     throw OptionError("rerank_score must be inliers or matches, got '" + rerank_score + "'");
   if (retrieve_k != 0 && retrieve_k < top_k)
@@ -40,6 +42,7 @@ nlohmann::json QueryOptions::ToJson() const {
           {"rerank_keypoints", rerank_keypoints},
           {"rerank_score", rerank_score},
           {"global_score_range", global_score_range},
+          {"heading_search", heading_search},
           {"matcher", matcher.ToJson()},
           {"registration", registration.ToJson()},
           {"threads", threads},
@@ -57,6 +60,7 @@ QueryOptions QueryOptions::FromJson(const nlohmann::json& j) {
   f.Get("rerank_keypoints", o.rerank_keypoints);
   f.Get("rerank_score", o.rerank_score);
   f.Get("global_score_range", o.global_score_range);
+  f.Get("heading_search", o.heading_search);
   if (const auto* v = f.Find("matcher")) o.matcher = MatcherOptions::FromJson(*v);
   if (const auto* v = f.Find("registration")) o.registration = RegistrationOptions::FromJson(*v);
   f.Get("threads", o.threads);
@@ -143,27 +147,50 @@ void Relocalizer::State::Process(const cv::Mat& bgr, uint64_t hash, bool has_has
                                  FeatureExtractor& ex, const Matcher& final_matcher,
                                  const RegistrationOptions& winner, int inner, QueryResult& r,
                                  Stopwatch& sw) const {
-  const auto prepared = Preprocess(bgr, preprocess, r.query.nav);
-  r.times.load_ms = sw.ElapsedMs();
-  sw.Reset();
-  LocalFeatures qf = ExtractFeatures(ex, prepared);
-  SortByScore(&qf);
+  // Against upright views a query without a heading is tried at evenly spaced headings; the one
+  // whose nearest database image is most similar is kept.
+  const bool search_heading = opt.heading_search > 0 && preprocess.normalize == "nav" &&
+                              preprocess.normalize_upright &&
+                              !(r.query.nav && r.query.nav->heading_rad);
+  const int tries = search_heading ? opt.heading_search : 1;
+  LocalFeatures qf;
+  Eigen::VectorXf g;
+  std::vector<Neighbour> nn;
+  for (int t = 0; t < tries; ++t) {
+    std::optional<ImageNav> nav = r.query.nav;
+    if (search_heading) {
+      nav = r.query.nav.value_or(ImageNav{});
+      nav->heading_rad = 2 * CV_PI * t / tries;
+    }
+    const auto prepared = Preprocess(bgr, preprocess, nav);
+    r.times.load_ms += sw.ElapsedMs();
+    sw.Reset();
+    LocalFeatures f = ExtractFeatures(ex, prepared);
+    SortByScore(&f);
+    r.times.extract_ms += sw.ElapsedMs();
+    sw.Reset();
+    Eigen::VectorXf d = index.Describe(prepared, f);
+    if (!d.allFinite()) throw Error("non-finite global descriptor for " + r.query.key);
+    r.times.global_ms += sw.ElapsedMs();
+    sw.Reset();
+    auto near = index.Search(RowMatrixXf(d.transpose()), std::max(k, opt.retrieve_k))[0];
+    r.times.retrieve_ms += sw.ElapsedMs();
+    sw.Reset();
+    if (t == 0 || (!near.empty() && (nn.empty() || near[0].similarity > nn[0].similarity))) {
+      qf = std::move(f);
+      g = std::move(d);
+      nn = std::move(near);
+    }
+  }
   const LocalFeatures q_coarse = Strongest(qf, opt.rerank_keypoints);
-  r.times.extract_ms = sw.ElapsedMs();
-  sw.Reset();
-  const Eigen::VectorXf g = index.Describe(prepared, qf);
-  if (!g.allFinite()) throw Error("non-finite global descriptor for " + r.query.key);
-  r.times.global_ms = sw.ElapsedMs();
-  sw.Reset();
   const RowMatrixXf gq = g.transpose();
-  const auto nn = index.Search(gq, std::max(k, opt.retrieve_k))[0];
   if (opt.global_score_range) {
     // The farthest database image is the nearest one of the negated descriptor.
     const RowMatrixXf neg = -gq;
     const auto far = ExactTopK(index.global(), neg, 1)[0];
     if (!far.empty()) r.global_score_min = -far[0].similarity;
   }
-  r.times.retrieve_ms = sw.ElapsedMs();
+  r.times.retrieve_ms += sw.ElapsedMs();
   if (has_hash) {
     auto range = by_hash.equal_range(hash);
     for (auto it = range.first; it != range.second; ++it)
@@ -270,11 +297,13 @@ QueryRun Relocalizer::Run(const std::vector<ImageItem>& queries) const {
       if (!q.nav || !q.nav->altitude_m) no_altitude.push_back(q.key);
     }
     const std::string what =
-        s.preprocess.normalize_upright
-            ? "have no heading (not rotated north-up like the index; rotation-invariant "
-              "descriptors match its upright ones poorly: give them headings, or use an index "
-              "built with --no-upright)"
-            : "have no heading (not rotated north-up like the index)";
+        !s.preprocess.normalize_upright ? "have no heading (not rotated north-up like the index)"
+        : opt.heading_search > 0
+            ? "have no heading (each tried north-up at " + std::to_string(opt.heading_search) +
+                  " headings, the most similar kept: that many extractions per query)"
+            : "have no heading (not rotated north-up like the index; rotation-invariant "
+              "descriptors match its upright ones poorly: give them headings, use "
+              "--heading-search, or an index built with --no-upright)";
     if (auto w = MissingNavWarning(no_heading, queries.size(), what); !w.empty())
       run.warnings.push_back(w);
     if (s.preprocess.normalize_altitude_m > 0)

@@ -31,6 +31,12 @@ struct QueryOptions {
   // (QueryResult::global_score_min; one more pass over the descriptors), for benchmarks whose
   // thresholds span the full similarity matrix.
   bool global_score_range = false;
+  // A query without a heading against an index of upright north-up views (--normalize nav) is
+  // described at this many evenly spaced headings and the one whose nearest database image is
+  // most similar is kept (0: described once, rotation-invariantly, which matches upright views
+  // poorly). Costs that many extractions for those queries only. 24 (15° apart, at most 7.5°
+  // off): upright SIFT 15° off its heading failed where 0° registered (docs/accuracy.md).
+  int heading_search = 24;
   MatcherOptions matcher;
   RegistrationOptions registration;
   int threads = 2;  // worker threads (>= 1), used as `parallel` says
