@@ -359,6 +359,13 @@ PreparedImage Preprocess(const cv::Mat& bgr_in, const PreprocessOptions& opt,
   return out;
 }
 
+PreparedImage ViewOf(const PreparedImage& working, const ImageNav& nav,
+                     const PreprocessOptions& opt) {
+  PreparedImage out = working;  // MakeView replaces the images, never writes into them
+  if (!working.is_view() && opt.normalize != "none") MakeView(out, nav, opt);
+  return out;
+}
+
 double LocalContrast(const cv::Mat& gray) {
   if (gray.empty()) return 0;
   cv::Mat small = gray;

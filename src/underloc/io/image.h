@@ -162,6 +162,12 @@ struct PreparedImage {
 PreparedImage Preprocess(const cv::Mat& bgr, const PreprocessOptions& opt,
                          const std::optional<ImageNav>& nav = std::nullopt);
 
+// The navigation-normalised view of an image Preprocess made without navigation: the same as
+// Preprocess(bgr, opt, nav) without preparing the working image again (e.g. one query tried at
+// several headings). An image that is already a view is returned as it is.
+PreparedImage ViewOf(const PreparedImage& working, const ImageNav& nav,
+                     const PreprocessOptions& opt);
+
 // The similarity from working pixels to the navigation-normalised view of a working image of
 // `size`, before the translation onto the view's canvas: rotation about the image centre by
 // `heading_rad` (+ the mount offset) so that north is up, scale `scale`. In image coordinates

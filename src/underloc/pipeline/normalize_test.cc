@@ -96,6 +96,11 @@ TEST(PreprocessView, QuarterTurnCanvasHoldsTheWholeImageExactly) {
     }
   // Detection stays 5 px inside the image, as SIFT does at a border.
   EXPECT_EQ(cv::countNonZero(p.mask), (64 - 10) * (48 - 10));
+  // ViewOf a working image is the same view.
+  const PreparedImage w = ViewOf(Preprocess(bgr, o), ImageNav{90 * kDeg, 2.0}, o);
+  EXPECT_EQ(cv::norm(w.gray, p.gray, cv::NORM_INF), 0.0);
+  EXPECT_EQ(cv::norm(w.mask, p.mask, cv::NORM_INF), 0.0);
+  EXPECT_LT(cv::norm(w.view_from_working, p.view_from_working, cv::NORM_INF), 1e-12);
   // Without navigation, or with normalize none, the image is the working image.
   EXPECT_FALSE(Preprocess(bgr, o, std::nullopt).is_view());
   EXPECT_FALSE(Preprocess(bgr, PreprocessOptions{}, ImageNav{1.0, 2.0}).is_view());

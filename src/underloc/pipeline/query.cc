@@ -153,16 +153,16 @@ void Relocalizer::State::Process(const cv::Mat& bgr, uint64_t hash, bool has_has
                               preprocess.normalize_upright &&
                               !(r.query.nav && r.query.nav->heading_rad);
   const int tries = search_heading ? opt.heading_search : 1;
+  // The working image is prepared once; each heading only warps it to its view.
+  const PreparedImage working =
+      search_heading ? Preprocess(bgr, preprocess) : Preprocess(bgr, preprocess, r.query.nav);
   LocalFeatures qf;
   Eigen::VectorXf g;
   std::vector<Neighbour> nn;
   for (int t = 0; t < tries; ++t) {
-    std::optional<ImageNav> nav = r.query.nav;
-    if (search_heading) {
-      nav = r.query.nav.value_or(ImageNav{});
-      nav->heading_rad = 2 * CV_PI * t / tries;
-    }
-    const auto prepared = Preprocess(bgr, preprocess, nav);
+    ImageNav nav = r.query.nav.value_or(ImageNav{});
+    nav.heading_rad = 2 * CV_PI * t / tries;
+    const PreparedImage prepared = search_heading ? ViewOf(working, nav, preprocess) : working;
     r.times.load_ms += sw.ElapsedMs();
     sw.Reset();
     LocalFeatures f = ExtractFeatures(ex, prepared);
