@@ -3,7 +3,7 @@
 # build-fuzz/, writes their seed corpora and runs each for a bounded time.
 #   scripts/run-fuzzers.sh               every target, FUZZ_SECONDS (default 20) seconds each
 #   scripts/run-fuzzers.sh ulf matrix    only these targets
-#   FUZZ_SKIP="a b" scripts/run-fuzzers.sh   every target but these (default below)
+#   FUZZ_SKIP="a b" scripts/run-fuzzers.sh   every target but these
 # Corpora grow in build-fuzz/corpus/<target>/ from run to run (seeds: build-fuzz/seeds/<target>/,
 # rewritten every run by make_seeds from a freshly built index and the readers' fixtures). A crash,
 # sanitizer report, leak, timeout (-timeout, s per input) or allocation above the limits below
@@ -37,9 +37,7 @@ if [ -x "$dir/fuzz/fuzz_onnx_model" ]; then
   find "$dir/onnx-models" -name '*.onnx' -size -64k -exec cp {} "$dir/seeds/onnx_model/" \;
 fi
 
-# Targets left out of a run without arguments (space-separated), each for an open finding in code
-# this change does not own: squidle, a signed overflow in datasets/squidle.cc ParseIso8601Ns on a
-# date before 1678 or after 2261 (docs/reliability.md); name it to run it anyway.
+# Targets left out of a run without arguments (space-separated; none by default).
 skip=" ${FUZZ_SKIP-} "
 targets=("$@")
 if [ ${#targets[@]} -eq 0 ]; then

@@ -42,11 +42,13 @@ underloc_add_test(cli/cli_test SOURCES cli_test.cc
 underloc_add_test(cli/crash_test SOURCES crash_test.cc
   DEPS underloc_core underloc_testsupport nlohmann_json::nlohmann_json)
 if(UNDERLOC_BUILD_TESTS)
-  set_tests_properties(cli/crash_test PROPERTIES
+  # Label long: the slowest tests under the sanitizers (they run the binary hundreds of times);
+  # CI's sanitized run leaves them out (scripts/run-sanitizers.sh --quick, docs/reliability.md).
+  set_tests_properties(cli/crash_test PROPERTIES LABELS long
     ENVIRONMENT "GTEST_FILTER=-Crash.SimulateKilled*:Crash.BenchKilled*")
   add_test(NAME cli/crash_test_simulate_bench COMMAND cli_crash_test
            --gtest_filter=Crash.SimulateKilled*:Crash.BenchKilled*)
-  set_tests_properties(cli/crash_test_simulate_bench PROPERTIES TIMEOUT 900)
+  set_tests_properties(cli/crash_test_simulate_bench PROPERTIES TIMEOUT 900 LABELS long)
 endif()
 if(UNDERLOC_BUILD_TESTS)
   add_dependencies(cli_cli_test underloc_cli)

@@ -62,7 +62,17 @@ using RowMat = Eigen::Matrix<float, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMa
 // multiply-adds divided by the descriptor length: they are written for the vectoriser
 // (`omp simd`, branch-free selects) and compiled for AVX-512, AVX2 and baseline SSE2, picked at
 // run time. A select `v < m ? v : m` ignores NaN in v, like the comparisons it replaces.
-#if defined(__x86_64__) && defined(__GNUC__)
+// A TSan build gets the baseline only: the clones' ifunc resolvers run while the program is
+// relocated, before the TSan runtime is initialised, and clang instruments them.
+#if defined(__has_feature)
+#if __has_feature(thread_sanitizer)
+#define UNDERLOC_NO_SIMD_CLONES
+#endif
+#endif
+#if defined(__SANITIZE_THREAD__)
+#define UNDERLOC_NO_SIMD_CLONES
+#endif
+#if defined(__x86_64__) && defined(__GNUC__) && !defined(UNDERLOC_NO_SIMD_CLONES)
 #define UNDERLOC_SIMD_CLONES __attribute__((target_clones("avx512f", "avx2", "default")))
 #else
 #define UNDERLOC_SIMD_CLONES  // other architectures: the baseline vector ISA only

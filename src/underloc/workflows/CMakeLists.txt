@@ -20,6 +20,11 @@ if(TARGET underloc_simulate)
   underloc_add_test(workflows/distortion_test SOURCES distortion_test.cc
     DEPS underloc_workflows underloc_simulate underloc_datasets underloc_geometry)
   if(UNDERLOC_BUILD_TESTS)
+    # Label long: among the slowest tests under the sanitizers (it renders and registers full
+    # surveys); CI's sanitized run leaves it out (scripts/run-sanitizers.sh --quick).
+    set_tests_properties(workflows/distortion_test PROPERTIES LABELS long)
+  endif()
+  if(UNDERLOC_BUILD_TESTS)
     add_dependencies(workflows_demo_test underloc_cli)
   endif()
 endif()
