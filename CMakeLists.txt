@@ -14,6 +14,8 @@ option(UNDERLOC_BUILD_BENCHMARKS "Build the Google Benchmark programs" ON)
 option(UNDERLOC_WERROR "Treat warnings as errors" OFF)
 option(UNDERLOC_BUILD_PYTHON "Build the Python module (python/) when pybind11 is found" ON)
 option(UNDERLOC_BUILD_FUZZERS "Build the libFuzzer targets under fuzz/ (clang only)" OFF)
+# Per-test time limit of ctest, in seconds (a TSan build runs the CLI tests 10-30x slower).
+set(UNDERLOC_TEST_TIMEOUT 900 CACHE STRING "ctest time limit per test (s)")
 
 add_compile_options(-Wall -Wextra -Wpedantic)
 if(UNDERLOC_WERROR)

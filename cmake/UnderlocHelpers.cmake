@@ -27,7 +27,7 @@ function(underloc_add_test test_name)
     UNDERLOC_CLI_PATH="$<TARGET_FILE_DIR:underloc_cli>/underloc"
     UNDERLOC_TEST_TMP="${CMAKE_BINARY_DIR}/test_tmp")
   add_test(NAME ${test_name} COMMAND ${target})
-  set_tests_properties(${test_name} PROPERTIES TIMEOUT 900)
+  set_tests_properties(${test_name} PROPERTIES TIMEOUT ${UNDERLOC_TEST_TIMEOUT})
 endfunction()
 
 # underloc_add_private_definitions(<dir>)

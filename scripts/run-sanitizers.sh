@@ -28,7 +28,8 @@ case "$mode" in
   address,undefined) dir=build-asan ;;
   thread)
     dir=build-tsan
-    compiler=(-DCMAKE_CXX_COMPILER=clang++-14 -DCMAKE_C_COMPILER=clang-14) ;;
+    compiler=(-DCMAKE_CXX_COMPILER=clang++-14 -DCMAKE_C_COMPILER=clang-14
+      -DUNDERLOC_TEST_TIMEOUT=3600) ;;
   *) echo "usage: $0 [address,undefined|thread] [cmake args...]" >&2; exit 2 ;;
 esac
 

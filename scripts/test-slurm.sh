@@ -5,6 +5,9 @@
 # (scripts/slurm/submit-index.sh), waits, checks the index is byte-identical to a local run, and
 # shuts the cluster down. Needs root (munge key, daemons) and the build in build/.
 #   scripts/test-slurm.sh            (installs slurm-wlm and munge when missing)
+#   IMAGES=600 SIZE_M=24 SHARDS=8 scripts/test-slurm.sh   a larger survey (default 24 images over
+#                                    4 m, 4 shards); prints the wall times of the array job and of
+#                                    local runs on one thread and on every CPU
 set -euo pipefail
 cd "$(dirname "$0")/.."
 root=$(pwd)
@@ -73,15 +76,18 @@ sinfo -h -o "%P %T %N" | grep -qE "idle|mixed" || {
   exit 1
 }
 
-"$bin" simulate --quiet --out "$work/sim" --seed 4 --preset easy --visits 1 --size-m 4 \
-  --images-per-visit 24
+images=${IMAGES:-24}
+size_m=${SIZE_M:-4}
+shards=${SHARDS:-4}
+"$bin" simulate --quiet --out "$work/sim" --seed 4 --preset easy --visits 1 --size-m "$size_m" \
+  --images-per-visit "$images"
 flags=(--vlad-clusters 16)
 t0=$(date +%s.%N)
 UNDERLOC=$bin SBATCH_OPTIONS="-o $work/slurm-%A_%a.out" \
-  scripts/slurm/submit-index.sh 4 "$work/sim/visit_1" "$work/idx-slurm" "${flags[@]}" \
+  scripts/slurm/submit-index.sh "$shards" "$work/sim/visit_1" "$work/idx-slurm" "${flags[@]}" \
   > "$work/finish.jobid"
 finish=$(cat "$work/finish.jobid")
-for _ in $(seq 600); do
+for _ in $(seq 36000); do
   squeue -h -j "$finish" 2> /dev/null | grep -q . || break
   sleep 1
 done
@@ -93,14 +99,18 @@ t1=$(date +%s.%N)
 }
 "$bin" index --quiet --dataset "$work/sim/visit_1" --out "$work/idx-local" "${flags[@]}" --threads 1
 t2=$(date +%s.%N)
+"$bin" index --quiet --dataset "$work/sim/visit_1" --out "$work/idx-local-all" "${flags[@]}" \
+  --threads "$cpus"
+t3=$(date +%s.%N)
 status=0
 for f in index.json global.bin vocabulary.bin; do
   cmp -s "$work/idx-slurm/$f" "$work/idx-local/$f" || { echo "test-slurm: $f differs" >&2; status=1; }
 done
 diff -r "$work/idx-slurm/features" "$work/idx-local/features" > /dev/null ||
   { echo "test-slurm: feature files differ" >&2; status=1; }
-[ "$(ls "$work/idx-slurm/shards" | wc -l)" = 4 ] || { echo "test-slurm: not 4 shard reports" >&2; status=1; }
-awk -v a="$t0" -v b="$t1" -v c="$t2" -v n="$cpus" 'BEGIN {
-  printf "test-slurm: 4-shard array job + finish %.1f s, local index %.1f s (%s CPUs)\n", b - a, c - b, n }'
+[ "$(ls "$work/idx-slurm/shards" | wc -l)" = "$shards" ] ||
+  { echo "test-slurm: not $shards shard reports" >&2; status=1; }
+awk -v a="$t0" -v b="$t1" -v c="$t2" -v d="$t3" -v n="$cpus" -v s="$shards" -v i="$images" 'BEGIN {
+  printf "test-slurm: %d images: %d-shard array job + finish %.1f s, local index %.1f s on 1 thread, %.1f s on %s threads\n", i, s, b - a, c - b, d - c, n }'
 [ $status = 0 ] && echo "test-slurm: index byte-identical to the local run: PASS"
 exit $status

@@ -48,7 +48,7 @@ if(UNDERLOC_BUILD_TESTS)
     ENVIRONMENT "GTEST_FILTER=-Crash.SimulateKilled*:Crash.BenchKilled*")
   add_test(NAME cli/crash_test_simulate_bench COMMAND cli_crash_test
            --gtest_filter=Crash.SimulateKilled*:Crash.BenchKilled*)
-  set_tests_properties(cli/crash_test_simulate_bench PROPERTIES TIMEOUT 900 LABELS long)
+  set_tests_properties(cli/crash_test_simulate_bench PROPERTIES TIMEOUT ${UNDERLOC_TEST_TIMEOUT} LABELS long)
 endif()
 if(UNDERLOC_BUILD_TESTS)
   add_dependencies(cli_cli_test underloc_cli)
