@@ -28,19 +28,6 @@ constexpr std::string_view kTempMarker = ".tmp.";
   throw Error(m);
 }
 
-// Writes all of `data` to `fd`; false with errno set on failure.
-bool WriteAll(int fd, std::string_view data) {
-  while (!data.empty()) {
-    const ssize_t n = ::write(fd, data.data(), data.size());
-    if (n < 0) {
-      if (errno == EINTR) continue;
-      return false;
-    }
-    data.remove_prefix(static_cast<std::size_t>(n));
-  }
-  return true;
-}
-
 // Applies a fault of fault::At(site, path): kills the process, or sets errno and says "fail".
 bool Faulted(std::string_view site, const fs::path& path) {
   const fault::Hit h = fault::At(site, path);
@@ -54,66 +41,93 @@ bool Faulted(std::string_view site, const fs::path& path) {
 
 }  // namespace
 
-void WriteFileAtomic(const fs::path& path, std::string_view data) {
+AtomicFileWriter::AtomicFileWriter(fs::path path) : path_(std::move(path)) {
   static std::atomic<unsigned> counter{0};
-  if (path.has_parent_path()) {
+  if (path_.has_parent_path()) {
     std::error_code ec;
-    fs::create_directories(path.parent_path(), ec);
+    fs::create_directories(path_.parent_path(), ec);
     if (ec) {
       std::string m = "cannot write ";
-      m.append(path.string())
+      m.append(path_.string())
           .append(": cannot create its folder ")
-          .append(path.parent_path().string())
+          .append(path_.parent_path().string())
           .append(": ")
           .append(ec.message());
       throw Error(m);
     }
   }
-  fs::path tmp = path;
-  tmp += std::string(kTempMarker) + std::to_string(::getpid()) + "." + std::to_string(counter++);
+  tmp_ = path_;
+  tmp_ += std::string(kTempMarker) + std::to_string(::getpid()) + "." + std::to_string(counter++);
   // O_NOFOLLOW: a symbolic link planted at the temporary's name is not written through.
-  const int fd = ::open(tmp.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC | O_NOFOLLOW, 0644);
-  if (fd < 0) ThrowWriteError(path, "open", errno);
-  auto fail = [&](const char* step) {
-    const int err = errno;
-    ::close(fd);
-    std::error_code ec;
-    fs::remove(tmp, ec);
-    ThrowWriteError(path, step, err);
-  };
+  fd_ = ::open(tmp_.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC | O_NOFOLLOW, 0644);
+  if (fd_ < 0) ThrowWriteError(path_, "open", errno);
+}
+
+AtomicFileWriter::~AtomicFileWriter() {
+  if (committed_) return;
+  if (fd_ >= 0) ::close(fd_);
+  std::error_code ec;
+  fs::remove(tmp_, ec);
+}
+
+void AtomicFileWriter::Fail(const char* step, int err) {
+  if (fd_ >= 0) ::close(fd_);
+  fd_ = -1;
+  std::error_code ec;
+  fs::remove(tmp_, ec);
+  committed_ = true;  // nothing left for the destructor
+  ThrowWriteError(path_, step, err);
+}
+
+void AtomicFileWriter::WriteAt(std::uint64_t offset, std::string_view data) {
+  if (committed_) throw Error("AtomicFileWriter: write after commit of " + path_.string());
+  std::uint64_t at = offset;
+  while (!data.empty()) {
+    const ssize_t n = ::pwrite(fd_, data.data(), data.size(), static_cast<off_t>(at));
+    if (n < 0) {
+      if (errno == EINTR) continue;
+      ThrowWriteError(path_, "write", errno);  // the destructor removes the temporary
+    }
+    data.remove_prefix(static_cast<std::size_t>(n));
+    at += static_cast<std::uint64_t>(n);
+  }
+  std::uint64_t have = size_.load();
+  while (have < at && !size_.compare_exchange_weak(have, at)) {
+  }
+}
+
+void AtomicFileWriter::Commit() {
+  if (committed_) throw Error("AtomicFileWriter: committed twice: " + path_.string());
   {
-    const fault::Hit h = fault::At("write", path);
+    const fault::Hit h = fault::At("write", path_);
     if (h.action == fault::Action::kAbort) {
       // Killed in the middle of the write: half of the data reaches the temporary file.
-      WriteAll(fd, data.substr(0, data.size() / 2));
+      if (::ftruncate(fd_, static_cast<off_t>(size_.load() / 2)) != 0) {
+        // The kill follows either way.
+      }
       fault::Kill();
     }
-    if (h.action == fault::Action::kFail) {
-      errno = h.error;
-      fail("write");
-    }
+    if (h.action == fault::Action::kFail) Fail("write", h.error);
   }
-  if (!WriteAll(fd, data)) fail("write");
-  if (Faulted("fsync", path) || ::fsync(fd) != 0) fail("fsync");
-  if (::close(fd) != 0) {
-    const int err = errno;
-    std::error_code ec;
-    fs::remove(tmp, ec);
-    ThrowWriteError(path, "close", err);
-  }
-  if (Faulted("rename", path) || ::rename(tmp.c_str(), path.c_str()) != 0) {
-    const int err = errno;
-    std::error_code ec;
-    fs::remove(tmp, ec);
-    ThrowWriteError(path, "rename", err);
-  }
+  if (Faulted("fsync", path_) || ::fsync(fd_) != 0) Fail("fsync", errno);
+  const int fd = fd_;
+  fd_ = -1;
+  if (::close(fd) != 0) Fail("close", errno);
+  if (Faulted("rename", path_) || ::rename(tmp_.c_str(), path_.c_str()) != 0) Fail("rename", errno);
+  committed_ = true;
   // The rename itself reaches the disk with its folder's entry.
-  const fs::path dir = path.has_parent_path() ? path.parent_path() : fs::path(".");
+  const fs::path dir = path_.has_parent_path() ? path_.parent_path() : fs::path(".");
   const int dfd = ::open(dir.c_str(), O_RDONLY | O_DIRECTORY | O_CLOEXEC);
   if (dfd >= 0) {
     ::fsync(dfd);
     ::close(dfd);
   }
+}
+
+void WriteFileAtomic(const fs::path& path, std::string_view data) {
+  AtomicFileWriter out(path);
+  out.WriteAt(0, data);
+  out.Commit();
 }
 
 void WriteJsonAtomic(const fs::path& path, const nlohmann::json& j) {

@@ -22,6 +22,31 @@ TEST(Fs, AtomicWriteLeavesNoTemporaries) {
   EXPECT_EQ(n, 1);
 }
 
+// Pieces written out of order land at their offsets; the file appears only at Commit, and a
+// writer dropped without Commit leaves neither the file nor its temporary.
+TEST(Fs, AtomicFileWriterWritesPiecesAndCommitsOnce) {
+  const fs::path dir = fs::path(UNDERLOC_TEST_TMP) / "fs_test_writer";
+  fs::remove_all(dir);
+  {
+    AtomicFileWriter w(dir / "f.bin");
+    w.WriteAt(6, "world");
+    w.WriteAt(0, "hello ");
+    EXPECT_FALSE(fs::exists(dir / "f.bin"));
+    w.Commit();
+    EXPECT_THROW(w.Commit(), Error);
+    EXPECT_THROW(w.WriteAt(0, "x"), Error);
+  }
+  EXPECT_EQ(ReadFileToString(dir / "f.bin"), "hello world");
+  {
+    AtomicFileWriter w(dir / "f.bin");
+    w.WriteAt(0, "dropped");
+  }
+  EXPECT_EQ(ReadFileToString(dir / "f.bin"), "hello world");
+  int n = 0;
+  for ([[maybe_unused]] const auto& e : fs::directory_iterator(dir)) ++n;
+  EXPECT_EQ(n, 1);
+}
+
 TEST(Fs, MissingFileNamesThePath) {
   try {
     ReadFileToString("/nonexistent/x.json");

@@ -10,6 +10,7 @@
 #include <fstream>
 #include <map>
 #include <opencv2/core/utility.hpp>
+#include <optional>
 
 #include "underloc/core/atomic_file.h"
 #include "underloc/core/error.h"
@@ -493,54 +494,83 @@ IndexSummary BuildIndexUnlocked(const std::vector<ImageItem>& images, const fs::
   if (encoded) {
     s.skipped_stages.push_back("encode");
   } else {
-    std::vector<Eigen::VectorXf> rows(good.size());
-    std::vector<std::string> encode_errors(good.size());
-    {
-      Progress progress("index: global descriptors", good.size(),
-                        opt.quiet || !descriptor->UsesImage());
-#pragma omp parallel for num_threads(opt.threads) schedule(dynamic, 1)
-      for (std::size_t g = 0; g < good.size(); ++g) {
-        try {
-          if (descriptor->UsesImage()) {
-            const auto& item = images[good[g]];
-            const PreparedImage prepared =
-                Preprocess(LoadImageBgr(item.path), opt.preprocess, item.nav);
-            rows[g] = descriptor->Describe(prepared, LocalFeatures{});
-          } else {
-            rows[g] = descriptor->Describe(PreparedImage{}, read_features(g));
-          }
-          if (!rows[g].allFinite()) throw Error("non-finite global descriptor");
-        } catch (const std::exception& e) {
-          encode_errors[g] = images[good[g]].key + ": " + e.what();
-        }
-#pragma omp critical(progress)
-        progress.Tick();
+    const bool pca = opt.pca.dim > 0;
+    if (pca && opt.pca.dim >= static_cast<int>(good.size()))
+      throw Error("--pca-dim " + std::to_string(opt.pca.dim) + " needs more than " +
+                  std::to_string(opt.pca.dim) + " database images, the index has " +
+                  std::to_string(good.size()) + ": lower --pca-dim or leave it at 0");
+    const auto describe = [&](std::size_t g) {
+      Eigen::VectorXf row;
+      if (descriptor->UsesImage()) {
+        const auto& item = images[good[g]];
+        row = descriptor->Describe(Preprocess(LoadImageBgr(item.path), opt.preprocess, item.nav),
+                                   LocalFeatures{});
+      } else {
+        row = descriptor->Describe(PreparedImage{}, read_features(g));
       }
-      progress.Finish();
+      if (!row.allFinite()) throw Error("non-finite global descriptor");
+      return row;
+    };
+    const auto failed_on = [&](std::size_t g, const std::string& why) {
+      return "global descriptor " + opt.global.type + " failed on " + images[good[g]].key + ": " +
+             why;
+    };
+    Progress progress("index: global descriptors", good.size(),
+                      opt.quiet || !descriptor->UsesImage());
+    // The first row fixes the descriptor's length (some models know it only then).
+    Eigen::VectorXf first;
+    try {
+      first = describe(0);
+    } catch (const std::exception& e) {
+      throw Error(failed_on(0, e.what()));
     }
-    for (const auto& e : encode_errors)
-      if (!e.empty()) throw Error("global descriptor " + opt.global.type + " failed on " + e);
-    RowMatrixXf global(static_cast<Eigen::Index>(good.size()), rows[0].size());
-    for (std::size_t g = 0; g < good.size(); ++g) {
-      if (rows[g].size() != global.cols())
-        throw Error("global descriptor " + opt.global.type + " gave " +
-                    std::to_string(rows[g].size()) + " values for " + names[g] + " and " +
-                    std::to_string(global.cols()) + " for " + names[0]);
-      global.row(static_cast<Eigen::Index>(g)) = rows[g].transpose();
-      rows[g] = Eigen::VectorXf();  // the matrix holds it now: one copy of the rows at a time
-    }
-    if (opt.pca.dim > 0) {
-      if (opt.pca.dim >= static_cast<int>(good.size()))
-        throw Error("--pca-dim " + std::to_string(opt.pca.dim) + " needs more than " +
-                    std::to_string(opt.pca.dim) + " database images, the index has " +
-                    std::to_string(good.size()) + ": lower --pca-dim or leave it at 0");
-      const auto pca = PcaWhitening::Train(global, opt.pca);
-      global = pca.ApplyRows(global);
-      pca.Write(dir / "pca.bin", prov);
+    progress.Tick();
+    const auto n = static_cast<Eigen::Index>(good.size());
+    const Eigen::Index cols = first.size();
+    // Without PCA the rows go straight into global.bin as they are encoded, so memory does not
+    // grow with the database; PCA is trained on all of them, so they are held for it.
+    RowMatrixXf raw;
+    std::optional<MatrixFileWriter> out;
+    if (pca) {
+      raw.resize(n, cols);
     } else {
       fs::remove(dir / "pca.bin");  // left by an interrupted run with other options
+      out.emplace(dir / "global.bin", n, cols, names, prov);
     }
-    WriteMatrixFile(dir / "global.bin", global, names, prov);
+    const auto store = [&](std::size_t g, const Eigen::VectorXf& row) {
+      if (row.size() != cols)
+        throw Error("it gave " + std::to_string(row.size()) + " values, and " +
+                    std::to_string(cols) + " for " + names[0]);
+      if (pca) {
+        raw.row(static_cast<Eigen::Index>(g)) = row.transpose();
+      } else {
+        out->SetRow(static_cast<Eigen::Index>(g), row.data());
+      }
+    };
+    store(0, first);
+    std::vector<std::string> encode_errors(good.size());
+#pragma omp parallel for num_threads(opt.threads) schedule(dynamic, 1)
+    for (std::size_t g = 1; g < good.size(); ++g) {
+      try {
+        store(g, describe(g));
+      } catch (const std::exception& e) {
+        encode_errors[g] = e.what();
+      }
+#pragma omp critical(progress)
+      progress.Tick();
+    }
+    progress.Finish();
+    for (std::size_t g = 0; g < good.size(); ++g)
+      if (!encode_errors[g].empty()) throw Error(failed_on(g, encode_errors[g]));
+    if (pca) {
+      const auto whitening = PcaWhitening::Train(raw, opt.pca);
+      const RowMatrixXf global = whitening.ApplyRows(raw);
+      raw = RowMatrixXf();
+      whitening.Write(dir / "pca.bin", prov);
+      WriteMatrixFile(dir / "global.bin", global, names, prov);
+    } else {
+      out->Commit();
+    }
   }
   // The approximate search index of global.bin's rows, when asked for; kept when it was made
   // from these rows with these options.
@@ -566,11 +596,10 @@ IndexSummary BuildIndexUnlocked(const std::vector<ImageItem>& images, const fs::
     if (have) {
       s.skipped_stages.push_back("search");
     } else {
-      std::vector<std::string> gnames;
-      nlohmann::json gprov;
-      const RowMatrixXf global = ReadMatrixFile(dir / "global.bin", &gnames, &gprov);
+      // Trained on the mapped rows: no private copy of global.bin is made.
+      const MappedMatrixFile global = MappedMatrixFile::Open(dir / "global.bin", nullptr, nullptr);
       const ThreadScope threads(opt.threads, opt.threads);
-      WriteFileAtomic(search_path, AnnIndex::Train(global, opt.search).Serialize(want));
+      WriteFileAtomic(search_path, AnnIndex::Train(global.matrix(), opt.search).Serialize(want));
     }
   }
   s.encode_ms = sw.ElapsedMs();

@@ -133,9 +133,10 @@ AnnIndex::~AnnIndex() = default;
 AnnIndex::AnnIndex(AnnIndex&&) noexcept = default;
 AnnIndex& AnnIndex::operator=(AnnIndex&&) noexcept = default;
 
-AnnIndex AnnIndex::Train(const RowMatrixXf& db, const SearchOptions& o) {
+AnnIndex AnnIndex::Train(Eigen::Ref<const RowMatrixXf> db, const SearchOptions& o) {
   o.Check();
   if (db.rows() == 0) throw Error("search: cannot train an ANN index on an empty database");
+  if (db.outerStride() != db.cols()) throw Error("search: the database rows are not contiguous");
   AnnIndex a;
   a.description_ = AnnFactory(o, db.rows(), static_cast<int>(db.cols()));
   const int d = static_cast<int>(db.cols());

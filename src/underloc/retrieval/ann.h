@@ -62,7 +62,7 @@ class AnnIndex {
 
   // Trains on and adds every row of `database` (L2-normalised descriptors). Throws Error for the
   // exact backend, an empty database or options FAISS refuses (naming them).
-  static AnnIndex Train(const RowMatrixXf& database, const SearchOptions& options);
+  static AnnIndex Train(Eigen::Ref<const RowMatrixXf> database, const SearchOptions& options);
   // File form: `header` (a JSON object, e.g. provenance; "description" is added) on one line,
   // then FAISS's own serialisation.
   std::string Serialize(nlohmann::json header = nlohmann::json::object()) const;

@@ -127,12 +127,14 @@ void VladOptions::Check() const {
   if (max_training_descriptors < num_clusters)
     throw OptionError("vlad.max_training_descriptors must be >= num_clusters");
   if (kmeans_iterations < 1) throw OptionError("vlad.kmeans_iterations must be >= 1");
+  if (footprint != "image" && footprint != "disc")
+    throw OptionError("vlad.footprint must be image or disc, got '" + footprint + "'");
 }
 
 std::string VladOptions::Tag() const {
   std::ostringstream s;
   s << "vlad" << num_clusters << (power_norm ? ",ssr" : "") << (intra_norm ? ",intra" : "")
-    << ",seed" << seed;
+    << ",seed" << seed << (footprint == "disc" ? ",disc" : "");
   return s.str();
 }
 
@@ -143,6 +145,7 @@ nlohmann::json VladOptions::ToJson() const {
           {"max_training_descriptors", max_training_descriptors},
           {"kmeans_iterations", kmeans_iterations},
           {"seed", seed},
+          {"footprint", footprint},
           {"tag", Tag()}};
 }
 
@@ -155,6 +158,7 @@ VladOptions VladOptions::FromJson(const nlohmann::json& j) {
   f.Get("max_training_descriptors", o.max_training_descriptors);
   f.Get("kmeans_iterations", o.kmeans_iterations);
   f.Get("seed", o.seed);
+  f.Get("footprint", o.footprint);
   o.Check();
   return o;
 }
@@ -279,13 +283,17 @@ MatrixHeader ParseMatrixHeader(const std::string& json, std::size_t file_size, b
 }
 }  // namespace
 
-void WriteMatrixFile(const std::filesystem::path& path, const RowMatrixXf& m,
-                     const std::vector<std::string>& row_names, const nlohmann::json& provenance) {
-  if (!row_names.empty() && static_cast<Eigen::Index>(row_names.size()) != m.rows())
+MatrixFileWriter::MatrixFileWriter(const std::filesystem::path& path, Eigen::Index rows,
+                                   Eigen::Index cols, const std::vector<std::string>& row_names,
+                                   const nlohmann::json& provenance)
+    : file_(path), rows_(rows), cols_(cols), set_(static_cast<std::size_t>(rows), 0) {
+  if (rows < 0 || cols < 0)
+    throw Error("MatrixFileWriter: negative dimensions for " + path.string());
+  if (!row_names.empty() && static_cast<Eigen::Index>(row_names.size()) != rows)
     throw Error("WriteMatrixFile: row names do not match rows for " + path.string());
   std::string header = nlohmann::json{
-      {"rows", m.rows()},
-      {"cols", m.cols()},
+      {"rows", rows},
+      {"cols", cols},
       {"row_names", row_names},
       {"provenance",
        provenance}}.dump();
@@ -296,8 +304,33 @@ void WriteMatrixFile(const std::filesystem::path& path, const RowMatrixXf& m,
   const uint64_t hl = header.size();
   out.append(reinterpret_cast<const char*>(&hl), 8);
   out += header;
-  out.append(reinterpret_cast<const char*>(m.data()), m.size() * sizeof(float));
-  WriteFileAtomic(path, out);
+  file_.WriteAt(0, out);
+  data_offset_ = out.size();
+}
+
+void MatrixFileWriter::SetRow(Eigen::Index row, const float* values) {
+  if (row < 0 || row >= rows_)
+    throw Error("MatrixFileWriter: row " + std::to_string(row) + " outside 0.." +
+                std::to_string(rows_) + " of " + file_.path().string());
+  const std::size_t bytes = static_cast<std::size_t>(cols_) * sizeof(float);
+  file_.WriteAt(data_offset_ + static_cast<uint64_t>(row) * bytes,
+                std::string_view(reinterpret_cast<const char*>(values), bytes));
+  set_[static_cast<std::size_t>(row)] = 1;
+}
+
+void MatrixFileWriter::Commit() {
+  for (std::size_t i = 0; i < set_.size(); ++i)
+    if (!set_[i])
+      throw Error("MatrixFileWriter: row " + std::to_string(i) + " of " + file_.path().string() +
+                  " was never written");
+  file_.Commit();
+}
+
+void WriteMatrixFile(const std::filesystem::path& path, const RowMatrixXf& m,
+                     const std::vector<std::string>& row_names, const nlohmann::json& provenance) {
+  MatrixFileWriter out(path, m.rows(), m.cols(), row_names, provenance);
+  for (Eigen::Index i = 0; i < m.rows(); ++i) out.SetRow(i, m.row(i).data());
+  out.Commit();
 }
 
 RowMatrixXf ReadMatrixFile(const std::filesystem::path& path, std::vector<std::string>* row_names,

@@ -10,6 +10,8 @@
 #include <string>
 #include <vector>
 
+#include "underloc/core/atomic_file.h"
+
 namespace underloc {
 
 using RowMatrixXf = Eigen::Matrix<float, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
@@ -34,6 +36,11 @@ struct VladOptions {
   int max_training_descriptors = 100000;  // sampled from the database for k-means (>= num_clusters)
   int kmeans_iterations = 25;
   uint64_t seed = 42;
+  // Which keypoints an image's descriptor aggregates: "image" (all) or "disc" (those inside the
+  // disc inscribed in the working image, centred on it). The disc holds the same ground whatever
+  // the camera's heading, so a revisit flown at another heading aggregates the same keypoints,
+  // where the rectangle's corners see different ground.
+  std::string footprint = "image";
   void Check() const;
   std::string Tag() const;
   nlohmann::json ToJson() const;  // every field, plus the derived "tag"
@@ -72,6 +79,24 @@ void WriteMatrixFile(const std::filesystem::path& path, const RowMatrixXf& m,
                      const std::vector<std::string>& row_names, const nlohmann::json& provenance);
 RowMatrixXf ReadMatrixFile(const std::filesystem::path& path, std::vector<std::string>* row_names,
                            nlohmann::json* provenance);
+
+// Writes a matrix file row by row, the same bytes as WriteMatrixFile, without holding the matrix:
+// the header is written first, SetRow writes one row at its place (several threads may set
+// different rows at once), Commit checks that every row was set and renames the file into place
+// (AtomicFileWriter: nothing under `path` until then; dropped without Commit, `path` is untouched).
+class MatrixFileWriter {
+ public:
+  MatrixFileWriter(const std::filesystem::path& path, Eigen::Index rows, Eigen::Index cols,
+                   const std::vector<std::string>& row_names, const nlohmann::json& provenance);
+  void SetRow(Eigen::Index row, const float* values);  // `cols` floats
+  void Commit();
+
+ private:
+  AtomicFileWriter file_;
+  Eigen::Index rows_, cols_;
+  std::uint64_t data_offset_ = 0;
+  std::vector<char> set_;  // one flag per row (distinct bytes: safe to set from several threads)
+};
 
 // A matrix file opened read-only with POSIX mmap instead of read: opening reads only the header,
 // the rows are paged in from the page cache as a search touches them (and can be dropped by the

@@ -3,12 +3,14 @@
 #include <gtest/gtest.h>
 #include <omp.h>
 
+#include <algorithm>
 #include <cstdint>
 #include <fstream>
 #include <random>
 
 #include "underloc/core/error.h"
 #include "underloc/core/expect_error.h"
+#include "underloc/core/fs.h"
 #include "underloc/retrieval/global_descriptor.h"
 #include "underloc/retrieval/search.h"
 
@@ -130,6 +132,42 @@ TEST(MatrixFile, RoundTrip) {
   EXPECT_EQ(ReadMatrixFile(p, &names, &prov), m);
   EXPECT_EQ(names[1], "b");
   EXPECT_EQ(prov["x"], 1);
+}
+
+// Rows set one at a time, out of order and from several threads, give the bytes of
+// WriteMatrixFile; a file with a row never set is not committed, and nothing is left behind.
+TEST(MatrixFile, RowWriterGivesTheBytesOfWriteMatrixFile) {
+  const auto dir = std::filesystem::path(UNDERLOC_TEST_TMP) / "retrieval" / "row_writer";
+  std::filesystem::remove_all(dir);
+  RowMatrixXf m(37, 5);
+  for (Eigen::Index i = 0; i < m.size(); ++i) m.data()[i] = 0.25f * static_cast<float>(i) - 3.f;
+  std::vector<std::string> names;
+  for (int i = 0; i < 37; ++i) names.push_back("img" + std::to_string(i));
+  const nlohmann::json prov = {{"producer_tag", "t"}};
+  WriteMatrixFile(dir / "whole.bin", m, names, prov);
+  {
+    MatrixFileWriter w(dir / "rows.bin", m.rows(), m.cols(), names, prov);
+#pragma omp parallel for num_threads(4) schedule(dynamic, 1)
+    for (Eigen::Index k = 0; k < m.rows(); ++k) {
+      const Eigen::Index i = m.rows() - 1 - k;
+      w.SetRow(i, m.row(i).data());
+    }
+    EXPECT_FALSE(std::filesystem::exists(dir / "rows.bin"));  // nothing under the name yet
+    w.Commit();
+  }
+  EXPECT_EQ(ReadFileToString(dir / "rows.bin"), ReadFileToString(dir / "whole.bin"));
+  {
+    MatrixFileWriter w(dir / "gap.bin", m.rows(), m.cols(), names, prov);
+    for (Eigen::Index i = 0; i < m.rows(); ++i)
+      if (i != 17) w.SetRow(i, m.row(i).data());
+    ExpectJsonError([&] { w.Commit(); }, {"gap.bin", "row 17"});
+    EXPECT_THROW(w.SetRow(37, m.row(0).data()), Error);
+  }
+  std::vector<std::string> left;
+  for (const auto& e : std::filesystem::directory_iterator(dir))
+    left.push_back(e.path().filename().string());
+  std::sort(left.begin(), left.end());
+  EXPECT_EQ(left, (std::vector<std::string>{"rows.bin", "whole.bin"}));
 }
 
 // A matrix file with this header (its length field `header_length` unless 0) and `body_bytes`
@@ -367,6 +405,76 @@ TEST(Vlad, TrainingPartsGiveTheSameSample) {
   const LocalFeatures p = vlad->TrainingPart(db[3], 2);
   EXPECT_EQ(p.size(), 2048);  // 100 000 / 2 rows per image: all of them
   EXPECT_EQ(vlad->TrainingPart(db[3], 1000).size(), 100);
+}
+
+// The disc footprint aggregates the keypoints inside the inscribed disc only: turning the camera
+// about the image centre keeps that set (new ground enters only in the corners), so the disc
+// descriptor is unchanged where the whole-image one is not.
+TEST(Vlad, DiscFootprintIsTheSameAtAnyHeading) {
+  cv::RNG rng(5);
+  const int w = 640, h = 480;
+  const double cx = (w - 1) / 2.0, cy = (h - 1) / 2.0;
+  LocalFeatures a;
+  a.type = "rootsift";
+  a.frame.work_width = a.frame.orig_width = w;
+  a.frame.work_height = a.frame.orig_height = h;
+  LocalFeatures b = a;
+  std::vector<cv::Mat> rows_a, rows_b;
+  const double t = 37.0 * CV_PI / 180;
+  for (int i = 0; i < 3000; ++i) {
+    const cv::Point2f p(rng.uniform(0.f, static_cast<float>(w - 1)),
+                        rng.uniform(0.f, static_cast<float>(h - 1)));
+    cv::Mat d(1, 16, CV_32F);
+    rng.fill(d, cv::RNG::UNIFORM, 0.f, 1.f);
+    a.keypoints.push_back(p);
+    rows_a.push_back(d);
+    // The same point seen by a camera turned by t about the centre, when it is still in view.
+    const double dx = p.x - cx, dy = p.y - cy;
+    const cv::Point2f q(static_cast<float>(cx + std::cos(t) * dx - std::sin(t) * dy),
+                        static_cast<float>(cy + std::sin(t) * dx + std::cos(t) * dy));
+    if (q.x >= 0 && q.y >= 0 && q.x <= w - 1 && q.y <= h - 1) {
+      b.keypoints.push_back(q);
+      rows_b.push_back(d);
+    }
+    if (i % 3 == 0) {  // ground only the turned camera sees, in a corner
+      const cv::Point2f c(rng.uniform(0.f, 40.f), rng.uniform(0.f, 40.f));
+      cv::Mat e(1, 16, CV_32F);
+      rng.fill(e, cv::RNG::UNIFORM, 0.f, 1.f);
+      b.keypoints.push_back(c);
+      rows_b.push_back(e);
+    }
+  }
+  cv::vconcat(rows_a, a.descriptors);
+  cv::vconcat(rows_b, b.descriptors);
+  a.scores.assign(a.keypoints.size(), 1.f);
+  b.scores.assign(b.keypoints.size(), 1.f);
+  // Inside the disc: centre and a point just within the radius (240) kept, just outside dropped.
+  LocalFeatures edge = a;
+  edge.keypoints = {{319.5f, 239.5f}, {319.5f + 239.9f, 239.5f}, {319.5f + 240.2f, 239.5f}, {0, 0}};
+  edge.descriptors = a.descriptors.rowRange(0, 4).clone();
+  const cv::Mat kept = DiscDescriptors(edge);
+  ASSERT_EQ(kept.rows, 2);
+  EXPECT_EQ(cv::norm(kept.row(1), a.descriptors.row(1), cv::NORM_INF), 0);
+
+  GlobalOptions disc;
+  disc.vlad.num_clusters = 8;
+  disc.vlad.footprint = "disc";
+  GlobalOptions image = disc;
+  image.vlad.footprint = "image";
+  EXPECT_NE(disc.vlad.Tag(), image.vlad.Tag());
+  EXPECT_EQ(VladOptions::FromJson(disc.vlad.ToJson()), disc.vlad);
+  auto vd = CreateGlobalDescriptor(disc);
+  auto vi = CreateGlobalDescriptor(image);
+  vd->Train({&a, &b});
+  vi->Train({&a, &b});
+  // Same set in the same order: the same floats (the sums run in the same order).
+  EXPECT_EQ((vd->Describe({}, a) - vd->Describe({}, b)).norm(), 0.f);
+  EXPECT_GT((vi->Describe({}, a) - vi->Describe({}, b)).norm(), 0.1f);
+  ExpectOptionError(
+      [] {
+        VladOptions::FromJson({{"footprint", "circle"}});
+      },
+      "vlad.footprint must be image or disc");
 }
 
 }  // namespace
