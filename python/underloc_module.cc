@@ -120,7 +120,6 @@ const std::vector<OptionKey> kGlobalKeys = {
     {"global_descriptor", "/global/type"},
     {"vlad_clusters", "/global/vlad/num_clusters"},
     {"vlad_seed", "/global/vlad/seed"},
-    {"vlad_footprint", "/global/vlad/footprint"},
     {"global_model", "/global/model/model_path", true},
     {"global_width", "/global/model/width"},
     {"global_height", "/global/model/height"},

@@ -146,11 +146,6 @@ void AddVladFlags(CLI::App& app, VladOptions& o) {
                  "VLAD vocabulary size (k-means on the database)")
       ->default_val(o.num_clusters);
   app.add_option("--vlad-seed", o.seed, "Seed of the vocabulary's k-means")->default_val(o.seed);
-  app.add_option("--vlad-footprint", o.footprint,
-                 "Keypoints a VLAD descriptor aggregates: image (all) | disc (the inscribed disc: "
-                 "the same ground at any heading)")
-      ->check(CLI::IsMember({"image", "disc"}))
-      ->default_val(o.footprint);
 }
 
 void AddGlobalFlags(CLI::App& app, GlobalOptions& o) {

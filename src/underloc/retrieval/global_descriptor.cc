@@ -173,26 +173,6 @@ RowMatrixXf VladTrainingSample(const std::vector<const LocalFeatures*>& db, int 
   return train;
 }
 
-cv::Mat DiscDescriptors(const LocalFeatures& f) {
-  const cv::Mat d = DescriptorsAsFloat(f);
-  double w = f.frame.work_width, h = f.frame.work_height;
-  if (w <= 0 || h <= 0) {  // no frame recorded: the keypoints' extent stands for the image
-    w = h = 0;
-    for (const auto& p : f.keypoints) {
-      w = std::max(w, static_cast<double>(p.x) + 1);
-      h = std::max(h, static_cast<double>(p.y) + 1);
-    }
-  }
-  // Pixel centres at integers: the image spans [-0.5, w - 0.5] x [-0.5, h - 0.5].
-  const double cx = (w - 1) / 2, cy = (h - 1) / 2, r = std::min(w, h) / 2;
-  cv::Mat inside(0, d.cols, d.type());
-  for (int i = 0; i < f.size(); ++i) {
-    const double dx = f.keypoints[i].x - cx, dy = f.keypoints[i].y - cy;
-    if (dx * dx + dy * dy <= r * r) inside.push_back(d.row(i));
-  }
-  return inside;
-}
-
 namespace {
 
 class VladGlobal final : public GlobalDescriptor {
@@ -237,7 +217,6 @@ class VladGlobal final : public GlobalDescriptor {
 
   Eigen::VectorXf Describe(const PreparedImage&, const LocalFeatures& f) const override {
     if (vocabulary_.dim() == 0) throw Error("VLAD: the vocabulary is not trained or loaded");
-    if (options_.footprint == "disc") return vocabulary_.Encode(DiscDescriptors(f));
     return vocabulary_.Encode(DescriptorsAsFloat(f));
   }
 

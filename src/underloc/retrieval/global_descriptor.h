@@ -102,9 +102,6 @@ std::unique_ptr<GlobalDescriptor> CreateGlobalDescriptor(const GlobalOptions& op
 
 // Local descriptors as float rows (binary ones unpacked to 0/1 per bit), as VLAD consumes them.
 cv::Mat DescriptorsAsFloat(const LocalFeatures& features);
-// The rows of DescriptorsAsFloat whose keypoints lie inside the disc inscribed in the working
-// image (VladOptions::footprint "disc"), in their order.
-cv::Mat DiscDescriptors(const LocalFeatures& features);
 
 // VLAD training sample: from every image the same share of `max_rows` descriptors, evenly spaced
 // over its (score-sorted) keypoints; deterministic.

@@ -127,14 +127,12 @@ void VladOptions::Check() const {
   if (max_training_descriptors < num_clusters)
     throw OptionError("vlad.max_training_descriptors must be >= num_clusters");
   if (kmeans_iterations < 1) throw OptionError("vlad.kmeans_iterations must be >= 1");
-  if (footprint != "image" && footprint != "disc")
-    throw OptionError("vlad.footprint must be image or disc, got '" + footprint + "'");
 }
 
 std::string VladOptions::Tag() const {
   std::ostringstream s;
   s << "vlad" << num_clusters << (power_norm ? ",ssr" : "") << (intra_norm ? ",intra" : "")
-    << ",seed" << seed << (footprint == "disc" ? ",disc" : "");
+    << ",seed" << seed;
   return s.str();
 }
 
@@ -145,7 +143,6 @@ nlohmann::json VladOptions::ToJson() const {
           {"max_training_descriptors", max_training_descriptors},
           {"kmeans_iterations", kmeans_iterations},
           {"seed", seed},
-          {"footprint", footprint},
           {"tag", Tag()}};
 }
 
@@ -158,7 +155,6 @@ VladOptions VladOptions::FromJson(const nlohmann::json& j) {
   f.Get("max_training_descriptors", o.max_training_descriptors);
   f.Get("kmeans_iterations", o.kmeans_iterations);
   f.Get("seed", o.seed);
-  f.Get("footprint", o.footprint);
   o.Check();
   return o;
 }

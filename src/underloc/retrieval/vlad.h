@@ -36,11 +36,6 @@ struct VladOptions {
   int max_training_descriptors = 100000;  // sampled from the database for k-means (>= num_clusters)
   int kmeans_iterations = 25;
   uint64_t seed = 42;
-  // Which keypoints an image's descriptor aggregates: "image" (all) or "disc" (those inside the
-  // disc inscribed in the working image, centred on it). The disc holds the same ground whatever
-  // the camera's heading, so a revisit flown at another heading aggregates the same keypoints,
-  // where the rectangle's corners see different ground.
-  std::string footprint = "image";
   void Check() const;
   std::string Tag() const;
   nlohmann::json ToJson() const;  // every field, plus the derived "tag"
