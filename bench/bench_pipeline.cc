@@ -6,6 +6,7 @@
 #include <random>
 
 #include "underloc/core/allocator.h"
+#include "underloc/geometry/photometric.h"
 #include "underloc/pipeline/index.h"
 #include "underloc/pipeline/query.h"
 #include "underloc/pipeline/synthetic_views.h"
@@ -83,6 +84,22 @@ void BM_VladEncode(benchmark::State& st) {
   for (auto _ : st) benchmark::DoNotOptimize(voc.Encode(p.fb.descriptors));
 }
 BENCHMARK(BM_VladEncode)->Unit(benchmark::kMillisecond);
+
+// The photometric refinement (RefineHomographyEcc, defaults: one level, 640x480) of the test
+// pair from its feature homography, on one thread.
+void BM_RefineEcc(benchmark::State& st) {
+  cv::setNumThreads(1);
+  const auto& p = TestPair();
+  const auto m = CreateMatcher(MatcherOptions{});
+  const RegistrationResult r = RegisterFeatures(p.fa, p.fb, *m, RegistrationOptions{});
+  EccOptions o;
+  o.levels = static_cast<int>(st.range(0));
+  EccResult e;
+  for (auto _ : st) e = RefineHomographyEcc(p.a.gray, p.b.gray, r.H, o);
+  st.counters["ncc_gain"] = e.ncc_after - e.ncc_before;
+  st.counters["success"] = e.success;
+}
+BENCHMARK(BM_RefineEcc)->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond);
 
 // Exact top-10 of one query against N database descriptors of 8192-d (VLAD 64 x 128).
 void BM_ExactTopK(benchmark::State& st) {
