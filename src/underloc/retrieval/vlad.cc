@@ -304,14 +304,16 @@ MatrixFileWriter::MatrixFileWriter(const std::filesystem::path& path, Eigen::Ind
   data_offset_ = out.size();
 }
 
-void MatrixFileWriter::SetRow(Eigen::Index row, const float* values) {
-  if (row < 0 || row >= rows_)
-    throw Error("MatrixFileWriter: row " + std::to_string(row) + " outside 0.." +
-                std::to_string(rows_) + " of " + file_.path().string());
-  const std::size_t bytes = static_cast<std::size_t>(cols_) * sizeof(float);
-  file_.WriteAt(data_offset_ + static_cast<uint64_t>(row) * bytes,
-                std::string_view(reinterpret_cast<const char*>(values), bytes));
-  set_[static_cast<std::size_t>(row)] = 1;
+void MatrixFileWriter::SetRows(Eigen::Index first, Eigen::Index count, const float* values) {
+  if (first < 0 || count < 0 || first + count > rows_)
+    throw Error("MatrixFileWriter: rows " + std::to_string(first) + ".." +
+                std::to_string(first + count) + " outside 0.." + std::to_string(rows_) + " of " +
+                file_.path().string());
+  const std::size_t row_bytes = static_cast<std::size_t>(cols_) * sizeof(float);
+  file_.WriteAt(data_offset_ + static_cast<uint64_t>(first) * row_bytes,
+                std::string_view(reinterpret_cast<const char*>(values),
+                                 static_cast<std::size_t>(count) * row_bytes));
+  std::fill_n(set_.begin() + first, count, 1);
 }
 
 void MatrixFileWriter::Commit() {
@@ -325,7 +327,7 @@ void MatrixFileWriter::Commit() {
 void WriteMatrixFile(const std::filesystem::path& path, const RowMatrixXf& m,
                      const std::vector<std::string>& row_names, const nlohmann::json& provenance) {
   MatrixFileWriter out(path, m.rows(), m.cols(), row_names, provenance);
-  for (Eigen::Index i = 0; i < m.rows(); ++i) out.SetRow(i, m.row(i).data());
+  out.SetRows(0, m.rows(), m.data());  // one write: the matrix is contiguous
   out.Commit();
 }
 

@@ -83,7 +83,8 @@ class MatrixFileWriter {
  public:
   MatrixFileWriter(const std::filesystem::path& path, Eigen::Index rows, Eigen::Index cols,
                    const std::vector<std::string>& row_names, const nlohmann::json& provenance);
-  void SetRow(Eigen::Index row, const float* values);  // `cols` floats
+  void SetRow(Eigen::Index row, const float* values) { SetRows(row, 1, values); }  // `cols` floats
+  void SetRows(Eigen::Index first, Eigen::Index count, const float* values);       // count x cols
   void Commit();
 
  private:
