@@ -1,7 +1,8 @@
 # UNDERLOC_SANITIZE: a comma-separated list of sanitizers compiled into every target of the build
 # ("address,undefined", "thread", "address", "undefined"; empty: none). ASan and TSan exclude each
 # other. Findings are fatal (-fno-sanitize-recover=all), so a UBSan report fails its test.
-# Used by scripts/run-sanitizers.sh (Debug, -O1) and scripts/run-fuzzers.sh (clang, libFuzzer).
+# Used by scripts/run-sanitizers.sh and scripts/run-fuzzers.sh (clang, Debug at -O1; their one
+# ASan + UBSan build also has UNDERLOC_BUILD_FUZZERS, scripts/sanitizers/asan-build.sh).
 set(UNDERLOC_SANITIZE "" CACHE STRING
     "Sanitizers compiled into every target: address,undefined | thread | address | undefined")
 
@@ -22,11 +23,18 @@ if(UNDERLOC_SANITIZE)
   message(STATUS "UnderLoc: sanitizers ${UNDERLOC_SANITIZE}")
 endif()
 
-# UNDERLOC_BUILD_FUZZERS: every target gets libFuzzer's coverage instrumentation; the fuzz targets
-# (fuzz/) link libFuzzer's main.
+# UNDERLOC_BUILD_FUZZERS: every target is compiled with libFuzzer's coverage instrumentation,
+# which cmake/fuzz-coverage-allowlist.txt limits to the parsers' sources; the fuzz targets (fuzz/)
+# link libFuzzer's main.
 if(UNDERLOC_BUILD_FUZZERS)
   if(NOT CMAKE_CXX_COMPILER_ID STREQUAL "Clang")
     message(FATAL_ERROR "UNDERLOC_BUILD_FUZZERS needs clang (e.g. -DCMAKE_CXX_COMPILER=clang++-14)")
   endif()
-  add_compile_options(-fsanitize=fuzzer-no-link)
+  # Only into the parsers' sources (the list says why); the fuzz targets link libFuzzer itself.
+  add_compile_options(-fsanitize=fuzzer-no-link
+                      -fsanitize-coverage-allowlist=${CMAKE_CURRENT_LIST_DIR}/fuzz-coverage-allowlist.txt)
+endif()
+if(UNDERLOC_SANITIZE AND CMAKE_CXX_COMPILER_ID STREQUAL "Clang")
+  # At -O1 clang does not vectorise the loops marked `omp simd` and says so once per loop.
+  add_compile_options(-Wno-pass-failed)
 endif()

@@ -11,13 +11,16 @@ function(underloc_add_library name)
   target_compile_definitions(underloc_${name} PRIVATE ${UNDERLOC_PRIVATE_DEFINITIONS})
 endfunction()
 
-# underloc_add_test(<stage>/<name> SOURCES ... DEPS ...)
+# underloc_add_test(<stage>/<name> [COST <seconds>] SOURCES ... DEPS ...)
 # One GoogleTest executable per test file; run one with `ctest -R <stage>/<name>`.
+# COST: its rough time in the sanitized suite. `ctest -j` starts costlier tests first; without it
+# a first run (CI, no timing history yet) starts them in declaration order, and the long
+# end-to-end tests, declared last, would end the run on one core.
 function(underloc_add_test test_name)
   if(NOT UNDERLOC_BUILD_TESTS)
     return()
   endif()
-  cmake_parse_arguments(ARG "" "" "SOURCES;DEPS" ${ARGN})
+  cmake_parse_arguments(ARG "" "COST" "SOURCES;DEPS" ${ARGN})
   string(REPLACE "/" "_" target ${test_name})
   add_executable(${target} ${ARG_SOURCES})
   target_link_libraries(${target} PRIVATE ${ARG_DEPS} GTest::gtest GTest::gtest_main)
@@ -28,6 +31,9 @@ function(underloc_add_test test_name)
     UNDERLOC_TEST_TMP="${CMAKE_BINARY_DIR}/test_tmp")
   add_test(NAME ${test_name} COMMAND ${target})
   set_tests_properties(${test_name} PROPERTIES TIMEOUT ${UNDERLOC_TEST_TIMEOUT})
+  if(ARG_COST)
+    set_tests_properties(${test_name} PROPERTIES COST ${ARG_COST})
+  endif()
 endfunction()
 
 # underloc_add_private_definitions(<dir>)

@@ -1,5 +1,5 @@
 # The seed writer of the fuzz targets (make_seeds OUT_DIR), built in every build so that it is
-# compiled with the project's warnings; scripts/run-fuzzers.sh runs the one of build-fuzz/.
+# compiled with the project's warnings; scripts/run-fuzzers.sh runs the one of build-asan/.
 add_executable(make_seeds make_seeds.cc)
 target_include_directories(make_seeds PRIVATE ${PROJECT_SOURCE_DIR})
 target_link_libraries(make_seeds PRIVATE underloc_pipeline underloc_testsupport underloc_simulate)
@@ -10,8 +10,8 @@ endif()
 
 # libFuzzer targets, one per parser (UNDERLOC_BUILD_FUZZERS=ON, clang only; every library of the
 # build is then compiled with -fsanitize=fuzzer-no-link, see cmake/Sanitize.cmake).
-# scripts/run-fuzzers.sh builds them with ASan + UBSan, writes the seeds (make_seeds) and runs each
-# for a bounded time. `cmake --build <dir> --target underloc_fuzzers` builds them all.
+# scripts/run-fuzzers.sh builds them in the ASan + UBSan build (build-asan/, with the sanitized
+# tests), writes the seeds (make_seeds) and runs each for a bounded time. `cmake --build <dir> --target underloc_fuzzers` builds them all.
 add_custom_target(underloc_fuzzers)
 
 # underloc_add_fuzzer(<name> DEPS ...): fuzz_<name> from <name>_fuzzer.cc.

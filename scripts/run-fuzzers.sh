@@ -1,30 +1,30 @@
 #!/usr/bin/env bash
-# Builds the libFuzzer targets (fuzz/: one per parser, clang-14 with ASan + UBSan) into
-# build-fuzz/, writes their seed corpora and runs each for a bounded time.
+# Builds the libFuzzer targets (fuzz/: one per parser) in the ASan + UBSan build, build-asan/
+# (clang-14; scripts/sanitizers/asan-build.sh: the same build as the sanitized test suite), writes
+# their seed corpora and runs each for a bounded time.
 #   scripts/run-fuzzers.sh               every target, FUZZ_SECONDS (default 20) seconds each
 #   scripts/run-fuzzers.sh ulf matrix    only these targets
 #   FUZZ_SKIP="a b" scripts/run-fuzzers.sh   every target but these
-# Corpora grow in build-fuzz/corpus/<target>/ from run to run (seeds: build-fuzz/seeds/<target>/,
+# Corpora grow in build-asan/corpus/<target>/ from run to run (seeds: build-asan/seeds/<target>/,
 # rewritten every run by make_seeds from a freshly built index and the readers' fixtures). A crash,
 # sanitizer report, leak, timeout (-timeout, s per input) or allocation above the limits below
-# stops that target, leaves the input in build-fuzz/artifacts/<target>/ and fails the script;
-# replay one with `build-fuzz/fuzz/fuzz_<target> <file>`.
+# stops that target, leaves the input in build-asan/artifacts/<target>/ and fails the script;
+# replay one with `build-asan/fuzz/fuzz_<target> <file>`.
 # Needs the packages of scripts/setup.sh (clang-14, libclang-rt-14-dev, libomp-14-dev).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 root=$PWD
-dir=build-fuzz
+source scripts/sanitizers/asan-build.sh
+dir=$asan_dir
 seconds=${FUZZ_SECONDS:-20}
 
-mkdir -p "$dir"
-cmake -S . -B "$dir" -G Ninja -DCMAKE_BUILD_TYPE=Debug -DCMAKE_CXX_FLAGS_DEBUG="-O1 -g1" \
-  -DCMAKE_CXX_COMPILER=clang++-14 -DUNDERLOC_SANITIZE=address,undefined \
-  -DUNDERLOC_BUILD_FUZZERS=ON -DUNDERLOC_BUILD_TESTS=OFF -DUNDERLOC_BUILD_PYTHON=OFF \
-  -DUNDERLOC_BUILD_BENCHMARKS=OFF ${FUZZ_CMAKE_ARGS:-} > "$dir/configure.log" 2>&1 ||
-  { cat "$dir/configure.log" >&2; exit 1; }
+# FUZZ_CMAKE_ARGS: extra CMake arguments (they change the build the sanitized suite uses too).
+# shellcheck disable=SC2086
+asan_configure ${FUZZ_CMAKE_ARGS:-}
 cmake --build "$dir" -j "$(nproc)" --target underloc_fuzzers
 
 source scripts/sanitizers/env.sh
+use_pthread_openblas "$dir"
 
 "$dir/fuzz/make_seeds" "$dir/seeds" > "$dir/make_seeds.log" 2>&1 ||
   { cat "$dir/make_seeds.log" >&2; exit 1; }

@@ -24,9 +24,9 @@ PACKAGES=(
   pybind11-dev python3-dev # the Python module `underloc` (python/), for Debian's python3
   python3-pytest           # the Python module's tests (ctest -R python/)
   chromium                 # the HTML reports' tests open report.html in headless Chromium
-  # Sanitizer and fuzzer builds (scripts/run-sanitizers.sh with GCC's own runtimes,
-  # scripts/run-fuzzers.sh with clang): libFuzzer and clang's sanitizer runtimes, clang's OpenMP
-  # runtime, llvm-symbolizer for readable stacks.
+  # The sanitizer builds and the fuzzers (scripts/run-sanitizers.sh, scripts/run-fuzzers.sh, all
+  # clang): libFuzzer and clang's sanitizer runtimes, clang's OpenMP runtime, llvm-symbolizer for
+  # readable stacks.
   clang-14 libclang-rt-14-dev libfuzzer-14-dev libomp-14-dev llvm-14
 )
 

@@ -33,9 +33,13 @@ if(TARGET underloc_onnx)
 endif()
 # The library's calls to its own functions bind inside it: inline (template) code a consumer
 # compiles with other definitions (e.g. Eigen without EIGEN_USE_BLAS) cannot replace the library's.
-target_link_options(underloc PRIVATE "LINKER:-Bsymbolic-functions"
-  # Every symbol resolved when the library is linked, not when a program first loads it.
-  "LINKER:--no-undefined")
+target_link_options(underloc PRIVATE "LINKER:-Bsymbolic-functions")
+# Every symbol resolved when the library is linked, not when a program first loads it. Not in a
+# sanitized build: clang links its sanitizer runtimes into programs only, so a shared library's
+# references to them are resolved when a program loads it.
+if(NOT UNDERLOC_SANITIZE)
+  target_link_options(underloc PRIVATE "LINKER:--no-undefined")
+endif()
 set_target_properties(underloc PROPERTIES
   VERSION ${PROJECT_VERSION}
   SOVERSION ${PROJECT_VERSION_MAJOR}.${PROJECT_VERSION_MINOR}

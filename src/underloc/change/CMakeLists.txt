@@ -29,7 +29,7 @@ underloc_add_test(change/cover_test SOURCES cover_test.cc DEPS underloc_change)
 underloc_add_test(change/regions_test SOURCES regions_test.cc DEPS underloc_change)
 underloc_add_test(change/accuracy_test SOURCES accuracy_test.cc DEPS underloc_change)
 underloc_add_test(change/cli_change_test SOURCES cli_change_test.cc DEPS underloc_core ${OpenCV_LIBS})
-underloc_add_test(change/demo_change_test SOURCES demo_change_test.cc DEPS underloc_core)
+underloc_add_test(change/demo_change_test COST 155 SOURCES demo_change_test.cc DEPS underloc_core)
 if(TARGET underloc_onnx AND UNDERLOC_BUILD_TESTS)
   # The small SAM2 models written by onnx/CMakeLists.txt (the test skips when they are missing).
   get_target_property(_sam2_testdata underloc_onnx_sam2_testdata UNDERLOC_TESTDATA_DIR)

@@ -34,12 +34,12 @@ if(TARGET underloc_onnx)
 endif()
 install(TARGETS underloc_cli RUNTIME DESTINATION bin)
 
-underloc_add_test(cli/cli_test SOURCES cli_test.cc
+underloc_add_test(cli/cli_test COST 420 SOURCES cli_test.cc
   DEPS underloc_core underloc_geometry underloc_testsupport nlohmann_json::nlohmann_json)
 # Fault injection through the binary: kills at every artefact boundary, failing writes, the lock.
 # Two ctest entries of one binary, so that `ctest -j2` runs the two halves side by side; they
 # write separate folders.
-underloc_add_test(cli/crash_test SOURCES crash_test.cc
+underloc_add_test(cli/crash_test COST 120 SOURCES crash_test.cc
   DEPS underloc_core underloc_testsupport nlohmann_json::nlohmann_json)
 if(UNDERLOC_BUILD_TESTS)
   # Label long: the slowest tests under the sanitizers (they run the binary hundreds of times);
@@ -48,7 +48,8 @@ if(UNDERLOC_BUILD_TESTS)
     ENVIRONMENT "GTEST_FILTER=-Crash.SimulateKilled*:Crash.BenchKilled*")
   add_test(NAME cli/crash_test_simulate_bench COMMAND cli_crash_test
            --gtest_filter=Crash.SimulateKilled*:Crash.BenchKilled*)
-  set_tests_properties(cli/crash_test_simulate_bench PROPERTIES TIMEOUT ${UNDERLOC_TEST_TIMEOUT} LABELS long)
+  set_tests_properties(cli/crash_test_simulate_bench PROPERTIES TIMEOUT ${UNDERLOC_TEST_TIMEOUT} LABELS long
+    COST 450)
 endif()
 if(UNDERLOC_BUILD_TESTS)
   add_dependencies(cli_cli_test underloc_cli)
@@ -57,7 +58,7 @@ endif()
 
 # Learned global descriptors through the binary, with the onnx stage's small test models.
 if(TARGET underloc_onnx AND UNDERLOC_BUILD_TESTS)
-  underloc_add_test(cli/global_cli_test SOURCES global_cli_test.cc
+  underloc_add_test(cli/global_cli_test COST 105 SOURCES global_cli_test.cc
     DEPS underloc_core underloc_testsupport nlohmann_json::nlohmann_json)
   target_compile_definitions(cli_global_cli_test PRIVATE
     UNDERLOC_ONNX_TESTDATA="${CMAKE_BINARY_DIR}/src/underloc/onnx/testdata")

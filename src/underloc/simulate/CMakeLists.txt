@@ -6,7 +6,7 @@ underloc_add_library(simulate
 
 underloc_add_test(simulate/options_test SOURCES options_test.cc DEPS underloc_simulate)
 underloc_add_test(simulate/survey_test SOURCES survey_test.cc DEPS underloc_simulate)
-underloc_add_test(simulate/simulator_test SOURCES simulator_test.cc
+underloc_add_test(simulate/simulator_test COST 60 SOURCES simulator_test.cc
   DEPS underloc_simulate OpenMP::OpenMP_CXX)
 # Links the datasets reader to check that calibration.yaml reads back.
 underloc_add_test(simulate/distortion_test SOURCES distortion_test.cc

@@ -16,8 +16,8 @@ underloc_add_library(workflows
 underloc_add_test(workflows/plan_test SOURCES plan_test.cc DEPS underloc_workflows)
 underloc_add_test(workflows/bench_protocol_test SOURCES bench_protocol_test.cc DEPS underloc_workflows)
 if(TARGET underloc_simulate)
-  underloc_add_test(workflows/demo_test SOURCES demo_test.cc DEPS underloc_workflows)
-  underloc_add_test(workflows/distortion_test SOURCES distortion_test.cc
+  underloc_add_test(workflows/demo_test COST 115 SOURCES demo_test.cc DEPS underloc_workflows)
+  underloc_add_test(workflows/distortion_test COST 230 SOURCES distortion_test.cc
     DEPS underloc_workflows underloc_simulate underloc_datasets underloc_geometry)
   if(UNDERLOC_BUILD_TESTS)
     # Label long: among the slowest tests under the sanitizers (it renders and registers full

@@ -1,0 +1,33 @@
+# Sourced by scripts/run-sanitizers.sh and scripts/run-fuzzers.sh: the one ASan + UBSan build both
+# use, build-asan/. clang-14, Debug at -O1, every library compiled with -fsanitize=fuzzer-no-link
+# as well, so that the same objects serve the sanitized test suite and the libFuzzer targets
+# (fuzz/): one sanitized compile of the project instead of two.
+#   asan_configure [cmake args...]   configure build-asan/ (quiet; its log on failure)
+#   use_pthread_openblas DIR         fetch Debian's pthread OpenBLAS into DIR/openblas-pthread
+#                                    (once) and put it first on LD_LIBRARY_PATH
+asan_dir=build-asan
+
+asan_configure() {
+  mkdir -p "$asan_dir"
+  cmake -S . -B "$asan_dir" -G Ninja -DCMAKE_BUILD_TYPE=Debug -DCMAKE_CXX_FLAGS_DEBUG="-O1 -g1" \
+    -DCMAKE_CXX_COMPILER=clang++-14 -DCMAKE_C_COMPILER=clang-14 \
+    -DUNDERLOC_SANITIZE=address,undefined -DUNDERLOC_BUILD_FUZZERS=ON \
+    -DUNDERLOC_BUILD_PYTHON=OFF -DUNDERLOC_BUILD_BENCHMARKS=OFF "$@" \
+    > "$asan_dir/configure.log" 2>&1 || { cat "$asan_dir/configure.log" >&2; return 1; }
+}
+
+# Debian's OpenBLAS is built for GCC's libgomp; a clang build runs libomp, under which its
+# threaded GEMM waits forever for workers that never start (docs/reliability.md). Its pthread
+# build is unpacked next to the build, not installed: installing it would make it the system's
+# default BLAS.
+use_pthread_openblas() {
+  local blas=$PWD/$1/openblas-pthread
+  if [ ! -e "$blas/usr/lib/x86_64-linux-gnu/openblas-pthread/libopenblas.so.0" ]; then
+    rm -rf "$blas" && mkdir -p "$blas"
+    (cd "$blas" && apt-get download libopenblas0-pthread > download.log 2>&1 &&
+      dpkg -x libopenblas0-pthread_*.deb .) ||
+      { echo "could not fetch libopenblas0-pthread with apt-get download" >&2
+        cat "$blas/download.log" >&2; return 1; }
+  fi
+  export LD_LIBRARY_PATH=$blas/usr/lib/x86_64-linux-gnu/openblas-pthread${LD_LIBRARY_PATH:+:$LD_LIBRARY_PATH}
+}
