@@ -24,7 +24,11 @@ use_pthread_openblas() {
   local blas=$PWD/$1/openblas-pthread
   if [ ! -e "$blas/usr/lib/x86_64-linux-gnu/openblas-pthread/libopenblas.so.0" ]; then
     rm -rf "$blas" && mkdir -p "$blas"
-    (cd "$blas" && apt-get download libopenblas0-pthread > download.log 2>&1 &&
+    # Package lists may be missing where scripts/setup.sh found every package installed.
+    local sudo=""
+    if [ "$(id -u)" -ne 0 ]; then sudo=sudo; fi
+    (cd "$blas" && { apt-get download libopenblas0-pthread ||
+      { $sudo apt-get update -qq && apt-get download libopenblas0-pthread; }; } > download.log 2>&1 &&
       dpkg -x libopenblas0-pthread_*.deb .) ||
       { echo "could not fetch libopenblas0-pthread with apt-get download" >&2
         cat "$blas/download.log" >&2; return 1; }
