@@ -1,7 +1,8 @@
 # Sourced by scripts/run-sanitizers.sh and scripts/run-fuzzers.sh: the one ASan + UBSan build both
-# use, build-asan/. clang-14, Debug at -O1, every library compiled with -fsanitize=fuzzer-no-link
-# as well, so that the same objects serve the sanitized test suite and the libFuzzer targets
-# (fuzz/): one sanitized compile of the project instead of two.
+# use, build-asan/. clang-14, Debug at -O1, with UNDERLOC_BUILD_FUZZERS (libFuzzer's coverage
+# instrumentation in the parsers' sources, cmake/fuzz-coverage-allowlist.txt), so that the same
+# objects serve the sanitized test suite and the libFuzzer targets (fuzz/): one sanitized compile
+# of the project instead of two.
 #   asan_configure [cmake args...]   configure build-asan/ (quiet; its log on failure)
 #   use_pthread_openblas DIR         fetch Debian's pthread OpenBLAS into DIR/openblas-pthread
 #                                    (once) and put it first on LD_LIBRARY_PATH
