@@ -16,6 +16,10 @@ option(UNDERLOC_BUILD_PYTHON "Build the Python module (python/) when pybind11 is
 option(UNDERLOC_BUILD_FUZZERS "Build the libFuzzer targets under fuzz/ (clang only)" OFF)
 # Per-test time limit of ctest, in seconds (a TSan build runs the CLI tests 10-30x slower).
 set(UNDERLOC_TEST_TIMEOUT 900 CACHE STRING "ctest time limit per test (s)")
+# Optimisation of the GoogleTest files in Release builds (empty: the build type's). Their
+# GoogleTest and JSON templates are about half of a cold build's compile time, and -O1 compiles
+# them about 30 % faster than -O3; the libraries they test are built as the build type says.
+set(UNDERLOC_TEST_OPTIMIZATION "-O1" CACHE STRING "Compiler flags of the test files in optimised builds")
 
 add_compile_options(-Wall -Wextra -Wpedantic)
 if(UNDERLOC_WERROR)
