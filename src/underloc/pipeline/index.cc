@@ -39,6 +39,8 @@ void IndexOptions::Check() const {
   pca.Check();
   search.Check();
   if (threads < 1 || threads > 1024) throw OptionError("threads must be in [1, 1024]");
+  if (encode_block_rows < 1 || encode_block_rows > (1 << 20))
+    throw OptionError("encode_block_rows must be in [1, 1048576]");
   if (shards < 1 || shards > 100000) throw OptionError("shards must be in [1, 100000]");
   if (shard < 0 || shard >= shards)
     throw OptionError("shard must be in [0, shards), got " + std::to_string(shard) + "/" +
@@ -527,49 +529,89 @@ IndexSummary BuildIndexUnlocked(const std::vector<ImageItem>& images, const fs::
     progress.Tick();
     const auto n = static_cast<Eigen::Index>(good.size());
     const Eigen::Index cols = first.size();
-    // Without PCA the rows go straight into global.bin as they are encoded, so memory does not
-    // grow with the database; PCA is trained on all of them, so they are held for it.
-    RowMatrixXf raw;
-    std::optional<MatrixFileWriter> out;
-    if (pca) {
-      raw.resize(n, cols);
-    } else {
-      fs::remove(dir / "pca.bin");  // left by an interrupted run with other options
-      out.emplace(dir / "global.bin", n, cols, names, prov);
-    }
-    const auto store = [&](std::size_t g, const Eigen::VectorXf& row) {
+    const auto checked = [&](const Eigen::VectorXf& row) -> const Eigen::VectorXf& {
       if (row.size() != cols)
         throw Error("it gave " + std::to_string(row.size()) + " values, and " +
                     std::to_string(cols) + " for " + names[0]);
-      if (pca) {
-        raw.row(static_cast<Eigen::Index>(g)) = row.transpose();
-      } else {
-        out->SetRow(static_cast<Eigen::Index>(g), row.data());
-      }
+      return row;
     };
-    store(0, first);
     std::vector<std::string> encode_errors(good.size());
+    const auto throw_first_error = [&] {
+      for (std::size_t g = 0; g < good.size(); ++g)
+        if (!encode_errors[g].empty()) throw Error(failed_on(g, encode_errors[g]));
+    };
+    if (!pca) {
+      // The rows go straight into global.bin as they are encoded: memory does not grow with
+      // the database.
+      fs::remove(dir / "pca.bin");  // left by an interrupted run with other options
+      MatrixFileWriter out(dir / "global.bin", n, cols, names, prov);
+      out.SetRow(0, first.data());
 #pragma omp parallel for num_threads(opt.threads) schedule(dynamic, 1)
-    for (std::size_t g = 1; g < good.size(); ++g) {
-      try {
-        store(g, describe(g));
-      } catch (const std::exception& e) {
-        encode_errors[g] = e.what();
-      }
+      for (std::size_t g = 1; g < good.size(); ++g) {
+        try {
+          out.SetRow(static_cast<Eigen::Index>(g), checked(describe(g)).data());
+        } catch (const std::exception& e) {
+          encode_errors[g] = e.what();
+        }
 #pragma omp critical(progress)
-      progress.Tick();
-    }
-    progress.Finish();
-    for (std::size_t g = 0; g < good.size(); ++g)
-      if (!encode_errors[g].empty()) throw Error(failed_on(g, encode_errors[g]));
-    if (pca) {
-      const auto whitening = PcaWhitening::Train(raw, opt.pca);
-      const RowMatrixXf global = whitening.ApplyRows(raw);
-      raw = RowMatrixXf();
-      whitening.Write(dir / "pca.bin", prov);
-      WriteMatrixFile(dir / "global.bin", global, names, prov);
+        progress.Tick();
+      }
+      progress.Finish();
+      throw_first_error();
+      out.Commit();
     } else {
-      out->Commit();
+      // PCA is trained on at most pca.max_training_rows evenly spaced rows (the rows
+      // PcaWhitening::Train picks from the whole matrix: row floor(i N / m)). Those are
+      // described first and held; then the database is described in blocks of
+      // encode_block_rows rows, projected and written. Memory holds the training rows and one
+      // block, not the database.
+      const Eigen::Index m = std::min<Eigen::Index>(n, opt.pca.max_training_rows);
+      std::vector<Eigen::Index> slot(good.size(), -1);  // row of `train`, or -1
+      std::vector<std::size_t> sample(static_cast<std::size_t>(m));
+      for (Eigen::Index i = 0; i < m; ++i) {
+        sample[i] = static_cast<std::size_t>(i * n / m);
+        slot[sample[i]] = i;
+      }
+      RowMatrixXf train(m, cols);
+      train.row(0) = first.transpose();
+#pragma omp parallel for num_threads(opt.threads) schedule(dynamic, 1)
+      for (Eigen::Index i = 1; i < m; ++i) {
+        try {
+          train.row(i) = checked(describe(sample[i])).transpose();
+        } catch (const std::exception& e) {
+          encode_errors[sample[i]] = e.what();
+        }
+#pragma omp critical(progress)
+        progress.Tick();
+      }
+      throw_first_error();
+      const auto whitening = PcaWhitening::Train(train, opt.pca);
+      whitening.Write(dir / "pca.bin", prov);
+      const Eigen::Index block_rows = opt.encode_block_rows;
+      MatrixFileWriter out(dir / "global.bin", n, whitening.dim(), names, prov);
+      for (Eigen::Index b0 = 0; b0 < n; b0 += block_rows) {
+        RowMatrixXf block(std::min(block_rows, n - b0), cols);
+#pragma omp parallel for num_threads(opt.threads) schedule(dynamic, 1)
+        for (Eigen::Index j = 0; j < block.rows(); ++j) {
+          const auto g = static_cast<std::size_t>(b0 + j);
+          if (slot[g] >= 0) {
+            block.row(j) = train.row(slot[g]);
+            continue;
+          }
+          try {
+            block.row(j) = checked(describe(g)).transpose();
+          } catch (const std::exception& e) {
+            encode_errors[g] = e.what();
+          }
+#pragma omp critical(progress)
+          progress.Tick();
+        }
+        throw_first_error();
+        const RowMatrixXf projected = whitening.ApplyRows(block);
+        out.SetRows(b0, projected.rows(), projected.data());
+      }
+      progress.Finish();
+      out.Commit();
     }
   }
   // The approximate search index of global.bin's rows, when asked for; kept when it was made

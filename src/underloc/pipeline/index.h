@@ -61,7 +61,10 @@ struct IndexOptions {
   // The search of the global descriptors: exact (default) or an approximate FAISS index trained
   // on the database and stored as search.faiss (retrieval/ann.h).
   SearchOptions search;
-  int threads = 2;      // worker threads for extraction/encoding (>= 1)
+  int threads = 2;  // worker threads for extraction/encoding (>= 1)
+  // With PCA: database rows described, projected and written at once (memory: this many raw
+  // global descriptors besides the pca.max_training_rows training rows), in [1, 1048576].
+  int encode_block_rows = 1024;
   bool strict = false;  // a bad image aborts the run instead of being skipped and reported
   bool quiet = false;   // no progress output
   // Scale-out (docs/scale.md): shard `shard` of `shards` extracts the local features of its
@@ -74,9 +77,10 @@ struct IndexOptions {
   int shards = 1;
   bool features_only = false;
   void Check() const;
-  // The options that make an index (not threads/strict/quiet/sharding), as stored in index.json.
+  // The options that make an index (not threads/encode_block_rows/strict/quiet/sharding), as
+  // stored in index.json.
   nlohmann::json ToJson() const;
-  // Inverse of ToJson (threads/strict/quiet keep their defaults); throws Error naming the field.
+  // Inverse of ToJson (the others keep their defaults); throws Error naming the field.
   static IndexOptions FromJson(const nlohmann::json& j);
 };
 

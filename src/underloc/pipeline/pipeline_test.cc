@@ -294,6 +294,36 @@ TEST(Pipeline, PcaWhitenedIndexStoresTheModelAndQueriesThroughIt) {
   }
 }
 
+// PCA is trained on the capped, evenly spaced sample of rows PcaWhitening::Train picks from the
+// whole matrix, and every row is projected, whatever the block size of the encoding: the index
+// equals Train + ApplyRows on the rows of the same index built without PCA.
+TEST(Pipeline, PcaIndexEqualsTheModelTrainedOnTheWholeMatrix) {
+  const auto s = MakeSurvey("pca_blocks");
+  ASSERT_GE(s.n, 7);
+  const fs::path raw_idx = Tmp("pca_blocks_raw");
+  BuildIndex(ImageItemsFromFolder(s.db), raw_idx, SmallIndex());
+  const RowMatrixXf raw = ReadMatrixFile(raw_idx / "global.bin", nullptr, nullptr);
+  auto o = SmallIndex();
+  o.pca.dim = 3;
+  o.pca.max_training_rows = s.n - 2;  // a sample: rows 0, 1, 2, 4, 5, 6 of 8
+  const PcaWhitening expect = PcaWhitening::Train(raw, o.pca);
+  const RowMatrixXf expect_rows = expect.ApplyRows(raw);
+  for (int block : {1024, 3, 1}) {
+    SCOPED_TRACE(block);
+    o.encode_block_rows = block;
+    const fs::path idx = Tmp("pca_blocks_" + std::to_string(block));
+    BuildIndex(ImageItemsFromFolder(s.db), idx, o);
+    const PcaWhitening got = PcaWhitening::Read(idx / "pca.bin");
+    EXPECT_EQ(got.training_rows(), s.n - 2);
+    EXPECT_LT((got.projection() - expect.projection()).cwiseAbs().maxCoeff(), 1e-6);
+    EXPECT_LT((got.mean() - expect.mean()).cwiseAbs().maxCoeff(), 1e-7);
+    const RowMatrixXf rows = ReadMatrixFile(idx / "global.bin", nullptr, nullptr);
+    ASSERT_EQ(rows.rows(), raw.rows());
+    ASSERT_EQ(rows.cols(), 3);
+    EXPECT_LT((rows - expect_rows).cwiseAbs().maxCoeff(), 1e-5);
+  }
+}
+
 TEST(Pipeline, ResumeAfterInterruptionGivesTheSameIndex) {
   const auto s = MakeSurvey("resume");
   const fs::path a = Tmp("resume_a"), b = Tmp("resume_b");
