@@ -29,7 +29,7 @@ endif()
 # (libFuzzer targets under fuzz/, clang only).
 include(${CMAKE_CURRENT_SOURCE_DIR}/cmake/Sanitize.cmake)
 
-find_package(OpenCV 4 REQUIRED COMPONENTS core imgproc imgcodecs features2d calib3d flann video)
+find_package(OpenCV 4 REQUIRED COMPONENTS core imgproc imgcodecs features2d calib3d flann)
 find_package(Eigen3 3.3 REQUIRED NO_MODULE)
 find_package(nlohmann_json 3 REQUIRED)
 find_package(yaml-cpp REQUIRED)

@@ -110,7 +110,7 @@ void AddRegistrationFlags(CLI::App& app, RegistrationOptions& o) {
                  "Strongest keypoints per image at full resolution")
       ->default_val(r.full_resolution_keypoints);
   app.add_option("--refine", r.photometric,
-                 "Photometric refinement of the final H: ecc (findTransformECC) | none")
+                 "Photometric refinement of the final H: ecc (enhanced correlation coefficient) | none")
       ->check(CLI::IsMember({"ecc", "none"}))
       ->default_val(r.photometric);
   app.add_option("--ecc-levels", r.ecc_levels, "ECC pyramid levels (coarse to fine)")

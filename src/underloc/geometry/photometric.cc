@@ -1,9 +1,10 @@
 #include "underloc/geometry/photometric.h"
 
 #include <algorithm>
+#include <array>
 #include <cmath>
+#include <opencv2/core/utility.hpp>
 #include <opencv2/imgproc.hpp>
-#include <opencv2/video/tracking.hpp>
 #include <vector>
 
 namespace underloc {
@@ -49,6 +50,289 @@ cv::Mat HighPass(const cv::Mat& m, double sigma) {
   return f - blur;
 }
 
+cv::Matx33d Translation(double x, double y) { return {1, 0, x, 0, 1, y, 0, 0, 1}; }
+
+// The smallest rectangle holding the non-zero pixels of `mask`, grown by `margin` px and clipped
+// to the mask's size.
+cv::Rect GrownBoundingRect(const cv::Mat& mask, int margin) {
+  const cv::Rect r = cv::boundingRect(mask);
+  return (r - cv::Point(margin, margin) + cv::Size(2 * margin, 2 * margin)) &
+         cv::Rect(0, 0, mask.cols, mask.rows);
+}
+
+// Bilinear value of float image `m` at (x, y); the caller keeps 0 <= x < cols - 1 and
+// 0 <= y < rows - 1.
+inline float Bilinear(const cv::Mat& m, float x, float y) {
+  const int x0 = static_cast<int>(x), y0 = static_cast<int>(y);
+  const float fx = x - static_cast<float>(x0), fy = y - static_cast<float>(y0);
+  const float* r0 = m.ptr<float>(y0) + x0;
+  const float* r1 = m.ptr<float>(y0 + 1) + x0;
+  return (1 - fy) * ((1 - fx) * r0[0] + fx * r0[1]) + fy * ((1 - fx) * r1[0] + fx * r1[1]);
+}
+
+// Where H maps pixel (x, y), or false when its denominator is not positive (behind the camera).
+inline bool Map(const cv::Matx33d& H, double x, double y, double* X, double* Y) {
+  const double w = H(2, 0) * x + H(2, 1) * y + H(2, 2);
+  if (!(w > 0)) return false;
+  *X = (H(0, 0) * x + H(0, 1) * y + H(0, 2)) / w;
+  *Y = (H(1, 0) * x + H(1, 1) * y + H(1, 2)) / w;
+  return true;
+}
+
+// Rows are processed in bands of kBand, each band summed on its own and the bands added in
+// order: the result does not depend on the number of threads.
+constexpr int kBand = 16;
+constexpr int kTile = 64;
+
+// Sums of one ECC iteration over the template pixels whose image under the warp falls on a valid
+// input pixel: count, sums of template t and warped input i and of their products, and of the
+// Jacobian J (8 parameters), J t, J i and J J^T (upper triangle, row-major).
+struct EccSums {
+  double n = 0, t = 0, i = 0, tt = 0, ii = 0, ti = 0;
+  std::array<double, 8> j{}, jt{}, ji{};
+  std::array<double, 36> jj{};
+  void Add(const EccSums& o) {
+    n += o.n, t += o.t, i += o.i, tt += o.tt, ii += o.ii, ti += o.ti;
+    for (int k = 0; k < 8; ++k) j[k] += o.j[k], jt[k] += o.jt[k], ji[k] += o.ji[k];
+    for (int k = 0; k < 36; ++k) jj[k] += o.jj[k];
+  }
+};
+
+// The images of cv::findTransformECC's algorithm once it has prepared them: the template and the
+// input smoothed by a 5x5 Gaussian, the input's gradients ([-0.5 0 0.5]) zeroed outside its
+// valid pixels, and those valid pixels (the given mask shrunk by the smoothing's support).
+struct EccImages {
+  cv::Mat tmpl;   // float
+  cv::Mat input;  // float, 3 channels: the smoothed input, its x and y gradients
+  cv::Mat valid;  // 8-bit 0/1, of the input
+};
+
+EccImages PrepareEcc(const cv::Mat& tmpl, const cv::Mat& input, const cv::Mat& input_mask) {
+  EccImages e;
+  const cv::Size k(5, 5);
+  cv::GaussianBlur(tmpl, e.tmpl, k, 0, 0);
+  cv::Mat image, gx, gy, valid, validf;
+  cv::GaussianBlur(input, image, k, 0, 0);
+  cv::threshold(input_mask, valid, 0, 1, cv::THRESH_BINARY);
+  valid.convertTo(validf, CV_32F);
+  cv::GaussianBlur(validf, validf, k, 0, 0);
+  validf *= 0.5 / 0.95;  // 1 only where the blurred mask is (almost) 1
+  validf.convertTo(e.valid, CV_8U);
+  e.valid.convertTo(validf, CV_32F);
+  const cv::Matx13f dx(-0.5f, 0.0f, 0.5f);
+  cv::filter2D(image, gx, -1, dx);
+  cv::filter2D(image, gy, -1, dx.t());
+  const cv::Mat channels[] = {image, gx.mul(validf), gy.mul(validf)};
+  cv::merge(channels, 3, e.input);
+  return e;
+}
+
+// The Jacobian of the warped input with respect to the 8 parameters at template pixel (x, y) is
+// J = (x u, y u, a, c) with u = (a, c, d), (a, c) the input's gradient divided by the warp's
+// denominator and d = -(X a + Y c) at the warped point (X, Y). A row of fixed y is summed as
+// products of u's components weighted by 1, x and x^2, and turned into the sums of J after.
+constexpr int kPair[3][3] = {{0, 1, 2}, {1, 3, 4}, {2, 4, 5}};  // u_i u_j -> 6 products
+
+// Per-row sums of the valid pixels gathered by AccumulateEcc (x, t, i and u = (a, c, d)), in
+// kLanes interleaved partial sums so that the compiler can vectorise the loop without reordering
+// float additions; the lanes are added in a fixed order at the end.
+constexpr int kLanes = 4;
+enum RowSum {
+  kN,
+  kT,
+  kI,
+  kTT,
+  kII,
+  kTI,
+  kP0,
+  kP1 = kP0 + 6,
+  kP2 = kP1 + 6,
+  kUt0 = kP2 + 6,
+  kUt1 = kUt0 + 3,
+  kUi0 = kUt1 + 3,
+  kUi1 = kUi0 + 3,
+  kU0 = kUi1 + 3,
+  kU1 = kU0 + 3,
+  kRowSums = kU1 + 3
+};
+
+void SumRow(const float* bx, const float* bt, const float* bi, const float* const bu[3], int m,
+            double out[kRowSums]) {
+  float acc[kRowSums][kLanes] = {};
+  const auto add = [&](int j, int l) {
+    const float px = bx[j], px2 = px * px, tv = bt[j], iv = bi[j];
+    const float u[3] = {bu[0][j], bu[1][j], bu[2][j]};
+    const float pr[6] = {u[0] * u[0], u[0] * u[1], u[0] * u[2],
+                         u[1] * u[1], u[1] * u[2], u[2] * u[2]};
+    acc[kN][l] += 1;
+    acc[kT][l] += tv;
+    acc[kI][l] += iv;
+    acc[kTT][l] += tv * tv;
+    acc[kII][l] += iv * iv;
+    acc[kTI][l] += tv * iv;
+    for (int k = 0; k < 6; ++k) {
+      acc[kP0 + k][l] += pr[k];
+      acc[kP1 + k][l] += pr[k] * px;
+      acc[kP2 + k][l] += pr[k] * px2;
+    }
+    for (int k = 0; k < 3; ++k) {
+      acc[kUt0 + k][l] += u[k] * tv;
+      acc[kUt1 + k][l] += u[k] * tv * px;
+      acc[kUi0 + k][l] += u[k] * iv;
+      acc[kUi1 + k][l] += u[k] * iv * px;
+      acc[kU0 + k][l] += u[k];
+      acc[kU1 + k][l] += u[k] * px;
+    }
+  };
+  int j = 0;
+  for (; j + kLanes <= m; j += kLanes)
+    for (int l = 0; l < kLanes; ++l) add(j + l, l);
+  for (int l = 0; j < m; ++j, ++l) add(j, l);
+  for (int k = 0; k < kRowSums; ++k) {
+    double t = 0;
+    for (int l = 0; l < kLanes; ++l) t += acc[k][l];
+    out[k] = t;
+  }
+}
+
+EccSums AccumulateEcc(const EccImages& e, const cv::Matx33d& W) {
+  const int rows = e.tmpl.rows, cols = e.tmpl.cols;
+  const int bands = (rows + kBand - 1) / kBand;
+  std::vector<EccSums> part(static_cast<std::size_t>(bands));
+  const double xmax = e.input.cols - 1, ymax = e.input.rows - 1;
+  cv::parallel_for_(cv::Range(0, bands), [&](const cv::Range& r) {
+    // The valid pixels of one row: x, template, warped input, u.
+    std::vector<float> buf(6 * static_cast<std::size_t>(cols));
+    float* bx = buf.data();
+    float* bt = bx + cols;
+    float* bi = bt + cols;
+    float* const bu[3] = {bi + cols, bi + 2 * cols, bi + 3 * cols};
+    for (int b = r.start; b < r.end; ++b) {
+      EccSums& s = part[static_cast<std::size_t>(b)];
+      // Tiles of kBand rows x kTile columns: the input pixels a tile reads stay in the cache
+      // from one of its rows to the next.
+      for (int x_start = 0; x_start < cols; x_start += kTile)
+        for (int y = b * kBand; y < std::min(rows, (b + 1) * kBand); ++y) {
+          const float* t_row = e.tmpl.ptr<float>(y);
+          const double nx = W(0, 1) * y + W(0, 2), ny = W(1, 1) * y + W(1, 2),
+                       nw = W(2, 1) * y + W(2, 2);
+          int m = 0;
+          for (int x = x_start; x < std::min(cols, x_start + kTile); ++x) {
+            const double w = W(2, 0) * x + nw;
+            if (!(w > 0)) continue;
+            const double inv = 1 / w;
+            const double X = (W(0, 0) * x + nx) * inv, Y = (W(1, 0) * x + ny) * inv;
+            if (!(X >= 0 && Y >= 0 && X < xmax && Y < ymax)) continue;
+            const int x0 = static_cast<int>(X), y0 = static_cast<int>(Y);
+            const float fx = static_cast<float>(X - x0), fy = static_cast<float>(Y - y0);
+            if (!e.valid.ptr<std::uint8_t>(y0 + (fy >= 0.5f))[x0 + (fx >= 0.5f)]) continue;
+            const float* q0 = e.input.ptr<float>(y0) + 3 * x0;
+            const float* q1 = e.input.ptr<float>(y0 + 1) + 3 * x0;
+            const float w00 = (1 - fx) * (1 - fy), w01 = fx * (1 - fy), w10 = (1 - fx) * fy,
+                        w11 = fx * fy;
+            float v[3];
+            for (int c = 0; c < 3; ++c)
+              v[c] = w00 * q0[c] + w01 * q0[3 + c] + w10 * q1[c] + w11 * q1[3 + c];
+            const auto fi = static_cast<float>(inv);
+            const float a = v[1] * fi, c = v[2] * fi;
+            bx[m] = static_cast<float>(x);
+            bt[m] = t_row[x];
+            bi[m] = v[0];
+            bu[0][m] = a;
+            bu[1][m] = c;
+            bu[2][m] = -(static_cast<float>(X) * a + static_cast<float>(Y) * c);
+            ++m;
+          }
+          double rs[kRowSums];
+          SumRow(bx, bt, bi, bu, m, rs);
+          s.n += rs[kN], s.t += rs[kT], s.i += rs[kI];
+          s.tt += rs[kTT], s.ii += rs[kII], s.ti += rs[kTI];
+          // Parameter k of J: kind 0 = x u_c, 1 = y u_c, 2 = u_c, with c its component of u.
+          const double yd = y;
+          const auto kind = [](int k) { return k < 3 ? 0 : k < 6 ? 1 : 2; };
+          const auto comp = [](int k) { return k < 6 ? k % 3 : k - 6; };
+          const auto lin = [&](int w0, int w1, int k) {
+            const int c = comp(k);
+            return kind(k) == 0 ? rs[w1 + c] : kind(k) == 1 ? yd * rs[w0 + c] : rs[w0 + c];
+          };
+          for (int k = 0; k < 8; ++k) {
+            s.j[k] += lin(kU0, kU1, k);
+            s.jt[k] += lin(kUt0, kUt1, k);
+            s.ji[k] += lin(kUi0, kUi1, k);
+          }
+          int q = 0;
+          for (int k = 0; k < 8; ++k)
+            for (int l = k; l < 8; ++l) {
+              const int pk = kPair[comp(k)][comp(l)];
+              const int lo = std::min(kind(k), kind(l)), hi = std::max(kind(k), kind(l));
+              double v;
+              if (lo == 0 && hi == 0)
+                v = rs[kP2 + pk];  // x x
+              else if (lo == 0 && hi == 1)
+                v = yd * rs[kP1 + pk];  // x y
+              else if (lo == 0)
+                v = rs[kP1 + pk];  // x 1
+              else if (lo == 1 && hi == 1)
+                v = yd * yd * rs[kP0 + pk];  // y y
+              else if (lo == 1)
+                v = yd * rs[kP0 + pk];  // y 1
+              else
+                v = rs[kP0 + pk];  // 1 1
+              s.jj[q++] += v;
+            }
+        }
+    }
+  });
+  EccSums total;
+  for (const auto& p : part) total.Add(p);
+  return total;
+}
+
+// cv::findTransformECC's forward-additive iterations for MOTION_HOMOGRAPHY (Evangelidis and
+// Psarakis, 2008), with each iteration's warps, Jacobian and projections made in one pass over
+// the template (AccumulateEcc) instead of whole-image passes, and exact bilinear sampling.
+// W (normalised, W(2,2) = 1) maps template pixels to input pixels and is updated in place.
+// Returns "" on success, or why not.
+std::string IterateEcc(const EccImages& e, int iterations, double epsilon, cv::Matx33d* W) {
+  double rho = -1, last_rho = -epsilon;
+  for (int it = 1; it <= iterations && std::abs(rho - last_rho) >= epsilon; ++it) {
+    const EccSums s = AccumulateEcc(e, *W);
+    if (s.n < 16) return "overlap too small for photometric alignment";
+    const double mi = s.i / s.n, mt = s.t / s.n;
+    const double img_norm2 = s.ii - s.n * mi * mi, tmp_norm2 = s.tt - s.n * mt * mt;
+    const double correlation = s.ti - s.n * mt * mi;
+    last_rho = rho;
+    rho = correlation / std::sqrt(img_norm2 * tmp_norm2);
+    if (!std::isfinite(rho)) return "ECC did not converge: NaN encountered";
+    cv::Matx<double, 8, 8> hessian;
+    int q = 0;
+    for (int k = 0; k < 8; ++k)
+      for (int l = k; l < 8; ++l) hessian(k, l) = hessian(l, k) = s.jj[q++];
+    cv::Vec<double, 8> ip, tp;
+    for (int k = 0; k < 8; ++k) {
+      ip[k] = s.ji[k] - mi * s.j[k];  // J projected on the zero-mean warped input
+      tp[k] = s.jt[k] - mt * s.j[k];  // and on the zero-mean template
+    }
+    bool ok = true;
+    const cv::Matx<double, 8, 8> hinv = hessian.inv(cv::DECOMP_LU, &ok);
+    if (!ok) return "ECC did not converge: singular Hessian";
+    const cv::Vec<double, 8> iph = hinv * ip;
+    const double lambda_n = img_norm2 - ip.dot(iph);
+    const double lambda_d = correlation - tp.dot(iph);
+    if (!(lambda_d > 0))
+      return "ECC did not converge: the correlation would be minimised (images uncorrelated or "
+             "not overlapping)";
+    const double lambda = lambda_n / lambda_d;
+    const cv::Vec<double, 8> dp = hinv * (lambda * tp - ip);
+    // Parameter order of the Jacobian: W00 W10 W20 W01 W11 W21 W02 W12.
+    cv::Matx33d& w = *W;
+    w(0, 0) += dp[0], w(1, 0) += dp[1], w(2, 0) += dp[2];
+    w(0, 1) += dp[3], w(1, 1) += dp[4], w(2, 1) += dp[5];
+    w(0, 2) += dp[6], w(1, 2) += dp[7];
+  }
+  return "";
+}
+
 cv::Mat Resized(const cv::Mat& m, double s) {
   if (s == 1.0) return m;
   cv::Mat out;
@@ -65,21 +349,27 @@ cv::Matx33d ScaleHomography(const cv::Matx33d& H, double s1x, double s1y, double
 }
 
 double OverlapNcc(const cv::Mat& first, const cv::Mat& second, const cv::Matx33d& H) {
-  const cv::Mat mask = OverlapMask(first.size(), second.size(), H, 2);
-  if (cv::countNonZero(mask) < 16) return 0;
-  cv::Mat warped;
-  cv::warpPerspective(second, warped, cv::Mat(H), first.size(),
-                      cv::INTER_LINEAR | cv::WARP_INVERSE_MAP, cv::BORDER_REPLICATE);
   cv::Mat a, b;
   first.convertTo(a, CV_32F);
-  warped.convertTo(b, CV_32F);
-  const cv::Scalar ma = cv::mean(a, mask), mb = cv::mean(b, mask);
-  cv::subtract(a, ma, a, mask);
-  cv::subtract(b, mb, b, mask);
-  a.setTo(0, ~mask);
-  b.setTo(0, ~mask);
-  const double den = cv::norm(a) * cv::norm(b);
-  return den > 0 ? a.dot(b) / den : 0;
+  second.convertTo(b, CV_32F);
+  // Pixels of `first` whose image lies inside `second` with a 2-px margin.
+  const double xmax = b.cols - 3, ymax = b.rows - 3;
+  double n = 0, sa = 0, sb = 0, saa = 0, sbb = 0, sab = 0;
+  for (int y = 0; y < a.rows; ++y) {
+    const float* row = a.ptr<float>(y);
+    double rsa = 0, rsb = 0, rsaa = 0, rsbb = 0, rsab = 0;
+    int rn = 0;
+    for (int x = 0; x < a.cols; ++x) {
+      double X, Y;
+      if (!Map(H, x, y, &X, &Y) || !(X >= 2 && Y >= 2 && X <= xmax && Y <= ymax)) continue;
+      const double u = row[x], v = Bilinear(b, static_cast<float>(X), static_cast<float>(Y));
+      ++rn, rsa += u, rsb += v, rsaa += u * u, rsbb += v * v, rsab += u * v;
+    }
+    n += rn, sa += rsa, sb += rsb, saa += rsaa, sbb += rsbb, sab += rsab;
+  }
+  if (n < 16) return 0;
+  const double cov = sab - sa * sb / n, va = saa - sa * sa / n, vb = sbb - sb * sb / n;
+  return va > 0 && vb > 0 ? cov / std::sqrt(va * vb) : 0;
 }
 
 EccResult RefineHomographyEcc(const cv::Mat& first, const cv::Mat& second, const cv::Matx33d& H0,
@@ -108,36 +398,52 @@ EccResult RefineHomographyEcc(const cv::Mat& first, const cv::Mat& second, const
     const double f2x = static_cast<double>(s.cols) / second.cols,
                  f2y = static_cast<double>(s.rows) / second.rows;
     const cv::Matx33d Hl = ScaleHomography(H, f1x, f1y, f2x, f2y);
-    if (cv::countNonZero(OverlapMask(f.size(), s.size(), Hl, 2)) < 0.05 * f.total()) {
+    const cv::Mat overlap = OverlapMask(f.size(), s.size(), Hl, 2);
+    if (cv::countNonZero(overlap) < 0.05 * f.total()) {
       r.failure = "overlap too small for photometric alignment";
       return r;
     }
-    if (level == 0) r.ncc_before = OverlapNcc(f, s, ScaleHomography(H0, f1x, f1y, f2x, f2y));
-    // findTransformECC's mask marks the valid pixels of its INPUT image (`second`); it warps
-    // the mask with the current estimate, so the overlap follows the warp. A 2-px border is left
-    // out (interpolation there reads outside the image).
-    cv::Mat valid(s.size(), CV_8U, cv::Scalar(0));
-    valid(cv::Rect(2, 2, s.cols - 4, s.rows - 4)).setTo(255);
-    cv::Mat warp(Hl);
-    warp.convertTo(warp, CV_32F);
-    try {
-      cv::findTransformECC(f, s, warp, cv::MOTION_HOMOGRAPHY,
-                           cv::TermCriteria(cv::TermCriteria::COUNT | cv::TermCriteria::EPS,
-                                            o.iterations, o.epsilon),
-                           valid, 5);
-    } catch (const cv::Exception& e) {
-      r.failure = std::string("ECC did not converge: ") + e.what();
+    // ECC's work per iteration grows with the template, and its start-up with the input image:
+    // both are cropped to what the overlap covers, with a margin larger than any shift the
+    // refinement is allowed (RefineOptions::max_corner_shift_px). Pixels outside the overlap
+    // carry no weight in ECC anyway. Hc maps the template crop to the input crop.
+    const int margin = 16;
+    const cv::Rect crop1 = GrownBoundingRect(overlap, margin);
+    const cv::Mat in_second = OverlapMask(s.size(), f.size(), Hl.inv(), 0);
+    const cv::Rect crop2 = GrownBoundingRect(in_second, margin);
+    if (crop2.width < 8 || crop2.height < 8) {
+      r.failure = "overlap too small for photometric alignment";
       return r;
     }
-    cv::Matx33d Hn;
-    warp.convertTo(cv::Mat(3, 3, CV_64F, Hn.val), CV_64F);
-    for (double v : Hn.val)
+    const cv::Mat fc = f(crop1), sc = s(crop2);
+    const cv::Matx33d to_crop =
+        Translation(-crop2.x, -crop2.y) * Hl * Translation(crop1.x, crop1.y);
+    if (level == 0)
+      r.ncc_before =
+          OverlapNcc(fc, sc,
+                     Translation(-crop2.x, -crop2.y) * ScaleHomography(H0, f1x, f1y, f2x, f2y) *
+                         Translation(crop1.x, crop1.y));
+    // The valid pixels of the INPUT image (`second`): a template pixel counts while the warp
+    // maps it onto one, so the overlap follows the warp. A 2-px border of the crop is left out
+    // (interpolation and gradients there would read outside it).
+    cv::Mat valid_c(sc.size(), CV_8U, cv::Scalar(0));
+    valid_c(cv::Rect(2, 2, sc.cols - 4, sc.rows - 4)).setTo(255);
+    cv::Matx33d Hc = Normalised(to_crop);
+    const std::string failed =
+        IterateEcc(PrepareEcc(fc, sc, valid_c), o.iterations, o.epsilon, &Hc);
+    if (!failed.empty()) {
+      r.failure = failed;
+      return r;
+    }
+    for (double v : Hc.val)
       if (!std::isfinite(v)) {
         r.failure = "ECC gave a non-finite warp";
         return r;
       }
+    if (level == 0) r.ncc_after = OverlapNcc(fc, sc, Hc);
+    const cv::Matx33d Hn =
+        Normalised(Translation(crop2.x, crop2.y) * Hc * Translation(-crop1.x, -crop1.y));
     H = ScaleHomography(Hn, 1 / f1x, 1 / f1y, 1 / f2x, 1 / f2y);
-    if (level == 0) r.ncc_after = OverlapNcc(f, s, Hn);
   }
   r.H = H;
   r.success = true;

@@ -9,7 +9,7 @@ namespace underloc {
 struct EccOptions {
   int levels = 1;            // pyramid levels, each half the size of the next, >= 1
   int iterations = 10;       // at most, per level
-  double epsilon = 1e-3;     // stop when the update of the warp is smaller
+  double epsilon = 1e-3;     // stop when the correlation coefficient gains less
   int max_long_side = 1024;  // the finest level is shrunk to fit this long side
   // Both images are high-passed first (minus their Gaussian blur of this sigma, finest-level
   // pixels, scaled with the level): illumination that moves with the camera (vignetting, a
@@ -25,15 +25,19 @@ struct EccResult {
   double ncc_after = 0;   // the same with the refined H
 };
 
-// Maximises the enhanced correlation coefficient (cv::findTransformECC, MOTION_HOMOGRAPHY)
-// between `first` and `second` warped by H, starting from H0, on the pixels of `first` that H0
-// maps inside `second`, coarse to fine. Both images are 8-bit single channel. Never throws for
-// data problems (no overlap, no convergence): success = false with a reason.
+// Maximises the enhanced correlation coefficient between `first` and `second` warped by H,
+// starting from H0, on the pixels of `first` that H maps inside `second`, coarse to fine: the
+// algorithm of cv::findTransformECC with MOTION_HOMOGRAPHY (Evangelidis and Psarakis, 2008: the
+// same smoothing, mask, update and stopping rule), each iteration made in one pass over the
+// overlap's pixels with exact bilinear sampling. Both images are 8-bit single channel. Never
+// throws for data problems (no overlap, no convergence): success = false with a reason.
+// Deterministic whatever the number of OpenCV threads.
 EccResult RefineHomographyEcc(const cv::Mat& first, const cv::Mat& second, const cv::Matx33d& H0,
                               const EccOptions& options = {});
 
-// Zero-mean normalised cross-correlation of `first` and `second` warped into it by H, over the
-// pixels of `first` whose image lies inside `second` with a margin of 2 px; 0 without overlap.
+// Zero-mean normalised cross-correlation of `first` and `second` warped into it by H (bilinear),
+// over the pixels of `first` whose image lies inside `second` with a margin of 2 px; 0 with fewer
+// than 16 such pixels.
 // Images of one type, 8-bit or 32-bit float, single channel.
 double OverlapNcc(const cv::Mat& first, const cv::Mat& second, const cv::Matx33d& H);
 

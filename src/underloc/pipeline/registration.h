@@ -22,13 +22,14 @@ struct RefineOptions {
   bool full_resolution = true;
   int full_resolution_keypoints = 4096;  // strongest kept per image at full resolution, >= 16
   // Dense photometric alignment of the two grey images on their overlap: "ecc"
-  // (cv::findTransformECC, MOTION_HOMOGRAPHY, coarse to fine) or "none".
+  // (geometry/photometric.h: cv::findTransformECC's algorithm, MOTION_HOMOGRAPHY, coarse to fine)
+  // or "none".
   std::string photometric = "ecc";
   // Pyramid levels (halving), the finest at original resolution. One: the feature estimate is
   // already within a pixel, and coarse levels of partially overlapping pairs can drift.
   int ecc_levels = 1;
   int ecc_iterations = 10;       // at most, per level, in [1, 1000]
-  double ecc_epsilon = 1e-3;     // stop when the parameter update is smaller, > 0
+  double ecc_epsilon = 1e-3;     // stop when the correlation coefficient gains less, > 0
   int ecc_max_long_side = 1024;  // the finest level is shrunk to fit this long side (>= 64)
   // High-pass both images first (EccOptions::highpass_sigma, finest-level pixels, >= 0; 0 off).
   double ecc_highpass_sigma = 8.0;
