@@ -2,6 +2,7 @@
 // homographies: the same index queried with the refinement steps switched on one at a time.
 //
 //   build/bench/bench_refine [preset] [seed] [images_per_visit] [size_m] [threads] [out_dir]
+//                            [ecc_epsilon] [ecc_iterations] [ecc_levels]
 //
 // Prints one row per configuration: queries accepted, how many of those are correct (corner error
 // < 10 px), corner error median / p90 of all accepted, how many were refined / used the fallback,
@@ -37,6 +38,11 @@ int main(int argc, char** argv) {
   const double size_m = argc > 4 ? std::atof(argv[4]) : 8;
   const int threads = argc > 5 ? std::atoi(argv[5]) : 2;
   const fs::path out = argc > 6 ? fs::path(argv[6]) : fs::path("refine-bench");
+  RefineOptions refine;  // the defaults, but for the ECC settings given
+  if (argc > 7) refine.ecc_epsilon = std::atof(argv[7]);
+  if (argc > 8) refine.ecc_iterations = std::atoi(argv[8]);
+  if (argc > 9) refine.ecc_levels = std::atoi(argv[9]);
+  refine.Check();
   simulate::SimulatorOptions so = simulate::PresetOptions(preset);
   so.seed = seed;
   so.site.size_m = size_m;
@@ -72,6 +78,7 @@ int main(int argc, char** argv) {
     qo.quiet = true;
     qo.threads = threads;
     qo.parallel = "within";  // latency: one query at a time on all threads
+    qo.registration.refine = refine;
     qo.registration.refine.full_resolution = c.full;
     qo.registration.refine.photometric = c.photometric;
     qo.registration.refine.fallback = c.fallback;
