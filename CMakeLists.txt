@@ -71,6 +71,10 @@ if(UNDERLOC_BUILD_PYTHON)
 endif()
 # The fuzzers' seed writer (every build), and with UNDERLOC_BUILD_FUZZERS the fuzz targets.
 add_subdirectory(fuzz)
+# Checks of the sanitized builds themselves (that their suppressions hide nothing of ours).
+if(UNDERLOC_SANITIZE AND UNDERLOC_BUILD_TESTS)
+  add_subdirectory(tests/sanitizers)
+endif()
 
 # Targets made without the underloc_add_* helpers (the CLI, benchmarks, the Python module) get the
 # same private definitions as the libraries they link.

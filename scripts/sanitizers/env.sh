@@ -8,6 +8,12 @@ if [ -x /usr/lib/llvm-14/bin/llvm-symbolizer ]; then
 fi
 export ASAN_OPTIONS="detect_leaks=1:check_initialization_order=1:strict_init_order=1"
 export LSAN_OPTIONS="suppressions=$sup/lsan.supp:print_suppressions=0"
+# clang's OpenMP runtime loses the descriptors of a "hot team" (the threads it keeps ready for
+# the next parallel region) when a later region asks for another number of threads; LeakSanitizer
+# reports them at exit (e.g. geometry/homography_test, 4 320 bytes in 3 allocations). Without hot
+# teams nothing is lost, and no suppression has to name libomp, which would hide our own leaks
+# inside parallel regions too (tests/sanitizers checks that those are reported).
+export KMP_HOT_TEAMS_MAX_LEVEL=0
 export UBSAN_OPTIONS="print_stacktrace=1:halt_on_error=1:suppressions=$sup/ubsan.supp"
 export TSAN_OPTIONS="halt_on_error=1:ignore_noninstrumented_modules=1:second_deadlock_stack=1:suppressions=$sup/tsan.supp"
 unset sup
