@@ -129,8 +129,9 @@ EccImages PrepareEcc(const cv::Mat& tmpl, const cv::Mat& input, const cv::Mat& i
 
 // The Jacobian of the warped input with respect to the 8 parameters at template pixel (x, y) is
 // J = (x u, y u, a, c) with u = (a, c, d), (a, c) the input's gradient divided by the warp's
-// denominator and d = -(X a + Y c) at the warped point (X, Y). A row of fixed y is summed as
-// products of u's components weighted by 1, x and x^2, and turned into the sums of J after.
+// denominator and d = -(X a + Y c) at the warped point (X, Y). A row segment (fixed y,
+// one tile's columns) is summed as products of u's components weighted by 1, x and x^2, and
+// turned into the sums of J after.
 constexpr int kPair[3][3] = {{0, 1, 2}, {1, 3, 4}, {2, 4, 5}};  // u_i u_j -> 6 products
 
 // Per-row sums of the valid pixels gathered by AccumulateEcc (x, t, i and u = (a, c, d)), in
@@ -349,9 +350,10 @@ cv::Matx33d ScaleHomography(const cv::Matx33d& H, double s1x, double s1y, double
 }
 
 double OverlapNcc(const cv::Mat& first, const cv::Mat& second, const cv::Matx33d& H) {
-  cv::Mat a, b;
-  first.convertTo(a, CV_32F);
-  second.convertTo(b, CV_32F);
+  // Float views as they are (the refinement passes its high-passed float images), else copies.
+  cv::Mat a = first, b = second;
+  if (a.type() != CV_32F) first.convertTo(a, CV_32F);
+  if (b.type() != CV_32F) second.convertTo(b, CV_32F);
   // Pixels of `first` whose image lies inside `second` with a 2-px margin.
   const double xmax = b.cols - 3, ymax = b.rows - 3;
   double n = 0, sa = 0, sb = 0, saa = 0, sbb = 0, sab = 0;
