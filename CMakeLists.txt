@@ -22,6 +22,16 @@ set(UNDERLOC_TEST_TIMEOUT 900 CACHE STRING "ctest time limit per test (s)")
 set(UNDERLOC_TEST_OPTIMIZATION "-O1" CACHE STRING "Compiler flags of the test files in optimised builds")
 
 add_compile_options(-Wall -Wextra -Wpedantic)
+# LLVM's linker, where the compiler can drive it: a cold build links about 60 executables against
+# the stage libraries, and lld links each 3-4x faster than GNU ld (docs/reliability.md).
+option(UNDERLOC_USE_LLD "Link with lld (-fuse-ld=lld) when the compiler accepts it" ON)
+if(UNDERLOC_USE_LLD)
+  include(CheckLinkerFlag)
+  check_linker_flag(CXX "-fuse-ld=lld" UNDERLOC_HAVE_LLD)
+  if(UNDERLOC_HAVE_LLD)
+    add_link_options(-fuse-ld=lld)
+  endif()
+endif()
 if(UNDERLOC_WERROR)
   add_compile_options(-Werror)
 endif()
