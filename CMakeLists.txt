@@ -16,10 +16,18 @@ option(UNDERLOC_BUILD_PYTHON "Build the Python module (python/) when pybind11 is
 option(UNDERLOC_BUILD_FUZZERS "Build the libFuzzer targets under fuzz/ (clang only)" OFF)
 # Per-test time limit of ctest, in seconds (a TSan build runs the CLI tests 10-30x slower).
 set(UNDERLOC_TEST_TIMEOUT 900 CACHE STRING "ctest time limit per test (s)")
-# Optimisation of the GoogleTest files in Release builds (empty: the build type's). Their
-# GoogleTest and JSON templates are about half of a cold build's compile time, and -O1 compiles
-# them about 30 % faster than -O3; the libraries they test are built as the build type says.
-set(UNDERLOC_TEST_OPTIMIZATION "-O1" CACHE STRING "Compiler flags of the test files in optimised builds")
+# Optimisation of the GoogleTest files (empty: the build type's). Their GoogleTest and JSON
+# templates are about half of a cold build's compile time: -O1 compiles them about 30 % faster
+# than -O3, which is the default of optimised builds; the sanitizer build sets -O0
+# (scripts/sanitizers/asan-build.sh), which halves their compile time under clang's sanitizers.
+# The libraries they test are built as the build type says.
+if(CMAKE_BUILD_TYPE MATCHES "^(Release|RelWithDebInfo|MinSizeRel)$")
+  set(_underloc_test_optimization "-O1")
+else()
+  set(_underloc_test_optimization "")
+endif()
+set(UNDERLOC_TEST_OPTIMIZATION "${_underloc_test_optimization}" CACHE STRING
+    "Compiler flags of the GoogleTest files (empty: the build type's)")
 
 add_compile_options(-Wall -Wextra -Wpedantic)
 # LLVM's linker, where the compiler can drive it: a cold build links about 60 executables against

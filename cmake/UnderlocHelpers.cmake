@@ -25,10 +25,10 @@ function(underloc_add_test test_name)
   add_executable(${target} ${ARG_SOURCES})
   target_link_libraries(${target} PRIVATE ${ARG_DEPS} GTest::gtest GTest::gtest_main)
   target_compile_definitions(${target} PRIVATE ${UNDERLOC_PRIVATE_DEFINITIONS})
-  # The test driver at UNDERLOC_TEST_OPTIMIZATION in optimised builds; the code it tests (the
-  # stage libraries) keeps the build type's level.
-  target_compile_options(${target} PRIVATE
-    $<$<CONFIG:Release,RelWithDebInfo,MinSizeRel>:${UNDERLOC_TEST_OPTIMIZATION}>)
+  # The test driver at UNDERLOC_TEST_OPTIMIZATION; the code it tests (the stage libraries)
+  # keeps the build type's level.
+  separate_arguments(test_optimization UNIX_COMMAND "${UNDERLOC_TEST_OPTIMIZATION}")
+  target_compile_options(${target} PRIVATE ${test_optimization})
   target_compile_definitions(${target} PRIVATE
     UNDERLOC_SHARED_DATA="${UNDERLOC_SHARED_DATA}"
     UNDERLOC_CLI_PATH="$<TARGET_FILE_DIR:underloc_cli>/underloc"

@@ -46,19 +46,37 @@ if [ ${#targets[@]} -eq 0 ]; then
     if [[ "$skip" == *" $t "* ]]; then echo "fuzz $t: skipped (FUZZ_SKIP)"; else targets+=("$t"); fi
   done
 fi
-failed=()
-for t in "${targets[@]}"; do
+# FUZZ_JOBS targets (default nproc) run at a time: each libFuzzer run is single-threaded and gets
+# its FUZZ_SECONDS of wall time, so N cores finish the list in about 1/N of the time one would.
+jobs=${FUZZ_JOBS:-$(nproc)}
+fuzz_one() {
+  local t=$1
   mkdir -p "$dir/corpus/$t" "$dir/artifacts/$t"
-  echo "fuzz $t: ${seconds} s"
   # -rss_limit_mb / -malloc_limit_mb: a parser that allocates what a header claims is a finding.
-  if ! "$dir/fuzz/fuzz_$t" -max_total_time="$seconds" -timeout=10 -rss_limit_mb=2560 \
+  if "$dir/fuzz/fuzz_$t" -max_total_time="$seconds" -timeout=10 -rss_limit_mb=2560 \
       -malloc_limit_mb=1024 -print_final_stats=1 -artifact_prefix="$dir/artifacts/$t/" \
       "$dir/corpus/$t" "$dir/seeds/$t" > "$dir/fuzz_$t.log" 2>&1; then
+    echo ok > "$dir/fuzz_$t.status"
+  else
+    echo failed > "$dir/fuzz_$t.status"
+  fi
+}
+running=0
+for t in "${targets[@]}"; do
+  rm -f "$dir/fuzz_$t.status"
+  echo "fuzz $t: ${seconds} s"
+  fuzz_one "$t" &
+  running=$((running + 1))
+  if [ "$running" -ge "$jobs" ]; then wait -n || true; running=$((running - 1)); fi
+done
+wait
+failed=()
+for t in "${targets[@]}"; do
+  if [ "$(cat "$dir/fuzz_$t.status" 2>/dev/null)" != ok ]; then
     tail -n 60 "$dir/fuzz_$t.log" >&2
     failed+=("$t")
   fi
-  grep -E '^stat::(number_of_executed_units|new_units_added):' "$dir/fuzz_$t.log" | tr '\n' ' '
-  echo
+  echo "fuzz $t: $(grep -E '^stat::(number_of_executed_units|new_units_added):' "$dir/fuzz_$t.log" | tr '\n' ' ')"
 done
 if [ ${#failed[@]} -gt 0 ]; then
   echo "fuzzers failed: ${failed[*]} (inputs in $dir/artifacts/)" >&2

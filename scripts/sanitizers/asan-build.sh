@@ -2,7 +2,8 @@
 # use, build-asan/. clang-14, Debug at -O1, with UNDERLOC_BUILD_FUZZERS (libFuzzer's coverage
 # instrumentation in the parsers' sources, cmake/fuzz-coverage-allowlist.txt), so that the same
 # objects serve the sanitized test suite and the libFuzzer targets (fuzz/): one sanitized compile
-# of the project instead of two.
+# of the project instead of two. The GoogleTest files are compiled at -O0
+# (UNDERLOC_TEST_OPTIMIZATION): half their compile time at -O1, and the code they test stays at -O1.
 #   asan_configure [cmake args...]   configure build-asan/ (quiet; its log on failure)
 #   use_pthread_openblas DIR         fetch Debian's pthread OpenBLAS into DIR/openblas-pthread
 #                                    (once) and put it first on LD_LIBRARY_PATH
@@ -13,6 +14,7 @@ asan_configure() {
   cmake -S . -B "$asan_dir" -G Ninja -DCMAKE_BUILD_TYPE=Debug -DCMAKE_CXX_FLAGS_DEBUG="-O1 -g1" \
     -DCMAKE_CXX_COMPILER=clang++-14 -DCMAKE_C_COMPILER=clang-14 \
     -DUNDERLOC_SANITIZE=address,undefined -DUNDERLOC_BUILD_FUZZERS=ON \
+    -DUNDERLOC_TEST_OPTIMIZATION=-O0 \
     -DUNDERLOC_BUILD_PYTHON=OFF -DUNDERLOC_BUILD_BENCHMARKS=OFF "$@" \
     > "$asan_dir/configure.log" 2>&1 || { cat "$asan_dir/configure.log" >&2; return 1; }
 }
