@@ -3,6 +3,7 @@
 #include <gtest/gtest.h>
 
 #include <opencv2/imgproc.hpp>
+#include <opencv2/video/tracking.hpp>
 
 #include "underloc/geometry/homography.h"
 #include "underloc/pipeline/synthetic_views.h"
@@ -52,6 +53,39 @@ TEST(Photometric, EccRecoversTheTruthFromAPerturbedStart) {
   const EccResult d = RefineHomographyEcc(p.first, p.second, start);
   ASSERT_TRUE(d.success) << d.failure;
   EXPECT_LT(MeanCornerError(d.H, p.truth, 640, 480), 0.15);
+}
+
+// RefineHomographyEcc runs cv::findTransformECC's algorithm in its own code. At one level without
+// the high-pass both take the same steps; they differ only in how they sample the input (exact
+// bilinear here, OpenCV's warpPerspective to 1/32 px) and in OpenCV's float accumulation. OpenCV
+// is given the valid region ours uses: the input less a 2-px border.
+TEST(Photometric, EccTakesTheStepsOfOpenCvsFindTransformEcc) {
+  const Pair p = MakePair();
+  const cv::Matx33d start = Similarity(1.5, -1.0, 0.2, 1.003) * p.truth;
+  cv::Mat input_mask(p.second.size(), CV_8U, cv::Scalar(0));
+  input_mask(cv::Rect(2, 2, p.second.cols - 4, p.second.rows - 4)).setTo(255);
+  for (const int iterations : {1, 2, 5}) {
+    SCOPED_TRACE(iterations);
+    EccOptions o;
+    o.levels = 1;
+    o.highpass_sigma = 0;
+    o.iterations = iterations;
+    o.epsilon = 0;  // every iteration runs, in both
+    const EccResult ours = RefineHomographyEcc(p.first, p.second, start, o);
+    ASSERT_TRUE(ours.success) << ours.failure;
+    cv::Mat W(start);
+    W.convertTo(W, CV_32F);
+    cv::findTransformECC(p.first, p.second, W, cv::MOTION_HOMOGRAPHY,
+                         {cv::TermCriteria::COUNT, iterations, 0}, input_mask, 5);
+    cv::Matx33d opencv;
+    for (int r = 0; r < 3; ++r)
+      for (int c = 0; c < 3; ++c) opencv(r, c) = W.at<float>(r, c);
+    const double step = MeanCornerError(ours.H, start, 640, 480);
+    const double apart = MeanCornerError(ours.H, opencv, 640, 480);
+    EXPECT_GT(step, 0.5);  // the iterations moved the corners
+    EXPECT_LT(apart, 0.01 * step) << "ours moved " << step << " px, OpenCV's result is " << apart
+                                  << " px from ours";
+  }
 }
 
 TEST(Photometric, NccIsHighestAtTheTruth) {
