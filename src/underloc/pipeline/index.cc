@@ -9,6 +9,7 @@
 #include <cstdio>
 #include <fstream>
 #include <map>
+#include <numeric>
 #include <opencv2/core/utility.hpp>
 #include <optional>
 
@@ -540,22 +541,33 @@ IndexSummary BuildIndexUnlocked(const std::vector<ImageItem>& images, const fs::
       for (std::size_t g = 0; g < good.size(); ++g)
         if (!encode_errors[g].empty()) throw Error(failed_on(g, encode_errors[g]));
     };
-    if (!pca) {
-      // The rows go straight into global.bin as they are encoded: memory does not grow with
-      // the database.
-      fs::remove(dir / "pca.bin");  // left by an interrupted run with other options
-      MatrixFileWriter out(dir / "global.bin", n, cols, names, prov);
-      out.SetRow(0, first.data());
+    // Describes the images which[k] on opt.threads threads and hands each row to store(k, row);
+    // an image that fails is recorded in encode_errors and the others go on.
+    const auto describe_each = [&](const std::vector<std::size_t>& which, const auto& store) {
+      const auto count = static_cast<std::ptrdiff_t>(which.size());
 #pragma omp parallel for num_threads(opt.threads) schedule(dynamic, 1)
-      for (std::size_t g = 1; g < good.size(); ++g) {
+      for (std::ptrdiff_t k = 0; k < count; ++k) {
+        const std::size_t g = which[static_cast<std::size_t>(k)];
         try {
-          out.SetRow(static_cast<Eigen::Index>(g), checked(describe(g)).data());
+          store(static_cast<std::size_t>(k), checked(describe(g)));
         } catch (const std::exception& e) {
           encode_errors[g] = e.what();
         }
 #pragma omp critical(progress)
         progress.Tick();
       }
+    };
+    if (!pca) {
+      // The rows go straight into global.bin as they are encoded: memory does not grow with
+      // the database.
+      fs::remove(dir / "pca.bin");  // left by an interrupted run with other options
+      MatrixFileWriter out(dir / "global.bin", n, cols, names, prov);
+      out.SetRow(0, first.data());
+      std::vector<std::size_t> rest(good.size() - 1);
+      std::iota(rest.begin(), rest.end(), std::size_t{1});
+      describe_each(rest, [&](std::size_t k, const Eigen::VectorXf& row) {
+        out.SetRow(static_cast<Eigen::Index>(rest[k]), row.data());
+      });
       progress.Finish();
       throw_first_error();
       out.Commit();
@@ -574,16 +586,10 @@ IndexSummary BuildIndexUnlocked(const std::vector<ImageItem>& images, const fs::
       }
       RowMatrixXf train(m, cols);
       train.row(0) = first.transpose();
-#pragma omp parallel for num_threads(opt.threads) schedule(dynamic, 1)
-      for (Eigen::Index i = 1; i < m; ++i) {
-        try {
-          train.row(i) = checked(describe(sample[i])).transpose();
-        } catch (const std::exception& e) {
-          encode_errors[sample[i]] = e.what();
-        }
-#pragma omp critical(progress)
-        progress.Tick();
-      }
+      describe_each(std::vector<std::size_t>(sample.begin() + 1, sample.end()),
+                    [&](std::size_t k, const Eigen::VectorXf& row) {
+                      train.row(static_cast<Eigen::Index>(k) + 1) = row.transpose();
+                    });
       throw_first_error();
       const auto whitening = PcaWhitening::Train(train, opt.pca);
       whitening.Write(dir / "pca.bin", prov);
@@ -591,21 +597,17 @@ IndexSummary BuildIndexUnlocked(const std::vector<ImageItem>& images, const fs::
       MatrixFileWriter out(dir / "global.bin", n, whitening.dim(), names, prov);
       for (Eigen::Index b0 = 0; b0 < n; b0 += block_rows) {
         RowMatrixXf block(std::min(block_rows, n - b0), cols);
-#pragma omp parallel for num_threads(opt.threads) schedule(dynamic, 1)
+        std::vector<std::size_t> todo;  // the block's rows not described for the training
         for (Eigen::Index j = 0; j < block.rows(); ++j) {
           const auto g = static_cast<std::size_t>(b0 + j);
-          if (slot[g] >= 0) {
+          if (slot[g] >= 0)
             block.row(j) = train.row(slot[g]);
-            continue;
-          }
-          try {
-            block.row(j) = checked(describe(g)).transpose();
-          } catch (const std::exception& e) {
-            encode_errors[g] = e.what();
-          }
-#pragma omp critical(progress)
-          progress.Tick();
+          else
+            todo.push_back(g);
         }
+        describe_each(todo, [&](std::size_t k, const Eigen::VectorXf& row) {
+          block.row(static_cast<Eigen::Index>(todo[k]) - b0) = row.transpose();
+        });
         throw_first_error();
         const RowMatrixXf projected = whitening.ApplyRows(block);
         out.SetRows(b0, projected.rows(), projected.data());
