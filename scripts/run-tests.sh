@@ -4,7 +4,8 @@
 #   1. the Release build (build/) and its whole suite;
 #   2. the ASan + UBSan build (build-asan/) and the suite again, without the three tests labelled
 #      long (scripts/run-sanitizers.sh --quick; they run under ASan by scripts/run-sanitizers.sh);
-#   3. the libFuzzer targets, one per parser, FUZZ_SECONDS (10) each (scripts/run-fuzzers.sh).
+#   3. the libFuzzer targets, one per parser, FUZZ_SECONDS (10) each, one per core at a time
+#      (scripts/run-fuzzers.sh).
 # The TSan run has its own command (scripts/run-sanitizers.sh thread; docs/reliability.md).
 # Each step prints its wall time; the measured total is in docs/reliability.md.
 #   scripts/run-tests.sh --release-only   step 1 alone (a quick local check, not what CI runs)
