@@ -3,9 +3,10 @@
 #include <algorithm>
 #include <array>
 #include <cmath>
-#include <opencv2/core/utility.hpp>
 #include <opencv2/imgproc.hpp>
 #include <vector>
+
+#include "underloc/core/parallel_for.h"
 
 namespace underloc {
 namespace {
@@ -201,7 +202,7 @@ EccSums AccumulateEcc(const EccImages& e, const cv::Matx33d& W) {
   const int bands = (rows + kBand - 1) / kBand;
   std::vector<EccSums> part(static_cast<std::size_t>(bands));
   const double xmax = e.input.cols - 1, ymax = e.input.rows - 1;
-  cv::parallel_for_(cv::Range(0, bands), [&](const cv::Range& r) {
+  ParallelFor(cv::Range(0, bands), [&](const cv::Range& r) {
     // The valid pixels of one row: x, template, warped input, u.
     std::vector<float> buf(6 * static_cast<std::size_t>(cols));
     float* bx = buf.data();
