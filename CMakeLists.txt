@@ -16,22 +16,16 @@ option(UNDERLOC_BUILD_PYTHON "Build the Python module (python/) when pybind11 is
 option(UNDERLOC_BUILD_FUZZERS "Build the libFuzzer targets under fuzz/ (clang only)" OFF)
 # Per-test time limit of ctest, in seconds (a TSan build runs the CLI tests 10-30x slower).
 set(UNDERLOC_TEST_TIMEOUT 900 CACHE STRING "ctest time limit per test (s)")
-# Optimisation of the GoogleTest files (empty: the build type's). Their GoogleTest and JSON
-# templates are about half of a cold build's compile time: -O1 compiles them about 30 % faster
-# than -O3, which is the default of optimised builds; the sanitizer build sets -O0
-# (scripts/sanitizers/asan-build.sh), which halves their compile time under clang's sanitizers.
-# The libraries they test are built as the build type says.
-if(CMAKE_BUILD_TYPE MATCHES "^(Release|RelWithDebInfo|MinSizeRel)$")
-  set(_underloc_test_optimization "-O1")
-else()
-  set(_underloc_test_optimization "")
-endif()
-set(UNDERLOC_TEST_OPTIMIZATION "${_underloc_test_optimization}" CACHE STRING
-    "Compiler flags of the GoogleTest files (empty: the build type's)")
+# Optimisation of the GoogleTest files. Their GoogleTest and JSON templates are about half of a
+# cold build's compile time, so optimised builds compile them at -O1, and the sanitizer build
+# passes -O0 (scripts/sanitizers/asan-build.sh; measured in docs/reliability.md). The libraries
+# they test are built as the build type says. Empty: -O1 in optimised builds, else the build
+# type's flags.
+set(UNDERLOC_TEST_OPTIMIZATION "" CACHE STRING "Compiler flags of the GoogleTest files")
 
 add_compile_options(-Wall -Wextra -Wpedantic)
 # LLVM's linker, where the compiler can drive it: a cold build links about 60 executables against
-# the stage libraries, and lld links each 3-4x faster than GNU ld (docs/reliability.md).
+# the stage libraries, which lld does several times faster than GNU ld (docs/reliability.md).
 option(UNDERLOC_USE_LLD "Link with lld (-fuse-ld=lld) when the compiler accepts it" ON)
 if(UNDERLOC_USE_LLD)
   include(CheckLinkerFlag)

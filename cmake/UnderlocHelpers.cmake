@@ -25,9 +25,13 @@ function(underloc_add_test test_name)
   add_executable(${target} ${ARG_SOURCES})
   target_link_libraries(${target} PRIVATE ${ARG_DEPS} GTest::gtest GTest::gtest_main)
   target_compile_definitions(${target} PRIVATE ${UNDERLOC_PRIVATE_DEFINITIONS})
-  # The test driver at UNDERLOC_TEST_OPTIMIZATION; the code it tests (the stage libraries)
-  # keeps the build type's level.
-  separate_arguments(test_optimization UNIX_COMMAND "${UNDERLOC_TEST_OPTIMIZATION}")
+  # The test driver at UNDERLOC_TEST_OPTIMIZATION (empty: -O1 in optimised builds); the code it
+  # tests (the stage libraries) keeps the build type's level.
+  if(UNDERLOC_TEST_OPTIMIZATION)
+    separate_arguments(test_optimization UNIX_COMMAND "${UNDERLOC_TEST_OPTIMIZATION}")
+  else()
+    set(test_optimization $<$<CONFIG:Release,RelWithDebInfo,MinSizeRel>:-O1>)
+  endif()
   target_compile_options(${target} PRIVATE ${test_optimization})
   target_compile_definitions(${target} PRIVATE
     UNDERLOC_SHARED_DATA="${UNDERLOC_SHARED_DATA}"

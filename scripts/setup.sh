@@ -6,7 +6,7 @@ set -euo pipefail
 
 PACKAGES=(
   build-essential cmake ninja-build pkg-config git ca-certificates
-  lld                      # links the ~60 executables 3-4x faster than GNU ld (UNDERLOC_USE_LLD)
+  lld                      # links the ~60 executables faster than GNU ld (UNDERLOC_USE_LLD)
   libopencv-dev            # image I/O, SIFT/ORB/AKAZE, MAGSAC++ homography, warping
   libeigen3-dev            # GEMM for exact retrieval, k-means, VLAD
   libopenblas-openmp-dev   # BLAS behind Eigen's large products (runtime CPU dispatch)

@@ -3,7 +3,7 @@
 # instrumentation in the parsers' sources, cmake/fuzz-coverage-allowlist.txt), so that the same
 # objects serve the sanitized test suite and the libFuzzer targets (fuzz/): one sanitized compile
 # of the project instead of two. The GoogleTest files are compiled at -O0
-# (UNDERLOC_TEST_OPTIMIZATION): half their compile time at -O1, and the code they test stays at -O1.
+# (UNDERLOC_TEST_OPTIMIZATION), which compiles faster; the code they test stays at -O1.
 #   asan_configure [cmake args...]   configure build-asan/ (quiet; its log on failure)
 #   use_pthread_openblas DIR         fetch Debian's pthread OpenBLAS into DIR/openblas-pthread
 #                                    (once) and put it first on LD_LIBRARY_PATH

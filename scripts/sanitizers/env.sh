@@ -16,9 +16,8 @@ export LSAN_OPTIONS="suppressions=$sup/lsan.supp:print_suppressions=0"
 export KMP_HOT_TEAMS_MAX_LEVEL=0
 # Threads that wait for work sleep instead of spinning: the sanitized suite runs two tests at a
 # time on two cores, and the spinning workers of libomp (its default spins 200 ms) and of the
-# pthread OpenBLAS (sched_yield for 2^28 cycles) took CPU from the other test. On
-# `Cli.BenchProtocolsSetTheirSettings` under ASan alone: user + sys 166.6 -> 124.3 s, wall
-# 127.4 -> 118.7 s (docs/reliability.md).
+# pthread OpenBLAS (sched_yield for 2^28 cycles) took CPU from the other test (measured in
+# docs/reliability.md).
 export OMP_WAIT_POLICY=passive OPENBLAS_THREAD_TIMEOUT=4
 export UBSAN_OPTIONS="print_stacktrace=1:halt_on_error=1:suppressions=$sup/ubsan.supp"
 export TSAN_OPTIONS="halt_on_error=1:ignore_noninstrumented_modules=1:second_deadlock_stack=1:suppressions=$sup/tsan.supp"

@@ -2,6 +2,7 @@
 
 #include <gtest/gtest.h>
 
+#include <cstdio>
 #include <opencv2/imgproc.hpp>
 #include <opencv2/video/tracking.hpp>
 
@@ -82,6 +83,9 @@ TEST(Photometric, EccTakesTheStepsOfOpenCvsFindTransformEcc) {
       for (int c = 0; c < 3; ++c) opencv(r, c) = W.at<float>(r, c);
     const double step = MeanCornerError(ours.H, start, 640, 480);
     const double apart = MeanCornerError(ours.H, opencv, 640, 480);
+    // The figures docs/benchmarks.md quotes.
+    std::printf("ECC vs OpenCV, %d iterations: corners moved %.4f px, results %.5f px apart\n",
+                iterations, step, apart);
     EXPECT_GT(step, 0.5);  // the iterations moved the corners
     EXPECT_LT(apart, 0.01 * step) << "ours moved " << step << " px, OpenCV's result is " << apart
                                   << " px from ours";

@@ -541,15 +541,15 @@ IndexSummary BuildIndexUnlocked(const std::vector<ImageItem>& images, const fs::
       for (std::size_t g = 0; g < good.size(); ++g)
         if (!encode_errors[g].empty()) throw Error(failed_on(g, encode_errors[g]));
     };
-    // Describes the images which[k] on opt.threads threads and hands each row to store(k, row);
-    // an image that fails is recorded in encode_errors and the others go on.
+    // Describes the images `which` (indices into `good`) on opt.threads threads and hands each
+    // row to store(g, row); an image that fails is recorded in encode_errors and the others go on.
     const auto describe_each = [&](const std::vector<std::size_t>& which, const auto& store) {
       const auto count = static_cast<std::ptrdiff_t>(which.size());
 #pragma omp parallel for num_threads(opt.threads) schedule(dynamic, 1)
       for (std::ptrdiff_t k = 0; k < count; ++k) {
         const std::size_t g = which[static_cast<std::size_t>(k)];
         try {
-          store(static_cast<std::size_t>(k), checked(describe(g)));
+          store(g, checked(describe(g)));
         } catch (const std::exception& e) {
           encode_errors[g] = e.what();
         }
@@ -565,8 +565,8 @@ IndexSummary BuildIndexUnlocked(const std::vector<ImageItem>& images, const fs::
       out.SetRow(0, first.data());
       std::vector<std::size_t> rest(good.size() - 1);
       std::iota(rest.begin(), rest.end(), std::size_t{1});
-      describe_each(rest, [&](std::size_t k, const Eigen::VectorXf& row) {
-        out.SetRow(static_cast<Eigen::Index>(rest[k]), row.data());
+      describe_each(rest, [&](std::size_t g, const Eigen::VectorXf& row) {
+        out.SetRow(static_cast<Eigen::Index>(g), row.data());
       });
       progress.Finish();
       throw_first_error();
@@ -586,10 +586,9 @@ IndexSummary BuildIndexUnlocked(const std::vector<ImageItem>& images, const fs::
       }
       RowMatrixXf train(m, cols);
       train.row(0) = first.transpose();
-      describe_each(std::vector<std::size_t>(sample.begin() + 1, sample.end()),
-                    [&](std::size_t k, const Eigen::VectorXf& row) {
-                      train.row(static_cast<Eigen::Index>(k) + 1) = row.transpose();
-                    });
+      describe_each(
+          std::vector<std::size_t>(sample.begin() + 1, sample.end()),
+          [&](std::size_t g, const Eigen::VectorXf& row) { train.row(slot[g]) = row.transpose(); });
       throw_first_error();
       const auto whitening = PcaWhitening::Train(train, opt.pca);
       whitening.Write(dir / "pca.bin", prov);
@@ -605,8 +604,8 @@ IndexSummary BuildIndexUnlocked(const std::vector<ImageItem>& images, const fs::
           else
             todo.push_back(g);
         }
-        describe_each(todo, [&](std::size_t k, const Eigen::VectorXf& row) {
-          block.row(static_cast<Eigen::Index>(todo[k]) - b0) = row.transpose();
+        describe_each(todo, [&](std::size_t g, const Eigen::VectorXf& row) {
+          block.row(static_cast<Eigen::Index>(g) - b0) = row.transpose();
         });
         throw_first_error();
         const RowMatrixXf projected = whitening.ApplyRows(block);
