@@ -16,3 +16,6 @@ target_link_libraries(bench_search PRIVATE underloc_retrieval OpenMP::OpenMP_CXX
 # Final registration (refinement steps) on a simulated survey against the exact truth.
 add_executable(bench_refine refine_bench.cc)
 target_link_libraries(bench_refine PRIVATE underloc_pipeline underloc_simulate)
+# Default change detector against the simulator's change masks, pair by pair, on demo outputs.
+add_executable(bench_change_accuracy change_accuracy.cc)
+target_link_libraries(bench_change_accuracy PRIVATE underloc_change underloc_simulate)

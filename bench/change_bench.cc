@@ -1,6 +1,7 @@
 // Speed of the change stage on a 640x480 pair (the paper's working resolution):
-// warp + IoU + SSIM, the full CompareRegisteredPair, the classical segmenter and the host-side
-// SAM2 automatic-mask-generator loop around a fake decoder (model time excluded).
+// warp + IoU + SSIM, the full CompareRegisteredPair, the default change detector, the classical
+// segmenter and the host-side SAM2 automatic-mask-generator loop around a fake decoder (model time
+// excluded).
 // Link: underloc_change benchmark::benchmark_main.
 #include <benchmark/benchmark.h>
 
@@ -11,6 +12,7 @@
 #include "underloc/change/amg.h"
 #include "underloc/change/classical.h"
 #include "underloc/change/compare.h"
+#include "underloc/change/detect.h"
 
 namespace {
 using namespace underloc::change;
@@ -86,6 +88,17 @@ void BM_CompareRegisteredPair(benchmark::State& st) {
   }
 }
 BENCHMARK(BM_CompareRegisteredPair)->Unit(benchmark::kMillisecond);
+
+// The default change detector alone on the warped pair; argument = DetectOptions::refit_passes.
+void BM_DetectChange(benchmark::State& st) {
+  const auto& d = Data();
+  const cv::Mat warped = WarpLinear(d.q, d.H, kSize);
+  const cv::Mat overlap = WarpedFrameMask(kSize, d.H, kSize);
+  DetectOptions o;
+  o.refit_passes = static_cast<int>(st.range(0));
+  for (auto _ : st) benchmark::DoNotOptimize(DetectChange(d.d, warped, overlap, o).changed_px);
+}
+BENCHMARK(BM_DetectChange)->Arg(0)->Arg(1)->Unit(benchmark::kMillisecond);
 
 void BM_CompareWithLabelMaps(benchmark::State& st) {
   const auto& d = Data();

@@ -41,6 +41,10 @@ void DetectOptions::Check() const {
   if (min_region_px < 0) fail("min_region_px must be >= 0");
   if (!(min_region_m2 >= 0.0) || !std::isfinite(min_region_m2)) fail("min_region_m2 must be >= 0");
   if (max_hole_px < 0) fail("max_hole_px must be >= 0");
+  if (!(local_max_correction >= 0.0 && local_max_correction <= 255.0))
+    fail("local_max_correction must be in [0, 255]");
+  if (refit_passes < 0 || refit_passes > 3) fail("refit_passes must be in 0..3");
+  if (refit_margin_px < 0 || refit_margin_px > 50) fail("refit_margin_px must be in 0..50");
   if (local_window_px < 0 || local_window_px > 4096) fail("local_window_px must be in 0..4096");
   if (!(luminance_weight >= 0.0 && luminance_weight <= 1.0))
     fail("luminance_weight must be in [0, 1]");
@@ -69,7 +73,11 @@ nlohmann::json DetectOptions::ToJson() const {
           {"local_window_px", local_window_px},
           {"luminance_weight", luminance_weight},
           {"first_scale", first_scale},
-          {"structure_weight", structure_weight}};
+          {"structure_weight", structure_weight},
+          {"local_max_correction", local_max_correction},
+          {"refit_passes", refit_passes},
+          {"refit_margin_px", refit_margin_px},
+          {"noise_from_unchanged", noise_from_unchanged}};
 }
 
 DetectOptions DetectOptions::FromJson(const nlohmann::json& j) {
@@ -102,6 +110,10 @@ DetectOptions DetectOptions::FromJson(const nlohmann::json& j) {
   f.Get("luminance_weight", o.luminance_weight);
   f.Get("first_scale", o.first_scale);
   f.Get("structure_weight", o.structure_weight);
+  f.Get("local_max_correction", o.local_max_correction);
+  f.Get("refit_passes", o.refit_passes);
+  f.Get("refit_margin_px", o.refit_margin_px);
+  f.Get("noise_from_unchanged", o.noise_from_unchanged);
   o.Check();
   return o;
 }
@@ -110,9 +122,10 @@ namespace {
 
 // Monomials x^i y^j (i + j <= degree) of coordinates scaled to [-1, 1].
 void Basis(double x, double y, int degree, std::vector<double>& out) {
+  const double px[4] = {1, x, x * x, x * x * x}, py[4] = {1, y, y * y, y * y * y};  // degree <= 3
   out.clear();
   for (int d = 0; d <= degree; ++d)
-    for (int i = d; i >= 0; --i) out.push_back(std::pow(x, i) * std::pow(y, d - i));
+    for (int i = d; i >= 0; --i) out.push_back(px[i] * py[d - i]);
 }
 
 double Median(std::vector<float> v) {
@@ -331,6 +344,10 @@ void RemoveSmall(cv::Mat& mask, int64_t min_px, int64_t max_hole_px) {
   }
 }
 
+cv::Mat Disk(int radius) {
+  return cv::getStructuringElement(cv::MORPH_ELLIPSE, cv::Size(2 * radius + 1, 2 * radius + 1));
+}
+
 // Otsu's threshold of the values of `score` (clipped to [0, hi]) over `mask`.
 double OtsuThreshold(const cv::Mat& score, const cv::Mat& mask, double hi) {
   constexpr int kBins = 256;
@@ -368,7 +385,8 @@ double OtsuThreshold(const cv::Mat& score, const cv::Mat& mask, double hi) {
 // signed difference q - d over windows of about `window_px` (computed on cells of `cell` pixels,
 // overlap pixels only), bilinearly upsampled and subtracted from q. A median ignores changed
 // regions smaller than half a window.
-void SubtractLocalResidual(cv::Mat& q, const cv::Mat& d, const cv::Mat& inside, int window_px) {
+void SubtractLocalResidual(cv::Mat& q, const cv::Mat& d, const cv::Mat& inside, int window_px,
+                           double max_correction) {
   const int cell = 8;
   const cv::Size small((q.cols + cell - 1) / cell, (q.rows + cell - 1) / cell);
   cv::Mat diff = q - d;
@@ -393,17 +411,116 @@ void SubtractLocalResidual(cv::Mat& q, const cv::Mat& d, const cv::Mat& inside, 
   std::vector<float> v[3];
   for (int cy = 0; cy < small.height; ++cy)
     for (int cx = 0; cx < small.width; ++cx) {
-      for (auto& c : v) c.clear();
-      for (int y = std::max(0, cy - r); y <= std::min(small.height - 1, cy + r); ++y)
-        for (int x = std::max(0, cx - r); x <= std::min(small.width - 1, cx + r); ++x)
-          if (valid.at<uchar>(y, x))
-            for (int c = 0; c < 3; ++c) v[c].push_back(cells.at<cv::Vec3f>(y, x)[c]);
+      // Where too few cells around are valid (inside a large region left out of the fit), the
+      // window widens until enough are.
+      for (int rr = r; rr <= 4 * r; rr *= 2) {
+        for (auto& c : v) c.clear();
+        for (int y = std::max(0, cy - rr); y <= std::min(small.height - 1, cy + rr); ++y)
+          for (int x = std::max(0, cx - rr); x <= std::min(small.width - 1, cx + rr); ++x)
+            if (valid.at<uchar>(y, x))
+              for (int c = 0; c < 3; ++c) v[c].push_back(cells.at<cv::Vec3f>(y, x)[c]);
+        if (v[0].size() >= 4) break;
+      }
       if (v[0].size() < 4) continue;
       for (int c = 0; c < 3; ++c) field.at<cv::Vec3f>(cy, cx)[c] = static_cast<float>(Median(v[c]));
     }
+  if (max_correction > 0) {
+    const float m = static_cast<float>(max_correction);
+    field = cv::max(cv::min(field, cv::Scalar::all(m)), cv::Scalar::all(-m));
+  }
   cv::Mat up;
   cv::resize(field, up, cv::Size(small.width * cell, small.height * cell), 0, 0, cv::INTER_LINEAR);
   q -= up(cv::Rect(0, 0, q.cols, q.rows));
+}
+
+}  // namespace
+
+namespace {
+
+// Steps 1 and 2: the query normalised to the database image by fits on the pixels of `fit`, the
+// colour (and structure) z-scores under noise models estimated on the pixels of `noise`.
+void ScorePass(const cv::Mat& qf, const cv::Mat& df, const cv::Mat& inside, const cv::Mat& fit,
+               const cv::Mat& noise, const DetectOptions& o, DetectResult& r) {
+  cv::Mat qn;
+  r.norm_inlier_fraction = NormaliseRadiometry(qf, df, fit, o, qn);
+  if (o.local_window_px > 0)
+    SubtractLocalResidual(qn, df, fit, o.local_window_px, o.local_max_correction);
+  // Outside the overlap the query takes the database image's values: no difference there, so
+  // filters reaching over the overlap border see no spurious change.
+  df.copyTo(qn, inside == 0);
+  qn.convertTo(r.query_normalised, CV_8UC3);
+  r.query_normalised.setTo(cv::Scalar::all(0), inside == 0);
+
+  // Both images are low-passed first: texture aliasing (resampling, blur and noise that differ
+  // between the visits) averages out, region-level colour changes stay.
+  const int t = static_cast<int>(std::lround(o.tolerance_px));
+  cv::Mat ql = qn, dl = df;
+  if (o.colour_sigma_px > 0) {
+    cv::GaussianBlur(qn, ql, cv::Size(), o.colour_sigma_px, o.colour_sigma_px, cv::BORDER_REFLECT);
+    cv::GaussianBlur(df, dl, cv::Size(), o.colour_sigma_px, o.colour_sigma_px, cv::BORDER_REFLECT);
+  }
+  const cv::Mat colour = ColourDistance(dl, ql, t, o.luminance_weight);
+  NoiseModel(colour, noise, 1.0, r.noise_colour_median, r.noise_colour_sigma);
+  cv::Mat z = (colour - r.noise_colour_median) / r.noise_colour_sigma;
+
+  if (o.scales > 0) {
+    cv::Mat gq, gd;
+    cv::transform(qn, gq, cv::Matx13f(0.114f, 0.587f, 0.299f));
+    cv::transform(df, gd, cv::Matx13f(0.114f, 0.587f, 0.299f));
+    cv::Mat structure = cv::Mat::zeros(df.size(), CV_32F);
+    for (int s = 0; s < o.first_scale + o.scales; ++s) {
+      if (s > 0) {
+        cv::pyrDown(gq, gq);
+        cv::pyrDown(gd, gd);
+      }
+      if (s < o.first_scale) continue;
+      cv::Mat ds = StructureDissimilarity(gq, gd, o.ssim_sigma_px, o.ssim_c2);
+      if (s > 0) cv::resize(ds, ds, df.size(), 0, 0, cv::INTER_LINEAR);
+      structure += ds;
+    }
+    structure /= o.scales;
+    NoiseModel(structure, noise, 0.01, r.noise_struct_median, r.noise_struct_sigma);
+    z = cv::max(z,
+                (structure - r.noise_struct_median) * (o.structure_weight / r.noise_struct_sigma));
+  }
+  z.setTo(0.0f, inside == 0);
+  r.score = z;
+}
+
+// Steps 3 and 4: thresholds of r.score, hysteresis and clean-up into r.changed.
+void Segment(const cv::Mat& inside, const DetectOptions& o, DetectResult& r) {
+  const cv::Mat& z = r.score;
+  r.threshold_low = o.z_low;
+  r.threshold_high = o.threshold == ThresholdMethod::kOtsu
+                         ? std::max(o.z_high, OtsuThreshold(z, inside, 4.0 * o.z_high))
+                         : o.z_high;
+  // Hysteresis: connected regions above the low threshold that hold a seed above the high one.
+  const cv::Mat low = (z > r.threshold_low) & inside, high = (z > r.threshold_high) & inside;
+  cv::Mat labels;
+  const int n = cv::connectedComponents(low, labels, 8, CV_32S);
+  std::vector<char> seeded(n, 0);
+  for (int y = 0; y < labels.rows; ++y) {
+    const int* l = labels.ptr<int>(y);
+    const uchar* hp = high.ptr<uchar>(y);
+    for (int x = 0; x < labels.cols; ++x)
+      if (hp[x]) seeded[l[x]] = 1;
+  }
+  cv::Mat mask = cv::Mat::zeros(z.size(), CV_8U);
+  for (int y = 0; y < labels.rows; ++y) {
+    const int* l = labels.ptr<int>(y);
+    uchar* m = mask.ptr<uchar>(y);
+    for (int x = 0; x < labels.cols; ++x)
+      if (l[x] > 0 && seeded[l[x]]) m[x] = 255;
+  }
+  if (o.open_radius_px > 0) cv::morphologyEx(mask, mask, cv::MORPH_OPEN, Disk(o.open_radius_px));
+  if (o.close_radius_px > 0) cv::morphologyEx(mask, mask, cv::MORPH_CLOSE, Disk(o.close_radius_px));
+  mask &= inside;
+  RemoveSmall(mask, r.min_region_px, o.max_hole_px);
+  mask &= inside;
+  r.changed = mask;
+  r.changed_px = cv::countNonZero(mask);
+  cv::Mat l2;
+  r.regions = cv::connectedComponents(mask, l2, 8, CV_32S) - 1;
 }
 
 }  // namespace
@@ -430,84 +547,21 @@ DetectResult DetectChange(const cv::Mat& db_bgr, const cv::Mat& query_warped_bgr
   cv::Mat qf, df;
   query_warped_bgr.convertTo(qf, CV_32FC3);
   db_bgr.convertTo(df, CV_32FC3);
-  cv::Mat qn;
-  r.norm_inlier_fraction = NormaliseRadiometry(qf, df, inside, o, qn);
-  if (o.local_window_px > 0) SubtractLocalResidual(qn, df, inside, o.local_window_px);
-  // Outside the overlap the query takes the database image's values: no difference there, so
-  // filters reaching over the overlap border see no spurious change.
-  df.copyTo(qn, inside == 0);
-  qn.convertTo(r.query_normalised, CV_8UC3);
-  r.query_normalised.setTo(cv::Scalar::all(0), inside == 0);
-
-  // Both images are low-passed first: texture aliasing (resampling, blur and noise that differ
-  // between the visits) averages out, region-level colour changes stay.
-  const int t = static_cast<int>(std::lround(o.tolerance_px));
-  cv::Mat ql = qn, dl = df;
-  if (o.colour_sigma_px > 0) {
-    cv::GaussianBlur(qn, ql, cv::Size(), o.colour_sigma_px, o.colour_sigma_px, cv::BORDER_REFLECT);
-    cv::GaussianBlur(df, dl, cv::Size(), o.colour_sigma_px, o.colour_sigma_px, cv::BORDER_REFLECT);
+  // The first pass fits the normalisation and the noise model on the whole overlap (robustly);
+  // each refit pass leaves out what the pass before detected, widened by `refit_margin_px`, so
+  // large changes neither bend the normalisation towards themselves nor widen the noise model.
+  cv::Mat fit = inside.clone();  // its own pixels: it is narrowed in place below
+  for (int pass = 0; pass <= o.refit_passes; ++pass) {
+    const cv::Mat& noise = o.noise_from_unchanged ? fit : inside;
+    ScorePass(qf, df, inside, fit, noise, o, r);
+    Segment(inside, o, r);
+    if (pass == o.refit_passes) break;
+    cv::Mat grown;
+    cv::dilate(r.changed, grown, Disk(o.refit_margin_px));
+    fit = inside & (grown == 0);
+    // Too little left to fit: keep this pass's result.
+    if (cv::countNonZero(fit) < cv::countNonZero(inside) / 4) break;
   }
-  const cv::Mat colour = ColourDistance(dl, ql, t, o.luminance_weight);
-  NoiseModel(colour, inside, 1.0, r.noise_colour_median, r.noise_colour_sigma);
-  cv::Mat z = (colour - r.noise_colour_median) / r.noise_colour_sigma;
-
-  if (o.scales > 0) {
-    cv::Mat gq, gd;
-    cv::transform(qn, gq, cv::Matx13f(0.114f, 0.587f, 0.299f));
-    cv::transform(df, gd, cv::Matx13f(0.114f, 0.587f, 0.299f));
-    cv::Mat structure = cv::Mat::zeros(db_bgr.size(), CV_32F);
-    for (int s = 0; s < o.first_scale + o.scales; ++s) {
-      if (s > 0) {
-        cv::pyrDown(gq, gq);
-        cv::pyrDown(gd, gd);
-      }
-      if (s < o.first_scale) continue;
-      cv::Mat ds = StructureDissimilarity(gq, gd, o.ssim_sigma_px, o.ssim_c2);
-      if (s > 0) cv::resize(ds, ds, db_bgr.size(), 0, 0, cv::INTER_LINEAR);
-      structure += ds;
-    }
-    structure /= o.scales;
-    NoiseModel(structure, inside, 0.01, r.noise_struct_median, r.noise_struct_sigma);
-    z = cv::max(z,
-                (structure - r.noise_struct_median) * (o.structure_weight / r.noise_struct_sigma));
-  }
-  z.setTo(0.0f, inside == 0);
-  r.score = z;
-
-  r.threshold_low = o.z_low;
-  r.threshold_high = o.threshold == ThresholdMethod::kOtsu
-                         ? std::max(o.z_high, OtsuThreshold(z, inside, 4.0 * o.z_high))
-                         : o.z_high;
-  // Hysteresis: connected regions above the low threshold that hold a seed above the high one.
-  const cv::Mat low = (z > r.threshold_low) & inside, high = (z > r.threshold_high) & inside;
-  cv::Mat labels;
-  const int n = cv::connectedComponents(low, labels, 8, CV_32S);
-  std::vector<char> seeded(n, 0);
-  for (int y = 0; y < labels.rows; ++y) {
-    const int* l = labels.ptr<int>(y);
-    const uchar* hp = high.ptr<uchar>(y);
-    for (int x = 0; x < labels.cols; ++x)
-      if (hp[x]) seeded[l[x]] = 1;
-  }
-  cv::Mat mask = cv::Mat::zeros(db_bgr.size(), CV_8U);
-  for (int y = 0; y < labels.rows; ++y) {
-    const int* l = labels.ptr<int>(y);
-    uchar* m = mask.ptr<uchar>(y);
-    for (int x = 0; x < labels.cols; ++x)
-      if (l[x] > 0 && seeded[l[x]]) m[x] = 255;
-  }
-  auto disk = [](int radius) {
-    return cv::getStructuringElement(cv::MORPH_ELLIPSE, cv::Size(2 * radius + 1, 2 * radius + 1));
-  };
-  if (o.open_radius_px > 0) cv::morphologyEx(mask, mask, cv::MORPH_OPEN, disk(o.open_radius_px));
-  if (o.close_radius_px > 0) cv::morphologyEx(mask, mask, cv::MORPH_CLOSE, disk(o.close_radius_px));
-  mask &= inside;
-  RemoveSmall(mask, r.min_region_px, o.max_hole_px);
-  mask &= inside;
-  r.changed = mask;
-  r.changed_px = cv::countNonZero(mask);
-  cv::Mat l2;
-  r.regions = cv::connectedComponents(mask, l2, 8, CV_32S) - 1;
   return r;
 }
 

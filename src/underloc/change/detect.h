@@ -13,7 +13,9 @@
 //     pixels whose residual exceeds `norm_reject_sigma` robust standard deviations get no weight,
 //     so the changed regions themselves do not bend the fit. What the polynomial leaves is removed
 //     by a local correction: the per-channel median of the signed difference over windows of
-//     `local_window_px` (a median ignores changed regions smaller than half a window).
+//     `local_window_px` (a median ignores changed regions smaller than half a window), at most
+//     `local_max_correction` grey levels, so that a change larger than the window is not taken
+//     for lighting and subtracted.
 //  2. Per-pixel change score, a z-score under a noise model estimated from the data (median and
 //     1.4826 MAD of the raw score over the overlap, most of which is unchanged):
 //     - colour: both images low-passed (Gaussian `colour_sigma_px`), then the distance of the
@@ -34,6 +36,11 @@
 //     to `max_hole_px` filled, regions smaller than the minimum area removed. The minimum area is
 //     `min_region_m2` when the database image's scale is known (scale_m_per_px > 0), else
 //     `min_region_px`.
+//  5. Refit (`refit_passes` times): steps 1-4 again with the normalisation fitted only where the
+//     pass before found no change (its detection widened by `refit_margin_px`), and, with
+//     `noise_from_unchanged`, the noise model estimated there too: a large change (a bleached
+//     colony, a spreading algae patch) neither bends the normalisation towards itself nor widens
+//     the noise model that its own score is measured against.
 // Deterministic (no randomness).
 #include <cstdint>
 #include <nlohmann/json.hpp>
@@ -50,28 +57,32 @@ ThresholdMethod ParseThresholdMethod(const std::string& name);  // "noise" | "ot
 std::string ThresholdMethodName(ThresholdMethod m);
 
 struct DetectOptions {
-  int norm_degree = 2;             // degree of the gain/offset polynomials, 0..3
-  int norm_iterations = 4;         // IRLS iterations of the normalisation, 1..20
-  double norm_reject_sigma = 2.5;  // residual (robust sigmas) above which a pixel gets no weight
-  int norm_grid_px = 4;            // the fit samples every n-th pixel in x and y, 1..64
-  int local_window_px = 96;        // window of the local median correction, px, 0..4096 (0 = off)
-  double colour_sigma_px = 1.0;    // Gaussian low-pass of both images before the colour score,
-                                   // 0..20 (0 = none)
-  double luminance_weight = 0.5;   // weight of the intensity difference against chromaticity, 0..1
-  double tolerance_px = 1.0;       // registration error tolerated by the colour score, 0..5
-  int scales = 0;                  // pyramid levels of the structural score, 0..5 (0 = off)
-  int first_scale = 1;             // finest pyramid level of the structural score, 0..4
-  double structure_weight = 0.5;   // factor on the structural z-score, 0..1
-  double ssim_sigma_px = 1.5;      // SSIM Gaussian window sigma at each level, 0.5..10
-  double ssim_c2 = 58.5225;        // SSIM's C2 = (0.03 * 255)^2, > 0
+  int norm_degree = 2;              // degree of the gain/offset polynomials, 0..3
+  int norm_iterations = 4;          // IRLS iterations of the normalisation, 1..20
+  double norm_reject_sigma = 2.5;   // residual (robust sigmas) above which a pixel gets no weight
+  int norm_grid_px = 4;             // the fit samples every n-th pixel in x and y, 1..64
+  int local_window_px = 96;         // window of the local median correction, px, 0..4096 (0 = off)
+  double local_max_correction = 5;  // its largest value, grey levels, 0..255 (0 = unbounded)
+  double colour_sigma_px = 1.0;     // Gaussian low-pass of both images before the colour score,
+                                    // 0..20 (0 = none)
+  double luminance_weight = 0.5;    // weight of the intensity difference against chromaticity, 0..1
+  double tolerance_px = 1.0;        // registration error tolerated by the colour score, 0..5
+  int scales = 0;                   // pyramid levels of the structural score, 0..5 (0 = off)
+  int first_scale = 1;              // finest pyramid level of the structural score, 0..4
+  double structure_weight = 0.5;    // factor on the structural z-score, 0..1
+  double ssim_sigma_px = 1.5;       // SSIM Gaussian window sigma at each level, 0.5..10
+  double ssim_c2 = 58.5225;         // SSIM's C2 = (0.03 * 255)^2, > 0
   ThresholdMethod threshold = ThresholdMethod::kOtsu;  // how the high threshold is chosen
   double z_high = 4.0;           // seed threshold (floor of Otsu's), robust sigmas, > 0
-  double z_low = 3.0;            // region-growing threshold, 0 < z_low <= z_high
+  double z_low = 4.0;            // region-growing threshold, 0 < z_low <= z_high
   int open_radius_px = 1;        // opening radius of the clean-up, 0..20
   int close_radius_px = 2;       // closing radius of the clean-up, 0..20
   int64_t min_region_px = 200;   // smallest region kept, pixels, >= 0
   double min_region_m2 = 0.004;  // the same in square metres, used when the scale is known, >= 0
   int64_t max_hole_px = 30;      // holes up to this area are filled, pixels, >= 0
+  int refit_passes = 1;          // passes refitted without the change found before, 0..3
+  int refit_margin_px = 6;       // that change is widened by this much first, px, 0..50
+  bool noise_from_unchanged = true;  // refit passes estimate the noise model without it too
 
   void Check() const;
   nlohmann::json ToJson() const;

@@ -84,6 +84,28 @@ TEST(DetectChange, FindsBleachedDisk) {
   EXPECT_GT(Iou(r.changed, truth), 0.85);
 }
 
+// A change larger than the local correction's window, cut by the frame (a bleached colony filling
+// a corner): the local median alone would take it for lighting; the bounded correction and the
+// refit without the first pass's detection keep it.
+TEST(DetectChange, FindsChangeLargerThanTheLocalWindow) {
+  cv::Mat db = Texture(kSize, 31, {120, 160, 180}, 50);
+  cv::Mat truth = cv::Mat::zeros(kSize, CV_8U);
+  cv::circle(truth, {40, 200}, 80, 255, cv::FILLED);
+  const cv::Mat colony = Texture(kSize, 32, {70, 90, 100}, 50);
+  colony.copyTo(db, truth);
+  cv::Mat query = db.clone();
+  Relight(colony, 1.0, 1.0, {45, 40, 35}).copyTo(query, truth);
+  query = Relight(query, 0.9, 1.05, {6, 0, -4});
+  const cv::Mat overlap(kSize, CV_8U, cv::Scalar(255));
+  const DetectResult r = DetectChange(db, query, overlap, DetectOptions{});
+  DetectOptions single;
+  single.refit_passes = 0;
+  single.local_max_correction = 0;
+  const DetectResult r1 = DetectChange(db, query, overlap, single);
+  EXPECT_GT(Iou(r.changed, truth), 0.9);
+  EXPECT_GT(Iou(r.changed, truth), Iou(r1.changed, truth) + 0.3);
+}
+
 TEST(DetectChange, PureGainAndOffsetIsNoChange) {
   const cv::Mat db = Texture(kSize, 3, {110, 150, 170}, 60);
   const cv::Mat query = Relight(db, 0.7, 1.2, {20, 10, -10});
@@ -171,6 +193,10 @@ TEST(DetectOptions, CheckAndJsonRoundTrip) {
   o.z_high = 6;
   o.min_region_px = 77;
   o.min_region_m2 = 0.02;
+  o.local_max_correction = 12;
+  o.refit_passes = 2;
+  o.refit_margin_px = 3;
+  o.noise_from_unchanged = false;
   const DetectOptions back = DetectOptions::FromJson(o.ToJson());
   EXPECT_EQ(back.ToJson(), o.ToJson());
   EXPECT_EQ(DetectOptions::FromJson(nlohmann::json::object()).ToJson(), DetectOptions{}.ToJson());
@@ -189,6 +215,12 @@ TEST(DetectOptions, CheckAndJsonRoundTrip) {
   bad = {};
   bad.norm_degree = 4;
   ExpectOptionError([&] { bad.Check(); }, "norm_degree");
+  bad = {};
+  bad.refit_passes = 4;
+  ExpectOptionError([&] { bad.Check(); }, "refit_passes");
+  bad = {};
+  bad.local_max_correction = -1;
+  ExpectOptionError([&] { bad.Check(); }, "local_max_correction");
   ChangeOptions co;
   co.detect.min_region_px = -1;
   ExpectOptionError([&] { co.Check(); }, "min_region_px");
