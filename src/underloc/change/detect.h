@@ -40,7 +40,8 @@
 //     pass before found no change (its detection widened by `refit_margin_px`), and, with
 //     `noise_from_unchanged`, the noise model estimated there too: a large change (a bleached
 //     colony, a spreading algae patch) neither bends the normalisation towards itself nor widens
-//     the noise model that its own score is measured against.
+//     the noise model that its own score is measured against. A refit that would keep less than
+//     a quarter of the overlap is not made (the pass before stands).
 // Deterministic (no randomness).
 #include <cstdint>
 #include <nlohmann/json.hpp>
