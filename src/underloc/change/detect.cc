@@ -383,8 +383,8 @@ double OtsuThreshold(const cv::Mat& score, const cv::Mat& mask, double hi) {
 
 // Local correction of what the smooth polynomial normalisation left: the per-channel median of the
 // signed difference q - d over windows of about `window_px` (computed on cells of `cell` pixels,
-// overlap pixels only), bilinearly upsampled and subtracted from q. A median ignores changed
-// regions smaller than half a window.
+// pixels of `inside` only), clipped to +-max_correction (0 = unclipped), bilinearly upsampled and
+// subtracted from q. A median ignores changed regions smaller than half a window.
 void SubtractLocalResidual(cv::Mat& q, const cv::Mat& d, const cv::Mat& inside, int window_px,
                            double max_correction) {
   const int cell = 8;
