@@ -21,6 +21,8 @@
 #include <utility>
 #include <vector>
 
+#include "underloc/change/compare.h"
+#include "underloc/change/detect.h"
 #include "underloc/change/regions.h"
 #include "underloc/core/fs.h"
 #include "underloc/datasets/open_dataset.h"
@@ -665,6 +667,94 @@ PYBIND11_MODULE(underloc, m) {
       "same_ratio=1.05, min_region_px=50, gsd_m_per_px=0, visit_names=[]) -> dict with "
       "regions_csv, transitions_csv, tracks, counts: TagLab-style region tracking over the "
       "visits' class maps (2-D uint8/uint16, one pixel frame; classes = {id: name})");
+
+  m.def(
+      "detect_change",
+      [](const py::array& db, const py::array& query, std::optional<py::array> H,
+         std::optional<py::array> overlap, double scale_m_per_px, const py::kwargs& kwargs) {
+        // Options by their DetectOptions JSON names, e.g. z_low=4.0, threshold="noise".
+        nlohmann::json j = underloc::change::DetectOptions{}.ToJson();
+        std::string unknown, known;
+        for (const auto& [k, _] : j.items()) known += (known.empty() ? "" : ", ") + k;
+        for (const auto& [k, v] : kwargs) {
+          const std::string name = k.cast<std::string>();
+          if (j.contains(name))
+            j[name] = ValueToJson(v, name);
+          else
+            unknown += (unknown.empty() ? "" : ", ") + name;
+        }
+        if (!unknown.empty())
+          throw py::type_error("detect_change() got unexpected keyword argument(s): " + unknown +
+                               " (known: " + known + ")");
+        const auto options = underloc::change::DetectOptions::FromJson(j);
+        py::object keep_db, keep_query;
+        const cv::Mat d = ImageFromArray(db, "db", keep_db);
+        const cv::Mat q = ImageFromArray(query, "query", keep_query);
+        cv::Mat warped = q, valid;
+        if (H) {
+          const auto h = py::array_t<double, py::array::c_style | py::array::forcecast>::ensure(*H);
+          if (!h || h.ndim() != 2 || h.shape(0) != 3 || h.shape(1) != 3)
+            throw py::value_error("H: expected a 3 x 3 array (query -> database image)");
+          cv::Matx33d m;
+          for (int i = 0; i < 9; ++i) m.val[i] = h.data()[i];
+          warped = underloc::change::WarpLinear(q, m, d.size());
+          valid = underloc::change::WarpedFrameMask(q.size(), m, d.size());
+        } else if (q.size() != d.size()) {
+          throw py::value_error(
+              "query: without H it must be already warped into the database image (same size)");
+        } else {
+          valid = cv::Mat(d.size(), CV_8U, cv::Scalar(255));
+        }
+        if (overlap) {
+          if (overlap->ndim() != 2 || overlap->dtype().kind() != 'u' || overlap->itemsize() != 1 ||
+              overlap->shape(0) != d.rows || overlap->shape(1) != d.cols)
+            throw py::value_error("overlap: expected a uint8 array of the database image's size");
+          const auto o = py::array_t<uint8_t, py::array::c_style>::ensure(*overlap);
+          const cv::Mat given(d.rows, d.cols, CV_8U, const_cast<uint8_t*>(o.data()));
+          valid = valid & (given != 0);
+        }
+        underloc::change::DetectResult r;
+        {
+          py::gil_scoped_release release;
+          r = underloc::change::DetectChange(d, warped, valid, options, scale_m_per_px);
+        }
+        auto to_array = [](const cv::Mat& m) {
+          if (m.type() == CV_8U) {
+            py::array_t<uint8_t> a({m.rows, m.cols});
+            for (int y = 0; y < m.rows; ++y)
+              std::copy_n(m.ptr<uint8_t>(y), m.cols, a.mutable_data(y, 0));
+            return py::array(a);
+          }
+          py::array_t<float> a({m.rows, m.cols});
+          for (int y = 0; y < m.rows; ++y)
+            std::copy_n(m.ptr<float>(y), m.cols, a.mutable_data(y, 0));
+          return py::array(a);
+        };
+        py::dict out;
+        out["changed"] = to_array(r.changed);
+        out["score"] = to_array(r.score);
+        out["overlap"] = to_array(valid);
+        out["changed_px"] = r.changed_px;
+        out["regions"] = r.regions;
+        out["threshold_high"] = r.threshold_high;
+        out["threshold_low"] = r.threshold_low;
+        out["noise_median"] = r.noise_colour_median;
+        out["noise_sigma"] = r.noise_colour_sigma;
+        out["min_region_px"] = r.min_region_px;
+        out["norm_inlier_fraction"] = r.norm_inlier_fraction;
+        out["options"] = JsonToPython(options.ToJson());
+        return out;
+      },
+      py::arg("db"), py::arg("query"), py::kw_only(), py::arg("H") = py::none(),
+      py::arg("overlap") = py::none(), py::arg("scale_m_per_px") = 0.0,
+      "detect_change(db, query, *, H=None, overlap=None, scale_m_per_px=0, **options) -> dict\n\n"
+      "The default change detector (docs/change.md) on a registered pair of BGR uint8 images.\n"
+      "With H (3x3, query -> database image) the query is warped into the database image\n"
+      "first; without it the query must already be warped (same size). overlap: uint8 mask of\n"
+      "the database image's size (nonzero = both images see the pixel). Options: the fields of\n"
+      "DetectOptions by name (z_low, z_high, threshold, refit_passes, local_max_correction, ...).\n"
+      "Returns changed (uint8 0/255), score (float32 robust sigmas), overlap, changed_px,\n"
+      "regions, thresholds, the noise model, min_region_px, norm_inlier_fraction, options.");
 
   // ---- benchmark -------------------------------------------------------------------------------
   m.def(

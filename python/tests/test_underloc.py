@@ -277,3 +277,33 @@ def test_track_regions_labels_every_kind_of_change():
         underloc.track_regions([a.astype(np.float32), b], classes={0: "sand", 1: "coral"})
     with pytest.raises(underloc.Error):
         underloc.track_regions([a], classes={0: "sand", 1: "coral"})
+
+
+def test_detect_change_finds_a_bleached_disk_through_h():
+    rng = np.random.default_rng(7)
+    db = np.clip(rng.normal(140, 25, (240, 320, 3)), 0, 255).astype(np.uint8)
+    db = cv2.GaussianBlur(db, (0, 0), 1.5)
+    truth = np.zeros((240, 320), np.uint8)
+    cv2.circle(truth, (200, 120), 40, 255, -1)
+    db[truth > 0] = (db[truth > 0] * 0.5).astype(np.uint8)  # a dark colony
+    seen = db.copy()
+    seen[truth > 0] = np.clip(seen[truth > 0].astype(int) + (90, 80, 70), 0, 255)  # bleached
+    # The query is the database scene shifted by (12, -7): H maps it back.
+    shift = np.float64([[1, 0, 12], [0, 1, -7]])
+    query = cv2.warpAffine(seen, shift, (320, 240), borderMode=cv2.BORDER_REFLECT)
+    H = np.float64([[1, 0, -12], [0, 1, 7], [0, 0, 1]])
+    r = underloc.detect_change(db, query, H=H)
+    inside = r["overlap"] > 0
+    assert inside.sum() == (320 - 12) * (240 - 7)
+    got, want = r["changed"] > 0, (truth > 0) & inside
+    assert (got & want).sum() / (got | want).sum() > 0.85
+    assert r["regions"] == 1
+    assert r["options"]["refit_passes"] == 1
+    strict = underloc.detect_change(db, query, H=H, z_high=30.0, z_low=30.0, threshold="noise")
+    assert strict["changed_px"] < r["changed_px"]
+    with pytest.raises(TypeError, match="z_lo"):
+        underloc.detect_change(db, query, H=H, z_lo=3.0)
+    with pytest.raises(ValueError):
+        underloc.detect_change(db, query[:100])
+    with pytest.raises(underloc.OptionError):
+        underloc.detect_change(db, query, H=H, refit_passes=9)
