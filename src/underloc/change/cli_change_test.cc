@@ -57,10 +57,14 @@ class CliChange : public ::testing::Test {
 TEST_F(CliChange, MaskFolderByStem) {
   const fs::path out = dir_ / "out";
   ASSERT_EQ(RunCli(Base() + " --masks " + (dir_ / "masks").string() +
-                   " --scale-m-per-px 0.01 --out " + out.string()),
+                   " --scale-m-per-px 0.01 --detect-refit-passes 0 --detect-local-max-correction "
+                   "0 --out " +
+                   out.string()),
             0)
       << underloc::ReadFileToString(dir_ / "stderr.txt");
   const auto j = underloc::ReadJsonFile(out / "change.json");
+  EXPECT_EQ(j["detection"]["options"]["refit_passes"], 0) << j["detection"].dump();
+  EXPECT_EQ(j["detection"]["options"]["local_max_correction"], 0.0);
   EXPECT_DOUBLE_EQ(j["iou"]["iou"].get<double>(), 0.8);
   EXPECT_EQ(j["changed_px"], 100);
   EXPECT_NEAR(j["changed_area_m2"].get<double>(), 0.01, 1e-12);

@@ -345,6 +345,14 @@ CommandRegistrar reg(
       app.add_option("--detect-z-low", a->change.detect.z_low,
                      "Default change detector: region-growing threshold, robust sigmas")
           ->capture_default_str();
+      app.add_option("--detect-refit-passes", a->change.detect.refit_passes,
+                     "Default change detector: passes refitted without the change found before "
+                     "(0 = one pass)")
+          ->capture_default_str();
+      app.add_option("--detect-local-max-correction", a->change.detect.local_max_correction,
+                     "Default change detector: largest local lighting correction, grey levels "
+                     "(0 = unbounded)")
+          ->capture_default_str();
       app.add_option("--min-region-px", a->change.detect.min_region_px,
                      "Default change detector: smallest changed region kept, pixels")
           ->capture_default_str();
