@@ -4,6 +4,7 @@
 
 #include <cmath>
 #include <filesystem>
+#include <limits>
 #include <opencv2/imgcodecs.hpp>
 
 #include "underloc/core/error.h"
@@ -212,6 +213,11 @@ TEST(VslamLab, AssociationNearestWithinTolerance) {
   EXPECT_EQ(AssociateByTimestamp(img, gt, 10), (std::vector<int>{1, 3, 0, -1}));
   EXPECT_EQ(AssociateByTimestamp(img, gt, 0), (std::vector<int>{-1, -1, -1, -1}));
   EXPECT_EQ(AssociateByTimestamp({95}, gt, 0), (std::vector<int>{1}));
+  // Timestamps at the ends of the int64 range: their distance does not overflow.
+  const std::int64_t lo = std::numeric_limits<std::int64_t>::min();
+  const std::int64_t hi = std::numeric_limits<std::int64_t>::max();
+  EXPECT_EQ(AssociateByTimestamp({lo, hi, 1000000000}, {lo, hi}, 10), (std::vector<int>{0, 1, -1}));
+  EXPECT_EQ(AssociateByTimestamp({hi}, {lo}, hi), (std::vector<int>{-1}));
 }
 
 TEST(WriteSequence, RoundTripCurrentLayoutWithCropAndResize) {

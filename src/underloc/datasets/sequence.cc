@@ -64,17 +64,21 @@ std::vector<int> AssociateByTimestamp(const std::vector<std::int64_t>& image_ns,
     const std::int64_t t = image_ns[i];
     auto it = std::lower_bound(sorted.begin(), sorted.end(),
                                std::make_pair(t, std::numeric_limits<int>::min()));
-    std::int64_t best = std::numeric_limits<std::int64_t>::max();
+    // Distances in unsigned arithmetic: the difference of any two int64 values fits in uint64
+    // (timestamps from a file may lie anywhere in the int64 range).
+    std::uint64_t best = std::numeric_limits<std::uint64_t>::max();
     int best_idx = -1;
     for (auto cand : {it, it == sorted.begin() ? sorted.end() : std::prev(it)}) {
       if (cand == sorted.end()) continue;
-      const std::int64_t d = cand->first > t ? cand->first - t : t - cand->first;
+      const auto a = static_cast<std::uint64_t>(cand->first), b = static_cast<std::uint64_t>(t);
+      const std::uint64_t d = cand->first > t ? a - b : b - a;
       if (d < best) {
         best = d;
         best_idx = cand->second;
       }
     }
-    if (best_idx >= 0 && best <= tolerance_ns) out[i] = best_idx;
+    if (best_idx >= 0 && tolerance_ns >= 0 && best <= static_cast<std::uint64_t>(tolerance_ns))
+      out[i] = best_idx;
   }
   return out;
 }
