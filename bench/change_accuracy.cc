@@ -34,7 +34,11 @@ using namespace underloc;
 
 namespace {
 
-int64_t g_fp = 0, g_fp3 = 0, g_fp6 = 0, g_fn = 0, g_fn3 = 0;  // error locations, all dirs
+// Where the errors lie, over all pairs: false alarms within 3 / 6 px of a true change, misses
+// within 3 px of unchanged pixels (the border of a true change).
+struct ErrorPlaces {
+  int64_t fp = 0, fp3 = 0, fp6 = 0, fn = 0, fn3 = 0;
+};
 
 cv::Matx33d Homography(const nlohmann::json& nine) {
   cv::Matx33d H;
@@ -70,7 +74,7 @@ void Dump(const fs::path& file, const cv::Mat& db, const cv::Mat& warped,
 
 change::DetectionScores ScoreDir(const fs::path& dir, int pairs, bool true_h,
                                  const change::DetectOptions& o, bool rows, const fs::path& dump,
-                                 const cv::Rect& crop) {
+                                 const cv::Rect& crop, ErrorPlaces& places) {
   const fs::path survey = dir / "survey";
   const auto truth = simulate::LoadSurveyTruth(survey);
   const auto hom = ReadJsonFile(dir / "report" / "query" / "homographies.json");
@@ -89,18 +93,16 @@ change::DetectionScores ScoreDir(const fs::path& dir, int pairs, bool true_h,
     const cv::Mat true_change = simulate::TrueChangeMaskInImage(truth, dname, 2);
     const auto s = change::ScoreChangeDetection(d.changed, true_change, overlap);
     {
-      // Where the errors lie: false alarms within 3 / 6 px of a true change, misses within 3 px
-      // of unchanged pixels (the border of a true change).
       cv::Mat dist_to_true, dist_to_unchanged;
       cv::distanceTransform(true_change == 0, dist_to_true, cv::DIST_L2, 3);
       cv::distanceTransform(true_change != 0, dist_to_unchanged, cv::DIST_L2, 3);
       const cv::Mat fp = (d.changed != 0) & (true_change == 0) & (overlap != 0);
       const cv::Mat fn = (d.changed == 0) & (true_change != 0) & (overlap != 0);
-      g_fp += cv::countNonZero(fp);
-      g_fp3 += cv::countNonZero(fp & (dist_to_true <= 3));
-      g_fp6 += cv::countNonZero(fp & (dist_to_true <= 6));
-      g_fn += cv::countNonZero(fn);
-      g_fn3 += cv::countNonZero(fn & (dist_to_unchanged <= 3));
+      places.fp += cv::countNonZero(fp);
+      places.fp3 += cv::countNonZero(fp & (dist_to_true <= 3));
+      places.fp6 += cv::countNonZero(fp & (dist_to_true <= 6));
+      places.fn += cv::countNonZero(fn);
+      places.fn3 += cv::countNonZero(fn & (dist_to_unchanged <= 3));
     }
     if (rows)
       std::printf("  %-28s %-22s P %.3f R %.3f F1 %.3f  true %7lld  fp %6lld  fn %6lld  thr %.2f\n",
@@ -150,8 +152,9 @@ int main(int argc, char** argv) {
   try {
     const auto o = change::DetectOptions::FromJson(options);
     double sum_f1 = 0;
+    ErrorPlaces places;
     for (const auto& dir : dirs) {
-      const auto s = ScoreDir(dir, pairs, true_h, o, rows, dump, crop);
+      const auto s = ScoreDir(dir, pairs, true_h, o, rows, dump, crop, places);
       std::printf("%-24s P %.3f R %.3f F1 %.3f IoU %.3f\n", dir.filename().c_str(), s.precision,
                   s.recall, s.f1, s.iou);
       sum_f1 += s.f1;
@@ -159,9 +162,9 @@ int main(int argc, char** argv) {
     std::printf(
         "false alarms %lld: %.2f within 3 px of a true change, %.2f within 6 px; misses "
         "%lld: %.2f within 3 px of its border\n",
-        static_cast<long long>(g_fp), g_fp3 / std::max(1.0, 1.0 * g_fp),
-        g_fp6 / std::max(1.0, 1.0 * g_fp), static_cast<long long>(g_fn),
-        g_fn3 / std::max(1.0, 1.0 * g_fn));
+        static_cast<long long>(places.fp), places.fp3 / std::max(1.0, 1.0 * places.fp),
+        places.fp6 / std::max(1.0, 1.0 * places.fp), static_cast<long long>(places.fn),
+        places.fn3 / std::max(1.0, 1.0 * places.fn));
     if (!dirs.empty()) std::printf("mean F1 %.3f over %zu\n", sum_f1 / dirs.size(), dirs.size());
   } catch (const std::exception& e) {
     std::fprintf(stderr, "error: %s\n", e.what());
