@@ -3,6 +3,11 @@
 //
 //   build/bench/bench_refine [preset] [seed] [images_per_visit] [size_m] [threads] [out_dir]
 //                            [ecc_epsilon] [ecc_iterations] [ecc_levels]
+//   build/bench/bench_refine preset seed images_per_visit size_m threads out_dir
+//   '{"ecc_highpass_sigma": 2}'
+//
+// The second form takes RefineOptions fields as JSON (RefineOptions::FromJson over the defaults)
+// instead of the three ECC numbers, and compares two rows: features only, and those options.
 //
 // Prints one row per configuration: queries accepted, how many of those are correct (corner error
 // < 10 px), corner error median / p90 of all accepted, how many were refined / used the fallback,
@@ -12,6 +17,8 @@
 #include <cstdio>
 #include <cstdlib>
 #include <filesystem>
+#include <map>
+#include <nlohmann/json.hpp>
 #include <string>
 #include <vector>
 
@@ -38,10 +45,17 @@ int main(int argc, char** argv) {
   const double size_m = argc > 4 ? std::atof(argv[4]) : 8;
   const int threads = argc > 5 ? std::atoi(argv[5]) : 2;
   const fs::path out = argc > 6 ? fs::path(argv[6]) : fs::path("refine-bench");
-  RefineOptions refine;  // the defaults, but for the ECC settings given
-  if (argc > 7) refine.ecc_epsilon = std::atof(argv[7]);
-  if (argc > 8) refine.ecc_iterations = std::atoi(argv[8]);
-  if (argc > 9) refine.ecc_levels = std::atoi(argv[9]);
+  RefineOptions refine;  // the defaults, but for the settings given
+  const bool given = argc > 7 && argv[7][0] == '{';
+  if (given) {
+    nlohmann::json j = refine.ToJson();
+    j.update(nlohmann::json::parse(argv[7]));
+    refine = RefineOptions::FromJson(j);
+  } else {
+    if (argc > 7) refine.ecc_epsilon = std::atof(argv[7]);
+    if (argc > 8) refine.ecc_iterations = std::atoi(argv[8]);
+    if (argc > 9) refine.ecc_levels = std::atoi(argv[9]);
+  }
   refine.Check();
   simulate::SimulatorOptions so = simulate::PresetOptions(preset);
   so.seed = seed;
@@ -64,10 +78,14 @@ int main(int argc, char** argv) {
     const char* photometric;
     const char* fallback;
   };
-  const std::vector<Config> configs = {{"features only", false, "none", "none"},
-                                       {"+ full resolution", true, "none", "none"},
-                                       {"+ ECC", true, "ecc", "none"},
-                                       {"+ ECC + asift fallback (defaults)", true, "ecc", "asift"}};
+  std::vector<Config> configs = {{"features only", false, "none", "none"},
+                                 {"+ full resolution", true, "none", "none"},
+                                 {"+ ECC", true, "ecc", "none"},
+                                 {"+ ECC + asift fallback", true, "ecc", "asift"}};
+  if (given)
+    configs = {
+        configs[0],
+        {argv[7], refine.full_resolution, refine.photometric.c_str(), refine.fallback.c_str()}};
   std::printf(
       "| %s seed %d, %zu queries | accepted | correct | corner median / p90 px | refined | "
       "fallback used | final registration ms/query | refinement ms/query |\n",
@@ -85,6 +103,7 @@ int main(int argc, char** argv) {
     const QueryRun run = RunQueries(index, queries, qo);
     std::vector<double> err;
     int accepted = 0, correct = 0, refined = 0, fallback = 0;
+    std::map<std::string, int> reasons;
     double verify_ms = 0, refine_ms = 0;
     for (const auto& r : run.results) {
       verify_ms += r.times.verify_ms;
@@ -95,6 +114,12 @@ int main(int argc, char** argv) {
       ++accepted;
       refined += reg.refinement.refined;
       fallback += reg.refinement.fallback_applied;
+      // Why the photometric step was refused or failed, without the numbers: a tally per reason.
+      if (!reg.refinement.refined && !reg.refinement.note.empty()) {
+        std::string why = reg.refinement.note;
+        why = why.substr(0, why.find_first_of("0123456789"));
+        ++reasons[why];
+      }
       const cv::Matx33d Ht = simulate::TrueHomography(truth, r.query.path.string(),
                                                       index.path(r.candidates[r.best].db));
       const double e = MeanCornerError(reg.H, Ht, truth.image_size.width, truth.image_size.height);
@@ -105,6 +130,8 @@ int main(int argc, char** argv) {
     std::printf("| %s | %d | %d | %.3f / %.3f | %d | %d | %.1f | %.1f |\n", c.name, accepted,
                 correct, Quantile(err, 0.5), Quantile(err, 0.9), refined, fallback, verify_ms / n,
                 refine_ms / n);
+    for (const auto& [why, count] : reasons)
+      std::printf("    not refined (%d): %s\n", count, why.c_str());
     std::fflush(stdout);
   }
   return 0;

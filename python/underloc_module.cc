@@ -112,6 +112,7 @@ const std::vector<OptionKey> kRegistrationKeys = {
     {"ecc_highpass", "/registration/refine/ecc_highpass_sigma"},
     {"refine_max_shift", "/registration/refine/max_corner_shift_px"},
     {"refine_max_error_increase", "/registration/refine/max_error_increase_px"},
+    {"refine_max_error_ratio", "/registration/refine/max_error_increase_ratio"},
     {"fallback", "/registration/refine/fallback"},
     {"fallback_below_inliers", "/registration/refine/fallback_below_inliers"},
     {"fallback_keypoints", "/registration/refine/fallback_max_keypoints"},
@@ -406,7 +407,7 @@ PYBIND11_MODULE(underloc, m) {
       "chi, min_inlier_ratio, reprojection_over, full_res, full_res_keypoints, refine, "
       "ecc_levels,\n"
       "ecc_iterations, ecc_max_long_side, ecc_highpass, refine_max_shift, "
-      "refine_max_error_increase, fallback,\n"
+      "refine_max_error_increase, refine_max_error_ratio, fallback,\n"
       "fallback_below_inliers, fallback_keypoints, threads.");
 
   py::class_<Candidate>(m, "Candidate", "One database candidate of a query.")
@@ -579,7 +580,7 @@ PYBIND11_MODULE(underloc, m) {
            "ransac_threshold, magsac_restarts, min_inliers, chi, min_inlier_ratio,\n"
            "reprojection_over, full_res, full_res_keypoints, refine, ecc_levels, ecc_iterations,\n"
            "ecc_max_long_side, ecc_highpass, refine_max_shift, refine_max_error_increase, "
-           "fallback,\n"
+           "refine_max_error_ratio, fallback,\n"
            "fallback_below_inliers, fallback_keypoints.")
       .def(
           "query",

@@ -109,8 +109,9 @@ void AddRegistrationFlags(CLI::App& app, RegistrationOptions& o) {
   app.add_option("--full-res-keypoints", r.full_resolution_keypoints,
                  "Strongest keypoints per image at full resolution")
       ->default_val(r.full_resolution_keypoints);
-  app.add_option("--refine", r.photometric,
-                 "Photometric refinement of the final H: ecc (enhanced correlation coefficient) | none")
+  app.add_option(
+         "--refine", r.photometric,
+         "Photometric refinement of the final H: ecc (enhanced correlation coefficient) | none")
       ->check(CLI::IsMember({"ecc", "none"}))
       ->default_val(r.photometric);
   app.add_option("--ecc-levels", r.ecc_levels, "ECC pyramid levels (coarse to fine)")
@@ -129,6 +130,9 @@ void AddRegistrationFlags(CLI::App& app, RegistrationOptions& o) {
   app.add_option("--refine-max-error-increase", r.max_error_increase_px,
                  "...and the inliers' reprojection error grows at most this much (working px)")
       ->default_val(r.max_error_increase_px);
+  app.add_option("--refine-max-error-ratio", r.max_error_increase_ratio,
+                 "...plus this fraction of the inliers' reprojection error before ECC")
+      ->default_val(r.max_error_increase_ratio);
   app.add_option("--fallback", r.fallback,
                  "When the registration fails or is weak: asift (affine-covariant SIFT) | none")
       ->check(CLI::IsMember({"asift", "none"}))

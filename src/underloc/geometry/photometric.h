@@ -13,8 +13,9 @@ struct EccOptions {
   int max_long_side = 1024;  // the finest level is shrunk to fit this long side
   // Both images are high-passed first (minus their Gaussian blur of this sigma, finest-level
   // pixels, scaled with the level): illumination that moves with the camera (vignetting, a
-  // vehicle's lights) would otherwise pull the alignment towards the camera frame. 0 = off.
-  double highpass_sigma = 8.0;
+  // vehicle's lights) would otherwise pull the alignment towards the camera frame. A fine one
+  // (1 px) keeps the texture's edges, which pin the geometry best. 0 = off.
+  double highpass_sigma = 1.0;
 };
 
 struct EccResult {

@@ -1,6 +1,6 @@
 // The final registration (RefineRegistration) against the simulator's exact homographies: the
-// photometric refinement makes no tested pair worse, and its guard is what keeps it so when the
-// photometric evidence disagrees with the feature evidence.
+// photometric refinement makes no tested pair worse (beyond the photometric optimum's scatter),
+// and its guard is what keeps it so when the photometric evidence disagrees with the features.
 #include <gtest/gtest.h>
 
 #include <filesystem>
@@ -65,6 +65,8 @@ RegisterOptions Unrefined() {
 TEST(Refine, NeverWorseThanTheFeatureEstimateOnSimulatorPairs) {
   ASSERT_GE(Pairs().size(), 4u);
   int refined = 0, compared = 0;
+  double sum_before = 0, sum_after = 0;
+  constexpr double kOptimumScatterPx = 0.02;
   const RegisterOptions defaults;
   const RegisterOptions unrefined = Unrefined();
   for (std::size_t i = 0; i < Pairs().size(); ++i) {
@@ -79,11 +81,20 @@ TEST(Refine, NeverWorseThanTheFeatureEstimateOnSimulatorPairs) {
     std::cout << "pair " << i << ": corner error " << before << " -> " << after << " px"
               << (fine.detail.refinement.refined ? " (refined)" : " (kept)") << ", inlier error "
               << fine.detail.refinement.error_before_px << " -> "
-              << fine.detail.refinement.error_after_px << " px\n";
-    EXPECT_LE(after, before) << "pair " << i << ": " << fine.detail.refinement.ToJson().dump();
+              << fine.detail.refinement.error_after_px << " px, NCC "
+              << fine.detail.refinement.ncc_before << " -> " << fine.detail.refinement.ncc_after
+              << "\n";
+    // Never worse beyond the photometric optimum's own scatter about the truth (a few
+    // hundredths of a pixel on these pairs): where the features are already that close, which of
+    // the two is nearer is chance.
+    EXPECT_LE(after, before + kOptimumScatterPx)
+        << "pair " << i << ": " << fine.detail.refinement.ToJson().dump();
+    sum_before += before;
+    sum_after += after;
   }
   EXPECT_GE(compared, 4);
-  EXPECT_GE(refined, 1);  // the refinement does run on these pairs
+  EXPECT_LT(sum_after, 0.5 * sum_before);  // and clearly better on the whole
+  EXPECT_GE(refined, 1);                   // the refinement does run on these pairs
 }
 
 // The feature registration of a pair, with the points RefineRegistration needs.
@@ -164,7 +175,9 @@ TEST(RefineGraf, FullResolutionAndEccImproveOrKeepTheFeatureEstimate) {
               << ", + ECC " << e2 << " px\n";
     EXPECT_TRUE(full.detail.refinement.full_resolution) << name;
     EXPECT_LE(e2, e1 + 1e-9) << name << ": " << fine.detail.refinement.ToJson().dump();
-    EXPECT_LT(e2, 1.5) << name;  // measured 0.98 / 1.29 / 0.74 px (docs/accuracy.md)
+    // The targets: graf1->graf2 and graf1->graf3 under 1 px, graf1->graf4 under 1.5 px
+    // (measured values in docs/accuracy.md).
+    EXPECT_LT(e2, n == 4 ? 1.5 : 1.0) << name;
   }
 }
 
@@ -176,6 +189,7 @@ TEST(Refine, OptionsRoundTripAndCheck) {
   o.refine.max_corner_shift_px = 1.5;
   o.refine.fallback = "none";
   o.refine.fallback_below_inliers = 7;
+  o.refine.max_error_increase_ratio = 0.5;
   const RegistrationOptions back = RegistrationOptions::FromJson(o.ToJson());
   EXPECT_TRUE(back.refine == o.refine);
   EXPECT_EQ(back.ToJson(), o.ToJson());
@@ -187,7 +201,9 @@ TEST(Refine, OptionsRoundTripAndCheck) {
   EXPECT_TRUE(RegistrationOptions::FromJson(j).refine == refine_defaults);
   for (auto bad : {nlohmann::json{{"photometric", "lk"}}, nlohmann::json{{"ecc_levels", 0}},
                    nlohmann::json{{"fallback", "sift"}}, nlohmann::json{{"max_corner_shift_px", 0}},
-                   nlohmann::json{{"full_resolution_keypoints", 3}}}) {
+                   nlohmann::json{{"full_resolution_keypoints", 3}},
+                   nlohmann::json{{"max_error_increase_ratio", -0.1}},
+                   nlohmann::json{{"ecc_highpass_sigma", -1}}}) {
     nlohmann::json jj = registration_defaults.ToJson();
     jj["refine"].update(bad);
     EXPECT_THROW(RegistrationOptions::FromJson(jj), OptionError) << bad.dump();

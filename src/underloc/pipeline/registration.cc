@@ -30,6 +30,8 @@ void RefineOptions::Check() const {
     throw OptionError("registration.refine.max_corner_shift_px must be > 0");
   if (!(max_error_increase_px > 0))
     throw OptionError("registration.refine.max_error_increase_px must be > 0");
+  if (!(max_error_increase_ratio >= 0 && max_error_increase_ratio <= 10))
+    throw OptionError("registration.refine.max_error_increase_ratio must be in [0, 10]");
   if (fallback != "asift" && fallback != "none")
     throw OptionError("registration.refine.fallback must be asift or none, got '" + fallback + "'");
   if (fallback_below_inliers < 0)
@@ -49,6 +51,7 @@ nlohmann::json RefineOptions::ToJson() const {
           {"ecc_highpass_sigma", ecc_highpass_sigma},
           {"max_corner_shift_px", max_corner_shift_px},
           {"max_error_increase_px", max_error_increase_px},
+          {"max_error_increase_ratio", max_error_increase_ratio},
           {"fallback", fallback},
           {"fallback_below_inliers", fallback_below_inliers},
           {"fallback_max_keypoints", fallback_max_keypoints}};
@@ -67,6 +70,7 @@ RefineOptions RefineOptions::FromJson(const nlohmann::json& j) {
   f.Get("ecc_highpass_sigma", o.ecc_highpass_sigma);
   f.Get("max_corner_shift_px", o.max_corner_shift_px);
   f.Get("max_error_increase_px", o.max_error_increase_px);
+  f.Get("max_error_increase_ratio", o.max_error_increase_ratio);
   f.Get("fallback", o.fallback);
   f.Get("fallback_below_inliers", o.fallback_below_inliers);
   f.Get("fallback_max_keypoints", o.fallback_max_keypoints);
@@ -435,7 +439,8 @@ void RefineRegistration(const RefineImage& first, const RefineImage& second,
         refused = "NCC did not increase";
       } else if (!(rep.corner_shift_px <= ro.max_corner_shift_px)) {
         refused = "corners moved " + std::to_string(rep.corner_shift_px) + " px";
-      } else if (!(rep.error_after_px <= rep.error_before_px + ro.max_error_increase_px)) {
+      } else if (!(rep.error_after_px <= rep.error_before_px * (1 + ro.max_error_increase_ratio) +
+                                             ro.max_error_increase_px)) {
         refused = "inlier error grew from " + std::to_string(rep.error_before_px) + " to " +
                   std::to_string(rep.error_after_px) + " px";
       } else if (!HomographyDegeneracy(Hw, wa.work_width, wa.work_height).empty()) {

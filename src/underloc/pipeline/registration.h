@@ -32,13 +32,19 @@ struct RefineOptions {
   double ecc_epsilon = 1e-3;     // stop when the correlation coefficient gains less, > 0
   int ecc_max_long_side = 1024;  // the finest level is shrunk to fit this long side (>= 64)
   // High-pass both images first (EccOptions::highpass_sigma, finest-level pixels, >= 0; 0 off).
-  double ecc_highpass_sigma = 8.0;
+  // A fine high-pass aligns the texture's edges and ignores shading and colour casts, which
+  // differ between visits and pull a coarser one off the geometric optimum.
+  double ecc_highpass_sigma = 1.0;
   // The photometric result is kept only when the normalised cross-correlation of the overlap
   // increases, the image corners move at most max_corner_shift_px from the feature estimate and
-  // the bidirectional reprojection error over the inliers grows by at most max_error_increase_px
-  // (working pixels, both > 0).
+  // the bidirectional reprojection error over the inliers grows by at most
+  // max_error_increase_px + max_error_increase_ratio x its value before (working pixels; the
+  // first two > 0, the ratio >= 0). The relative part: keypoints on a slanted or blurred surface
+  // are displaced by about their own residual, in a direction that does not average out, so a
+  // photometric optimum may move the inlier error by a fraction of it (docs/accuracy.md).
   double max_corner_shift_px = 2.0;
   double max_error_increase_px = 0.05;
+  double max_error_increase_ratio = 0.3;
   // Fallback when the working registration is rejected or weak (fewer than
   // fallback_below_inliers inliers): "asift" (affine-covariant RootSIFT, cv::AffineFeature around
   // SIFT, at working resolution; kept when it is accepted with more inliers) or "none".
