@@ -42,7 +42,7 @@ struct RefineOptions {
   // first two > 0, the ratio >= 0). The relative part: keypoints on a slanted or blurred surface
   // are displaced by about their own residual, in a direction that does not average out, so a
   // photometric optimum may move the inlier error by a fraction of it (docs/accuracy.md).
-  double max_corner_shift_px = 2.0;
+  double max_corner_shift_px = 4.0;
   double max_error_increase_px = 0.05;
   double max_error_increase_ratio = 0.3;
   // Fallback when the working registration is rejected or weak (fewer than
