@@ -734,6 +734,13 @@ PYBIND11_MODULE(underloc, m) {
         py::dict out;
         out["changed"] = to_array(r.changed);
         out["score"] = to_array(r.score);
+        {
+          py::array_t<uint8_t> qn({r.query_normalised.rows, r.query_normalised.cols, 3});
+          for (int y = 0; y < r.query_normalised.rows; ++y)
+            std::copy_n(r.query_normalised.ptr<uint8_t>(y), 3 * r.query_normalised.cols,
+                        qn.mutable_data(y, 0, 0));
+          out["query_normalised"] = py::array(qn);
+        }
         out["overlap"] = to_array(valid);
         out["changed_px"] = r.changed_px;
         out["regions"] = r.regions;
@@ -754,7 +761,8 @@ PYBIND11_MODULE(underloc, m) {
       "first; without it the query must already be warped (same size). overlap: uint8 mask of\n"
       "the database image's size (nonzero = both images see the pixel). Options: the fields of\n"
       "DetectOptions by name (z_low, z_high, threshold, refit_passes, local_max_correction, ...).\n"
-      "Returns changed (uint8 0/255), score (float32 robust sigmas), overlap, changed_px,\n"
+      "Returns changed (uint8 0/255), score (float32 robust sigmas), query_normalised (the warped\n"
+      "query radiometrically normalised to the database image, BGR uint8), overlap, changed_px,\n"
       "regions, thresholds, the noise model, min_region_px, norm_inlier_fraction, options.");
 
   // ---- benchmark -------------------------------------------------------------------------------

@@ -299,6 +299,13 @@ def test_detect_change_finds_a_bleached_disk_through_h():
     assert (got & want).sum() / (got | want).sum() > 0.85
     assert r["regions"] == 1
     assert r["options"]["refit_passes"] == 1
+    # The normalised query: black outside the overlap, the database image's values where the
+    # scene did not change.
+    qn = r["query_normalised"]
+    assert qn.shape == db.shape and qn.dtype == np.uint8
+    assert not qn[~inside].any()
+    calm = inside & (cv2.dilate(truth, np.ones((5, 5), np.uint8)) == 0)
+    assert np.abs(qn[calm].astype(int) - db[calm].astype(int)).mean() < 3
     strict = underloc.detect_change(db, query, H=H, z_high=30.0, z_low=30.0, threshold="noise")
     assert strict["changed_px"] < r["changed_px"]
     with pytest.raises(TypeError, match="z_lo"):

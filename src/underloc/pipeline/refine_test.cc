@@ -175,8 +175,8 @@ TEST(RefineGraf, FullResolutionAndEccImproveOrKeepTheFeatureEstimate) {
               << ", + ECC " << e2 << " px\n";
     EXPECT_TRUE(full.detail.refinement.full_resolution) << name;
     EXPECT_LE(e2, e1 + 1e-9) << name << ": " << fine.detail.refinement.ToJson().dump();
-    // The targets: graf1->graf2 and graf1->graf3 under 1 px, graf1->graf4 under 1.5 px
-    // (measured values in docs/accuracy.md).
+    // The accuracy targets: graf1->graf2 and graf1->graf3 under 1 px, graf1->graf4 under 1.5 px
+    // (the measured values are in docs/accuracy.md).
     EXPECT_LT(e2, n == 4 ? 1.5 : 1.0) << name;
   }
 }
