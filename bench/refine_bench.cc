@@ -48,9 +48,7 @@ int main(int argc, char** argv) {
   RefineOptions refine;  // the defaults, but for the settings given
   const bool given = argc > 7 && argv[7][0] == '{';
   if (given) {
-    nlohmann::json j = refine.ToJson();
-    j.update(nlohmann::json::parse(argv[7]));
-    refine = RefineOptions::FromJson(j);
+    refine = RefineOptions::FromJson(nlohmann::json::parse(argv[7]));  // missing keys: defaults
   } else {
     if (argc > 7) refine.ecc_epsilon = std::atof(argv[7]);
     if (argc > 8) refine.ecc_iterations = std::atoi(argv[8]);

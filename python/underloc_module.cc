@@ -719,28 +719,26 @@ PYBIND11_MODULE(underloc, m) {
           py::gil_scoped_release release;
           r = underloc::change::DetectChange(d, warped, valid, options, scale_m_per_px);
         }
+        // CV_8U / CV_8UC3 / CV_32F to a (rows, cols[, channels]) array.
         auto to_array = [](const cv::Mat& m) {
-          if (m.type() == CV_8U) {
-            py::array_t<uint8_t> a({m.rows, m.cols});
+          const int c = m.channels();
+          const std::vector<py::ssize_t> shape = c == 1
+                                                     ? std::vector<py::ssize_t>{m.rows, m.cols}
+                                                     : std::vector<py::ssize_t>{m.rows, m.cols, c};
+          auto copy = [&](auto a) {
+            using T = typename decltype(a)::value_type;
             for (int y = 0; y < m.rows; ++y)
-              std::copy_n(m.ptr<uint8_t>(y), m.cols, a.mutable_data(y, 0));
+              std::copy_n(m.ptr<T>(y), static_cast<std::size_t>(m.cols) * c,
+                          a.mutable_data() + static_cast<std::size_t>(y) * m.cols * c);
             return py::array(a);
-          }
-          py::array_t<float> a({m.rows, m.cols});
-          for (int y = 0; y < m.rows; ++y)
-            std::copy_n(m.ptr<float>(y), m.cols, a.mutable_data(y, 0));
-          return py::array(a);
+          };
+          if (m.depth() == CV_8U) return copy(py::array_t<uint8_t>(shape));
+          return copy(py::array_t<float>(shape));
         };
         py::dict out;
         out["changed"] = to_array(r.changed);
         out["score"] = to_array(r.score);
-        {
-          py::array_t<uint8_t> qn({r.query_normalised.rows, r.query_normalised.cols, 3});
-          for (int y = 0; y < r.query_normalised.rows; ++y)
-            std::copy_n(r.query_normalised.ptr<uint8_t>(y), 3 * r.query_normalised.cols,
-                        qn.mutable_data(y, 0, 0));
-          out["query_normalised"] = py::array(qn);
-        }
+        out["query_normalised"] = to_array(r.query_normalised);
         out["overlap"] = to_array(valid);
         out["changed_px"] = r.changed_px;
         out["regions"] = r.regions;

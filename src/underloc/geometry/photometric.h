@@ -7,14 +7,17 @@
 namespace underloc {
 
 struct EccOptions {
-  int levels = 1;            // pyramid levels, each half the size of the next, >= 1
+  // Pyramid levels, each half the size of the next, >= 1. One: a feature estimate to start from
+  // is already within a pixel, and coarse levels of partially overlapping pairs can drift.
+  int levels = 1;
   int iterations = 10;       // at most, per level
   double epsilon = 1e-3;     // stop when the correlation coefficient gains less
   int max_long_side = 1024;  // the finest level is shrunk to fit this long side
   // Both images are high-passed first (minus their Gaussian blur of this sigma, finest-level
   // pixels, scaled with the level): illumination that moves with the camera (vignetting, a
   // vehicle's lights) would otherwise pull the alignment towards the camera frame. A fine one
-  // (1 px) keeps the texture's edges, which pin the geometry best. 0 = off.
+  // (1 px) keeps the texture's edges, which pin the geometry best, and drops the shading and
+  // colour casts that differ between visits. 0 = off.
   double highpass_sigma = 1.0;
 };
 

@@ -7,6 +7,7 @@
 
 #include "underloc/features/features.h"
 #include "underloc/geometry/homography.h"
+#include "underloc/geometry/photometric.h"
 #include "underloc/matching/matcher.h"
 
 namespace underloc {
@@ -25,16 +26,13 @@ struct RefineOptions {
   // (geometry/photometric.h: cv::findTransformECC's algorithm, MOTION_HOMOGRAPHY, coarse to fine)
   // or "none".
   std::string photometric = "ecc";
-  // Pyramid levels (halving), the finest at original resolution. One: the feature estimate is
-  // already within a pixel, and coarse levels of partially overlapping pairs can drift.
-  int ecc_levels = 1;
-  int ecc_iterations = 10;       // at most, per level, in [1, 1000]
-  double ecc_epsilon = 1e-3;     // stop when the correlation coefficient gains less, > 0
-  int ecc_max_long_side = 1024;  // the finest level is shrunk to fit this long side (>= 64)
-  // High-pass both images first (EccOptions::highpass_sigma, finest-level pixels, >= 0; 0 off).
-  // A fine high-pass aligns the texture's edges and ignores shading and colour casts, which
-  // differ between visits and pull a coarser one off the geometric optimum.
-  double ecc_highpass_sigma = 1.0;
+  // The ECC settings' defaults are EccOptions' (geometry/photometric.h, with their reasons).
+  int ecc_levels = EccOptions{}.levels;
+  int ecc_iterations = EccOptions{}.iterations;        // at most, per level, in [1, 1000]
+  double ecc_epsilon = EccOptions{}.epsilon;           // stop when the correlation gains less, > 0
+  int ecc_max_long_side = EccOptions{}.max_long_side;  // finest level's long side (>= 64)
+  // High-pass both images first (finest-level pixels, >= 0; 0 off).
+  double ecc_highpass_sigma = EccOptions{}.highpass_sigma;
   // The photometric result is kept only when the normalised cross-correlation of the overlap
   // increases, the image corners move at most max_corner_shift_px from the feature estimate and
   // the bidirectional reprojection error over the inliers grows by at most
