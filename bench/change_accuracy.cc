@@ -105,10 +105,13 @@ change::DetectionScores ScoreDir(const fs::path& dir, int pairs, bool true_h,
       places.fn3 += cv::countNonZero(fn & (dist_to_unchanged <= 3));
     }
     if (rows)
-      std::printf("  %-28s %-22s P %.3f R %.3f F1 %.3f  true %7lld  fp %6lld  fn %6lld  thr %.2f\n",
-                  qname.c_str(), dname.c_str(), s.precision, s.recall, s.f1,
-                  static_cast<long long>(s.tp + s.fn), static_cast<long long>(s.fp),
-                  static_cast<long long>(s.fn), d.threshold_high);
+      std::printf(
+          "  %-28s %-22s P %.3f R %.3f F1 %.3f  true %7lld  fp %6lld  fn %6lld  thr %.2f  fit %s "
+          "contrast %.2f\n",
+          qname.c_str(), dname.c_str(), s.precision, s.recall, s.f1,
+          static_cast<long long>(s.tp + s.fn), static_cast<long long>(s.fp),
+          static_cast<long long>(s.fn), d.threshold_high, change::NormFitName(d.norm_fit).c_str(),
+          d.contrast_ratio);
     if (!dump.empty())
       Dump(dump / (dir.filename().string() + "_" + std::to_string(n) + ".png"), db, warped, d,
            true_change, overlap, crop);

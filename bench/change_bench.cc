@@ -89,16 +89,25 @@ void BM_CompareRegisteredPair(benchmark::State& st) {
 }
 BENCHMARK(BM_CompareRegisteredPair)->Unit(benchmark::kMillisecond);
 
-// The default change detector alone on the warped pair; argument = DetectOptions::refit_passes.
+// The default change detector alone on the warped pair; arguments = DetectOptions::refit_passes
+// and norm_fit (0 auto, 1 database_on_query, 2 query_on_database).
 void BM_DetectChange(benchmark::State& st) {
   const auto& d = Data();
   const cv::Mat warped = WarpLinear(d.q, d.H, kSize);
   const cv::Mat overlap = WarpedFrameMask(kSize, d.H, kSize);
   DetectOptions o;
   o.refit_passes = static_cast<int>(st.range(0));
+  o.norm_fit = st.range(1) == 1   ? NormFit::kDatabaseOnQuery
+               : st.range(1) == 2 ? NormFit::kQueryOnDatabase
+                                  : NormFit::kAuto;
   for (auto _ : st) benchmark::DoNotOptimize(DetectChange(d.d, warped, overlap, o).changed_px);
 }
-BENCHMARK(BM_DetectChange)->Arg(0)->Arg(1)->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_DetectChange)
+    ->Args({0, 0})
+    ->Args({1, 0})
+    ->Args({1, 1})
+    ->Args({1, 2})
+    ->Unit(benchmark::kMillisecond);
 
 void BM_CompareWithLabelMaps(benchmark::State& st) {
   const auto& d = Data();

@@ -748,6 +748,8 @@ PYBIND11_MODULE(underloc, m) {
         out["noise_sigma"] = r.noise_colour_sigma;
         out["min_region_px"] = r.min_region_px;
         out["norm_inlier_fraction"] = r.norm_inlier_fraction;
+        out["norm_fit"] = underloc::change::NormFitName(r.norm_fit);
+        out["contrast_ratio"] = r.contrast_ratio;
         out["options"] = JsonToPython(options.ToJson());
         return out;
       },
@@ -761,7 +763,9 @@ PYBIND11_MODULE(underloc, m) {
       "DetectOptions by name (z_low, z_high, threshold, refit_passes, local_max_correction, ...).\n"
       "Returns changed (uint8 0/255), score (float32 robust sigmas), query_normalised (the warped\n"
       "query radiometrically normalised to the database image, BGR uint8), overlap, changed_px,\n"
-      "regions, thresholds, the noise model, min_region_px, norm_inlier_fraction, options.");
+      "regions, thresholds, the noise model, min_region_px, norm_inlier_fraction, norm_fit (the\n"
+      "normalisation's fit direction used), contrast_ratio (query / database fine contrast),\n"
+      "options.");
 
   // ---- benchmark -------------------------------------------------------------------------------
   m.def(

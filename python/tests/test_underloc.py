@@ -308,6 +308,12 @@ def test_detect_change_finds_a_bleached_disk_through_h():
     assert np.abs(qn[calm].astype(int) - db[calm].astype(int)).mean() < 3
     strict = underloc.detect_change(db, query, H=H, z_high=30.0, z_low=30.0, threshold="noise")
     assert strict["changed_px"] < r["changed_px"]
+    # The fit direction is an option by name and reported with the contrast that chose it.
+    assert r["norm_fit"] in ("database_on_query", "query_on_database")
+    assert r["contrast_ratio"] > 0
+    forward = underloc.detect_change(db, query, H=H, norm_fit="database_on_query")
+    assert forward["norm_fit"] == "database_on_query"
+    assert forward["options"]["norm_fit"] == "database_on_query"
     with pytest.raises(TypeError, match="z_lo"):
         underloc.detect_change(db, query, H=H, z_lo=3.0)
     with pytest.raises(ValueError):

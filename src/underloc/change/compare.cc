@@ -456,6 +456,8 @@ nlohmann::json ChangeResultToJson(const ChangeResult& r, const ChangeOptions& op
       {"min_region_px", d.min_region_px},
       {"noise_colour", {{"median", d.noise_colour_median}, {"sigma", d.noise_colour_sigma}}},
       {"norm_inlier_fraction", d.norm_inlier_fraction},
+      {"norm_fit", NormFitName(d.norm_fit)},
+      {"contrast_ratio", d.contrast_ratio},
       {"options", options.detect.ToJson()}};
   if (r.has_classes) {
     nlohmann::json pc = nlohmann::json::array();

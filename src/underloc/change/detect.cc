@@ -1,6 +1,7 @@
 #include "underloc/change/detect.h"
 
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <limits>
 #include <opencv2/imgproc.hpp>
@@ -19,6 +20,25 @@ ThresholdMethod ParseThresholdMethod(const std::string& name) {
 
 std::string ThresholdMethodName(ThresholdMethod m) {
   return m == ThresholdMethod::kOtsu ? "otsu" : "noise";
+}
+
+NormFit ParseNormFit(const std::string& name) {
+  if (name == "auto") return NormFit::kAuto;
+  if (name == "database_on_query") return NormFit::kDatabaseOnQuery;
+  if (name == "query_on_database") return NormFit::kQueryOnDatabase;
+  throw OptionError("norm_fit must be auto, database_on_query or query_on_database, not '" + name +
+                    "'");
+}
+
+std::string NormFitName(NormFit f) {
+  switch (f) {
+    case NormFit::kDatabaseOnQuery:
+      return "database_on_query";
+    case NormFit::kQueryOnDatabase:
+      return "query_on_database";
+    default:
+      return "auto";
+  }
 }
 
 void DetectOptions::Check() const {
@@ -77,7 +97,8 @@ nlohmann::json DetectOptions::ToJson() const {
           {"local_max_correction", local_max_correction},
           {"refit_passes", refit_passes},
           {"refit_margin_px", refit_margin_px},
-          {"noise_from_unchanged", noise_from_unchanged}};
+          {"noise_from_unchanged", noise_from_unchanged},
+          {"norm_fit", NormFitName(norm_fit)}};
 }
 
 DetectOptions DetectOptions::FromJson(const nlohmann::json& j) {
@@ -114,6 +135,13 @@ DetectOptions DetectOptions::FromJson(const nlohmann::json& j) {
   f.Get("refit_passes", o.refit_passes);
   f.Get("refit_margin_px", o.refit_margin_px);
   f.Get("noise_from_unchanged", o.noise_from_unchanged);
+  std::string norm_fit = NormFitName(o.norm_fit);
+  f.Get("norm_fit", norm_fit);
+  try {
+    o.norm_fit = ParseNormFit(norm_fit);
+  } catch (const OptionError& e) {
+    throw Error(f.Name("norm_fit") + ": " + e.what());
+  }
   o.Check();
   return o;
 }
@@ -156,17 +184,100 @@ void NoiseModel(const cv::Mat& score, const cv::Mat& mask, double floor, double&
   sigma = std::max(floor, 1.4826 * Median(std::move(v)));
 }
 
-// Fits q' = a(x, y) q + b(x, y) per channel (polynomial a, b) by IRLS; writes the normalised
-// query (CV_32FC3) and returns the fraction of samples kept by the last fit.
+// Smallest gain the inverse mapping divides by.
+constexpr double kMinGain = 0.05;
+
+struct NormSample {
+  cv::Vec3f q, d;
+  std::vector<double> phi;
+};
+
+// Per channel the polynomial coefficients of the gain a, then of the offset b (CV_64F column).
+using ChannelCoef = std::array<cv::Mat, 3>;
+
+double PolyAt(const cv::Mat& coef, int offset, const std::vector<double>& phi) {
+  double v = 0;
+  for (std::size_t k = 0; k < phi.size(); ++k) v += coef.at<double>(offset + int(k)) * phi[k];
+  return v;
+}
+
+// Fits t = a(x, y) v + b(x, y) per channel by IRLS, with v the query's values and t the database
+// image's (or the reverse when `inverse`), rejecting samples whose residual over the channels
+// exceeds norm_reject_sigma robust sigmas; `keep` is the last fit's sample mask. Returns the kept
+// fraction.
+double FitGainOffset(const std::vector<NormSample>& samples, int nb, const DetectOptions& o,
+                     bool inverse, ChannelCoef& coef, std::vector<char>& keep) {
+  for (int c = 0; c < 3; ++c) {
+    coef[c] = cv::Mat::zeros(2 * nb, 1, CV_64F);
+    coef[c].at<double>(0) = 1.0;  // identity: a = 1, b = 0
+  }
+  keep.assign(samples.size(), 1);
+  if (samples.size() < static_cast<std::size_t>(4 * nb)) return 1.0;
+  double kept_fraction = 1.0;
+  std::vector<float> res(samples.size());
+  std::vector<double> row(2 * nb);
+  for (int it = 0; it < o.norm_iterations; ++it) {
+    for (int c = 0; c < 3; ++c) {
+      cv::Mat A = cv::Mat::zeros(2 * nb, 2 * nb, CV_64F), rhs = cv::Mat::zeros(2 * nb, 1, CV_64F);
+      for (std::size_t s = 0; s < samples.size(); ++s) {
+        if (!keep[s]) continue;
+        const double v = inverse ? samples[s].d[c] : samples[s].q[c];
+        const double t = inverse ? samples[s].q[c] : samples[s].d[c];
+        for (int k = 0; k < nb; ++k) {
+          row[k] = samples[s].phi[k] * v;
+          row[nb + k] = samples[s].phi[k];
+        }
+        for (int i = 0; i < 2 * nb; ++i) {
+          double* Ai = A.ptr<double>(i);
+          for (int j = i; j < 2 * nb; ++j) Ai[j] += row[i] * row[j];
+          rhs.at<double>(i) += row[i] * t;
+        }
+      }
+      for (int i = 0; i < 2 * nb; ++i)
+        for (int j = 0; j < i; ++j) A.at<double>(i, j) = A.at<double>(j, i);
+      // A small ridge towards the identity keeps an ill-conditioned fit (flat, dark or tiny
+      // overlap) from producing wild gains.
+      const double ridge = 1e-6 * cv::trace(A)[0] / (2 * nb) + 1e-9;
+      cv::Mat prior = cv::Mat::zeros(2 * nb, 1, CV_64F);
+      prior.at<double>(0) = 1.0;
+      A += cv::Mat::eye(2 * nb, 2 * nb, CV_64F) * ridge;
+      rhs += prior * ridge;
+      cv::Mat sol;
+      if (cv::solve(A, rhs, sol, cv::DECOMP_CHOLESKY)) coef[c] = sol;
+    }
+    for (std::size_t s = 0; s < samples.size(); ++s) {
+      double r2 = 0;
+      for (int c = 0; c < 3; ++c) {
+        const double v = inverse ? samples[s].d[c] : samples[s].q[c];
+        const double t = inverse ? samples[s].q[c] : samples[s].d[c];
+        const double e =
+            PolyAt(coef[c], 0, samples[s].phi) * v + PolyAt(coef[c], nb, samples[s].phi) - t;
+        r2 += e * e;
+      }
+      res[s] = static_cast<float>(std::sqrt(r2));
+    }
+    const double sigma = std::max(1.0, 1.4826 * Median(res));
+    std::size_t n = 0;
+    for (std::size_t s = 0; s < samples.size(); ++s) {
+      keep[s] = res[s] <= o.norm_reject_sigma * sigma;
+      n += keep[s];
+    }
+    kept_fraction = static_cast<double>(n) / samples.size();
+    if (n < static_cast<std::size_t>(4 * nb)) std::fill(keep.begin(), keep.end(), 1);
+  }
+  return kept_fraction;
+}
+
+// Maps the query to the database image, q' = a(x, y) q + b(x, y) per channel (polynomial a, b),
+// fitted on the pixels of `overlap` in the direction `mode` (kDatabaseOnQuery or
+// kQueryOnDatabase; the latter falls back to the former, and says so in `mode`, when its gain is
+// not invertible); writes the normalised query (CV_32FC3) and returns the fraction of samples
+// kept by the last fit.
 double NormaliseRadiometry(const cv::Mat& q, const cv::Mat& d, const cv::Mat& overlap,
-                           const DetectOptions& o, cv::Mat& q_norm) {
+                           const DetectOptions& o, NormFit& mode, cv::Mat& q_norm) {
   const int w = q.cols, h = q.rows;
   const double sx = 2.0 / std::max(1, w - 1), sy = 2.0 / std::max(1, h - 1);
-  struct Sample {
-    cv::Vec3f q, d;
-    std::vector<double> phi;
-  };
-  std::vector<Sample> samples;
+  std::vector<NormSample> samples;
   std::vector<double> phi;
   for (int y = o.norm_grid_px / 2; y < h; y += o.norm_grid_px) {
     const uchar* m = overlap.ptr<uchar>(y);
@@ -179,81 +290,34 @@ double NormaliseRadiometry(const cv::Mat& q, const cv::Mat& d, const cv::Mat& ov
     }
   }
   const int nb = (o.norm_degree + 1) * (o.norm_degree + 2) / 2;
-  std::vector<cv::Mat> coef(3, cv::Mat::zeros(2 * nb, 1, CV_64F));
-  for (int c = 0; c < 3; ++c) {
-    coef[c] = cv::Mat::zeros(2 * nb, 1, CV_64F);
-    coef[c].at<double>(0) = 1.0;  // identity: a = 1, b = 0
-  }
-  std::vector<char> keep(samples.size(), 1);
-  double kept_fraction = 1.0;
-  if (samples.size() >= static_cast<std::size_t>(4 * nb)) {
-    std::vector<float> res(samples.size());
-    for (int it = 0; it < o.norm_iterations; ++it) {
-      for (int c = 0; c < 3; ++c) {
-        cv::Mat A = cv::Mat::zeros(2 * nb, 2 * nb, CV_64F), rhs = cv::Mat::zeros(2 * nb, 1, CV_64F);
-        std::vector<double> row(2 * nb);
-        for (std::size_t s = 0; s < samples.size(); ++s) {
-          if (!keep[s]) continue;
-          for (int k = 0; k < nb; ++k) {
-            row[k] = samples[s].phi[k] * samples[s].q[c];
-            row[nb + k] = samples[s].phi[k];
-          }
-          const double t = samples[s].d[c];
-          for (int i = 0; i < 2 * nb; ++i) {
-            double* Ai = A.ptr<double>(i);
-            for (int j = i; j < 2 * nb; ++j) Ai[j] += row[i] * row[j];
-            rhs.at<double>(i) += row[i] * t;
-          }
-        }
-        for (int i = 0; i < 2 * nb; ++i)
-          for (int j = 0; j < i; ++j) A.at<double>(i, j) = A.at<double>(j, i);
-        // A small ridge towards the identity keeps an ill-conditioned fit (flat, dark or tiny
-        // overlap) from producing wild gains.
-        const double ridge = 1e-6 * cv::trace(A)[0] / (2 * nb) + 1e-9;
-        cv::Mat prior = cv::Mat::zeros(2 * nb, 1, CV_64F);
-        prior.at<double>(0) = 1.0;
-        A += cv::Mat::eye(2 * nb, 2 * nb, CV_64F) * ridge;
-        rhs += prior * ridge;
-        cv::Mat sol;
-        if (cv::solve(A, rhs, sol, cv::DECOMP_CHOLESKY)) coef[c] = sol;
-      }
-      for (std::size_t s = 0; s < samples.size(); ++s) {
-        double r2 = 0;
-        for (int c = 0; c < 3; ++c) {
-          double a = 0, b = 0;
-          for (int k = 0; k < nb; ++k) {
-            a += coef[c].at<double>(k) * samples[s].phi[k];
-            b += coef[c].at<double>(nb + k) * samples[s].phi[k];
-          }
-          const double e = a * samples[s].q[c] + b - samples[s].d[c];
-          r2 += e * e;
-        }
-        res[s] = static_cast<float>(std::sqrt(r2));
-      }
-      const double sigma = std::max(1.0, 1.4826 * Median(res));
-      std::size_t n = 0;
-      for (std::size_t s = 0; s < samples.size(); ++s) {
-        keep[s] = res[s] <= o.norm_reject_sigma * sigma;
-        n += keep[s];
-      }
-      kept_fraction = static_cast<double>(n) / samples.size();
-      if (n < static_cast<std::size_t>(4 * nb)) std::fill(keep.begin(), keep.end(), 1);
+  ChannelCoef fwd;
+  std::vector<char> keep;
+  double kept_fraction =
+      FitGainOffset(samples, nb, o, mode == NormFit::kQueryOnDatabase, fwd, keep);
+  if (mode == NormFit::kQueryOnDatabase) {
+    // The inverse mapping divides by the fitted gain: where the query is nearly uncorrelated
+    // with the database image that gain nears zero over the fitted pixels, and the forward fit
+    // is used instead.
+    double lowest = std::numeric_limits<double>::infinity();
+    for (std::size_t s = 0; s < samples.size(); ++s)
+      if (keep[s])
+        for (int c = 0; c < 3; ++c) lowest = std::min(lowest, PolyAt(fwd[c], 0, samples[s].phi));
+    if (!(lowest > kMinGain)) {
+      mode = NormFit::kDatabaseOnQuery;
+      kept_fraction = FitGainOffset(samples, nb, o, false, fwd, keep);
     }
   }
   q_norm.create(q.size(), CV_32FC3);
-  std::vector<double> ca(3), cb(3);
   for (int y = 0; y < h; ++y) {
     const cv::Vec3f* pq = q.ptr<cv::Vec3f>(y);
     cv::Vec3f* out = q_norm.ptr<cv::Vec3f>(y);
     for (int x = 0; x < w; ++x) {
       Basis(x * sx - 1.0, y * sy - 1.0, o.norm_degree, phi);
       for (int c = 0; c < 3; ++c) {
-        double a = 0, b = 0;
-        for (int k = 0; k < nb; ++k) {
-          a += coef[c].at<double>(k) * phi[k];
-          b += coef[c].at<double>(nb + k) * phi[k];
-        }
-        out[x][c] = static_cast<float>(a * pq[x][c] + b);
+        const double a = PolyAt(fwd[c], 0, phi), b = PolyAt(fwd[c], nb, phi);
+        out[x][c] = static_cast<float>(mode == NormFit::kQueryOnDatabase
+                                           ? (pq[x][c] - b) / std::max(a, kMinGain)
+                                           : a * pq[x][c] + b);
       }
     }
   }
@@ -433,6 +497,34 @@ void SubtractLocalResidual(cv::Mat& q, const cv::Mat& d, const cv::Mat& inside, 
   q -= up(cv::Rect(0, 0, q.cols, q.rows));
 }
 
+// Robust contrast of an image's fine structure: 1.4826 MAD of the grey image minus its Gaussian
+// low-pass (sigma 6 px), over the pixels of `mask`. Lighting, which varies slowly, is not counted.
+double FineContrast(const cv::Mat& bgr, const cv::Mat& mask) {
+  cv::Mat grey, low;
+  cv::transform(bgr, grey, cv::Matx13f(0.114f, 0.587f, 0.299f));
+  cv::GaussianBlur(grey, low, cv::Size(), 6.0, 6.0, cv::BORDER_REFLECT);
+  double median = 0, sigma = 0;
+  NoiseModel(grey - low, mask, 0.0, median, sigma);
+  return sigma;
+}
+
+// The direction of the normalisation's fit (DetectOptions::norm_fit): least squares biases the
+// fitted gain towards zero by the regressor's noise relative to its contrast (errors in
+// variables), so under kAuto the lower-contrast image is regressed on the higher-contrast one,
+// their fine contrast compared over the overlap shrunk by the filter's reach.
+NormFit ChooseNormFit(const cv::Mat& qf, const cv::Mat& df, const cv::Mat& inside,
+                      const DetectOptions& o, DetectResult& r) {
+  cv::Mat core;
+  cv::erode(inside, core, cv::Mat(), cv::Point(-1, -1), 12);
+  if (cv::countNonZero(core) > 0) {
+    const double cq = FineContrast(qf, core), cd = FineContrast(df, core);
+    r.contrast_ratio = cd > 0 ? cq / cd : 0.0;
+  }
+  if (o.norm_fit != NormFit::kAuto) return o.norm_fit;
+  return r.contrast_ratio > 0 && r.contrast_ratio < 1.0 ? NormFit::kQueryOnDatabase
+                                                        : NormFit::kDatabaseOnQuery;
+}
+
 }  // namespace
 
 namespace {
@@ -440,9 +532,9 @@ namespace {
 // Steps 1 and 2: the query normalised to the database image by fits on the pixels of `fit`, the
 // colour (and structure) z-scores under noise models estimated on the pixels of `noise`.
 void ScorePass(const cv::Mat& qf, const cv::Mat& df, const cv::Mat& inside, const cv::Mat& fit,
-               const cv::Mat& noise, const DetectOptions& o, DetectResult& r) {
+               const cv::Mat& noise, const DetectOptions& o, NormFit& mode, DetectResult& r) {
   cv::Mat qn;
-  r.norm_inlier_fraction = NormaliseRadiometry(qf, df, fit, o, qn);
+  r.norm_inlier_fraction = NormaliseRadiometry(qf, df, fit, o, mode, qn);
   if (o.local_window_px > 0)
     SubtractLocalResidual(qn, df, fit, o.local_window_px, o.local_max_correction);
   // Outside the overlap the query takes the database image's values: no difference there, so
@@ -547,13 +639,14 @@ DetectResult DetectChange(const cv::Mat& db_bgr, const cv::Mat& query_warped_bgr
   cv::Mat qf, df;
   query_warped_bgr.convertTo(qf, CV_32FC3);
   db_bgr.convertTo(df, CV_32FC3);
+  NormFit mode = ChooseNormFit(qf, df, inside, o, r);
   // The first pass fits the normalisation and the noise model on the whole overlap (robustly);
   // each refit pass leaves out what the pass before detected, widened by `refit_margin_px`, so
   // large changes neither bend the normalisation towards themselves nor widen the noise model.
   cv::Mat fit = inside.clone();  // its own pixels: it is narrowed in place below
   for (int pass = 0; pass <= o.refit_passes; ++pass) {
     const cv::Mat& noise = o.noise_from_unchanged ? fit : inside;
-    ScorePass(qf, df, inside, fit, noise, o, r);
+    ScorePass(qf, df, inside, fit, noise, o, mode, r);
     Segment(inside, o, r);
     if (pass == o.refit_passes) break;
     cv::Mat grown;
@@ -562,6 +655,7 @@ DetectResult DetectChange(const cv::Mat& db_bgr, const cv::Mat& query_warped_bgr
     // Too little left to fit: keep this pass's result.
     if (cv::countNonZero(fit) < cv::countNonZero(inside) / 4) break;
   }
+  r.norm_fit = mode;
   return r;
 }
 

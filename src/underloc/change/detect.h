@@ -11,11 +11,14 @@
 //     `norm_degree`: the lamp, vignetting, backscatter and white balance of the two visits differ
 //     smoothly over the frame). Fitted by iteratively reweighted least squares on a pixel grid;
 //     pixels whose residual exceeds `norm_reject_sigma` robust standard deviations get no weight,
-//     so the changed regions themselves do not bend the fit. What the polynomial leaves is removed
-//     by a local correction: the per-channel median of the signed difference over windows of
-//     `local_window_px` (a median ignores changed regions smaller than half a window), at most
-//     `local_max_correction` grey levels, so that a change larger than the window is not taken
-//     for lighting and subtracted.
+//     so the changed regions themselves do not bend the fit. The regressor is the image of higher
+//     fine contrast (`norm_fit` kAuto): least squares attenuates the gain by the regressor's noise
+//     relative to its contrast, so a turbid query fitted as the regressor keeps too little of the
+//     database image's contrast and every textured colony looks changed. What the polynomial leaves
+//     is removed by a local correction: the per-channel median of the signed difference over
+//     windows of `local_window_px` (a median ignores changed regions smaller than half a window),
+//     at most `local_max_correction` grey levels, so that a change larger than the window is not
+//     taken for lighting and subtracted.
 //  2. Per-pixel change score, a z-score under a noise model estimated from the data (median and
 //     1.4826 MAD of the raw score over the overlap, most of which is unchanged):
 //     - colour: both images low-passed (Gaussian `colour_sigma_px`), then the distance of the
@@ -57,6 +60,19 @@ enum class ThresholdMethod {
 ThresholdMethod ParseThresholdMethod(const std::string& name);  // "noise" | "otsu"
 std::string ThresholdMethodName(ThresholdMethod m);
 
+// Which way the radiometric normalisation is fitted. Least squares attenuates the fitted gain by
+// the regressor's noise relative to its contrast, so the regressor should be the image of higher
+// contrast (a turbid visit flattens fine structure and makes the other the better regressor).
+enum class NormFit {
+  kAuto,             // kQueryOnDatabase when the query's fine contrast is below the database's
+  kDatabaseOnQuery,  // d = a q + b fitted, q' = a q + b
+  kQueryOnDatabase,  // q = a d + b fitted, q' = (q - b) / a; falls back to kDatabaseOnQuery where
+                     // the fitted gain nears zero (not invertible)
+};
+NormFit ParseNormFit(
+    const std::string& name);  // "auto" | "database_on_query" | "query_on_database"
+std::string NormFitName(NormFit f);
+
 struct DetectOptions {
   int norm_degree = 2;              // degree of the gain/offset polynomials, 0..3
   int norm_iterations = 4;          // IRLS iterations of the normalisation, 1..20
@@ -83,7 +99,8 @@ struct DetectOptions {
   int64_t max_hole_px = 30;      // holes up to this area are filled, pixels, >= 0
   int refit_passes = 1;          // passes refitted without the change found before, 0..3
   int refit_margin_px = 6;       // that change is widened by this much first, px, 0..50
-  bool noise_from_unchanged = true;  // refit passes estimate the noise model without it too
+  bool noise_from_unchanged = true;   // refit passes estimate the noise model without it too
+  NormFit norm_fit = NormFit::kAuto;  // direction of the normalisation's fit (NormFit)
 
   void Check() const;
   nlohmann::json ToJson() const;
@@ -103,6 +120,10 @@ struct DetectResult {
   int64_t min_region_px = 0;                               // minimum area used, pixels
   double norm_inlier_fraction = 1.0;  // overlap fraction the normalisation's last fit kept
   int regions = 0;                    // connected regions of `changed`
+  // The normalisation's fit direction used (kDatabaseOnQuery or kQueryOnDatabase), and the
+  // query's fine contrast over the database image's that chose it under kAuto (0 = unmeasured).
+  NormFit norm_fit = NormFit::kDatabaseOnQuery;
+  double contrast_ratio = 0.0;
 };
 
 // db_bgr and query_warped_bgr: CV_8UC3 of the same size (the query already warped into the

@@ -186,6 +186,70 @@ TEST(DetectChange, Deterministic) {
   EXPECT_EQ(cv::countNonZero(a.changed != b.changed), 0);
 }
 
+// Adds independent Gaussian noise of `sigma` grey levels, seeded.
+cv::Mat AddNoise(const cv::Mat& img, uint64_t seed, double sigma) {
+  std::mt19937_64 rng(seed);
+  std::normal_distribution<float> n(0.0f, static_cast<float>(sigma));
+  cv::Mat out = img.clone();
+  for (int y = 0; y < out.rows; ++y)
+    for (int x = 0; x < out.cols; ++x)
+      for (int c = 0; c < 3; ++c)
+        out.at<cv::Vec3b>(y, x)[c] = cv::saturate_cast<uchar>(out.at<cv::Vec3b>(y, x)[c] + n(rng));
+  return out;
+}
+
+// A turbid revisit: the query's contrast flattened to 0.4 of the database image's, the same
+// sensor noise in both. Fitted with the noisy query as the regressor, the gain is attenuated and
+// the high-contrast colony, unchanged, is detected; regressing the query on the database image
+// (what kAuto chooses) restores it.
+TEST(DetectChange, TurbidQueryIsRegressedOnTheDatabaseImage) {
+  cv::Mat scene = Texture(kSize, 61, {110, 130, 120}, 40);
+  cv::Mat colony_mask = cv::Mat::zeros(kSize, CV_8U);
+  cv::circle(colony_mask, {90, 120}, 50, 255, cv::FILLED);
+  Texture(kSize, 62, {120, 150, 140}, 220).copyTo(scene, colony_mask);
+  cv::Mat truth = cv::Mat::zeros(kSize, CV_8U);
+  cv::circle(truth, {240, 110}, 30, 255, cv::FILLED);
+  cv::Mat changed_scene = scene.clone();
+  Texture(kSize, 63, {60, 70, 170}, 60).copyTo(changed_scene, truth);
+  const cv::Mat db = AddNoise(scene, 64, 4.0);
+  const cv::Mat query = AddNoise(Relight(changed_scene, 0.4, 0.4, {80, 75, 70}), 65, 4.0);
+  const cv::Mat overlap(kSize, CV_8U, cv::Scalar(255));
+  const DetectResult r = DetectChange(db, query, overlap, DetectOptions{});
+  DetectOptions forward;
+  forward.norm_fit = NormFit::kDatabaseOnQuery;
+  const DetectResult rf = DetectChange(db, query, overlap, forward);
+  EXPECT_EQ(r.norm_fit, NormFit::kQueryOnDatabase);
+  EXPECT_EQ(rf.norm_fit, NormFit::kDatabaseOnQuery);
+  EXPECT_LT(r.contrast_ratio, 0.6);
+  EXPECT_GT(Iou(r.changed, truth), 0.85);
+  EXPECT_GT(Iou(r.changed, truth), Iou(rf.changed, truth) + 0.2);
+  // The other way round (the database visit was the turbid one) kAuto keeps the query as the
+  // regressor.
+  const DetectResult swapped = DetectChange(query, db, overlap, DetectOptions{});
+  EXPECT_EQ(swapped.norm_fit, NormFit::kDatabaseOnQuery);
+  EXPECT_GT(swapped.contrast_ratio, 1.5);
+}
+
+// A query that shares nothing with the database image and has less contrast (flat grey and
+// noise): the inverse fit's gain nears zero, and the forward fit is used instead of dividing by it.
+TEST(DetectChange, UninvertibleGainFallsBackToTheForwardFit) {
+  const cv::Mat db = Texture(kSize, 71, {120, 160, 180}, 80);
+  const cv::Mat query = AddNoise(cv::Mat(kSize, CV_8UC3, cv::Scalar(120, 160, 180)), 72, 3.0);
+  const cv::Mat overlap(kSize, CV_8U, cv::Scalar(255));
+  const DetectResult r = DetectChange(db, query, overlap, DetectOptions{});
+  EXPECT_LT(r.contrast_ratio, 1.0);
+  EXPECT_EQ(r.norm_fit, NormFit::kDatabaseOnQuery);
+  // The forward fit maps the query near the database image's mean; dividing by the inverse
+  // fit's gain would have spread it over the whole grey range.
+  cv::Scalar mean_n, sd_n, mean_d, sd_d;
+  cv::meanStdDev(r.query_normalised, mean_n, sd_n);
+  cv::meanStdDev(db, mean_d, sd_d);
+  for (int c = 0; c < 3; ++c) {
+    EXPECT_NEAR(mean_n[c], mean_d[c], 5.0) << c;
+    EXPECT_LT(sd_n[c], sd_d[c]) << c;
+  }
+}
+
 TEST(DetectOptions, CheckAndJsonRoundTrip) {
   DetectOptions o;
   o.norm_degree = 1;
@@ -197,6 +261,7 @@ TEST(DetectOptions, CheckAndJsonRoundTrip) {
   o.refit_passes = 2;
   o.refit_margin_px = 3;
   o.noise_from_unchanged = false;
+  o.norm_fit = NormFit::kQueryOnDatabase;
   const DetectOptions back = DetectOptions::FromJson(o.ToJson());
   EXPECT_EQ(back.ToJson(), o.ToJson());
   EXPECT_EQ(DetectOptions::FromJson(nlohmann::json::object()).ToJson(), DetectOptions{}.ToJson());
@@ -208,6 +273,11 @@ TEST(DetectOptions, CheckAndJsonRoundTrip) {
         DetectOptions::FromJson({{"threshold", "median"}});
       },
       {"change_detect.threshold", "median"});
+  ExpectJsonError(
+      [] {
+        DetectOptions::FromJson({{"norm_fit", "both"}});
+      },
+      {"change_detect.norm_fit", "both"});
   ExpectOptionError([] { DetectOptions::FromJson({{"z_low", 9.0}}); }, "z_low");
   DetectOptions bad;
   bad.scales = 9;

@@ -41,6 +41,7 @@ struct ChangeArgs {
   std::string classes;
   std::string colour_norm = ColourNormName(ChangeOptions{}.colour_norm);
   std::string detect_threshold = ThresholdMethodName(DetectOptions{}.threshold);
+  std::string detect_norm_fit = NormFitName(DetectOptions{}.norm_fit);
   std::string transfer_points;       // CoralNet annotations to carry to the other image
   std::string transfer_from = "db";  // whose annotations they are: db | query
   bool transfer_integer = false;
@@ -67,6 +68,7 @@ cv::Mat LoadBgr(const std::string& path) {
 int Run(ChangeArgs a) {
   a.change.colour_norm = ParseColourNorm(a.colour_norm);
   a.change.detect.threshold = ParseThresholdMethod(a.detect_threshold);
+  a.change.detect.norm_fit = ParseNormFit(a.detect_norm_fit);
   a.change.Check();
   const bool any_mask_flag = !a.masks_query.empty() || !a.masks_db.empty() || !a.masks_dir.empty();
   std::string segmenter =
@@ -338,6 +340,10 @@ CommandRegistrar reg(
           ->capture_default_str();
       app.add_option("--detect-threshold", a->detect_threshold,
                      "Default change detector's threshold: noise (robust z-score) | otsu")
+          ->capture_default_str();
+      app.add_option("--detect-norm-fit", a->detect_norm_fit,
+                     "Default change detector's radiometric fit: auto (the lower-contrast image "
+                     "regressed on the other) | database_on_query | query_on_database")
           ->capture_default_str();
       app.add_option("--detect-z-high", a->change.detect.z_high,
                      "Default change detector: seed threshold, robust sigmas of unchanged pixels")
