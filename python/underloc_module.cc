@@ -764,7 +764,8 @@ PYBIND11_MODULE(underloc, m) {
       "Returns changed (uint8 0/255), score (float32 robust sigmas), query_normalised (the warped\n"
       "query radiometrically normalised to the database image, BGR uint8), overlap, changed_px,\n"
       "regions, thresholds, the noise model, min_region_px, norm_inlier_fraction, norm_fit (the\n"
-      "normalisation's fit direction used), contrast_ratio (query / database fine contrast),\n"
+      "normalisation's fit direction used), contrast_ratio (query / database fine contrast;\n"
+      "0 = not measured),\n"
       "options.");
 
   // ---- benchmark -------------------------------------------------------------------------------

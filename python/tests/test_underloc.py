@@ -309,11 +309,13 @@ def test_detect_change_finds_a_bleached_disk_through_h():
     strict = underloc.detect_change(db, query, H=H, z_high=30.0, z_low=30.0, threshold="noise")
     assert strict["changed_px"] < r["changed_px"]
     # The fit direction is an option by name and reported with the contrast that chose it.
-    assert r["norm_fit"] in ("database_on_query", "query_on_database")
     assert r["contrast_ratio"] > 0
+    assert r["norm_fit"] == ("query_on_database" if r["contrast_ratio"] < 1 else "database_on_query")
     forward = underloc.detect_change(db, query, H=H, norm_fit="database_on_query")
     assert forward["norm_fit"] == "database_on_query"
     assert forward["options"]["norm_fit"] == "database_on_query"
+    with pytest.raises(underloc.Error, match="norm_fit"):
+        underloc.detect_change(db, query, H=H, norm_fit="both")
     with pytest.raises(TypeError, match="z_lo"):
         underloc.detect_change(db, query, H=H, z_lo=3.0)
     with pytest.raises(ValueError):

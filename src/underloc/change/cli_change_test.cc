@@ -58,13 +58,16 @@ TEST_F(CliChange, MaskFolderByStem) {
   const fs::path out = dir_ / "out";
   ASSERT_EQ(RunCli(Base() + " --masks " + (dir_ / "masks").string() +
                    " --scale-m-per-px 0.01 --detect-refit-passes 0 --detect-local-max-correction "
-                   "0 --out " +
+                   "0 --detect-norm-fit query_on_database --out " +
                    out.string()),
             0)
       << underloc::ReadFileToString(dir_ / "stderr.txt");
   const auto j = underloc::ReadJsonFile(out / "change.json");
   EXPECT_EQ(j["detection"]["options"]["refit_passes"], 0) << j["detection"].dump();
   EXPECT_EQ(j["detection"]["options"]["local_max_correction"], 0.0);
+  EXPECT_EQ(j["detection"]["options"]["norm_fit"], "query_on_database");
+  EXPECT_TRUE(j["detection"]["norm_fit"].is_string());
+  EXPECT_TRUE(j["detection"]["contrast_ratio"].is_number());
   EXPECT_DOUBLE_EQ(j["iou"]["iou"].get<double>(), 0.8);
   EXPECT_EQ(j["changed_px"], 100);
   EXPECT_NEAR(j["changed_area_m2"].get<double>(), 0.01, 1e-12);

@@ -26,8 +26,8 @@ NormFit ParseNormFit(const std::string& name) {
   if (name == "auto") return NormFit::kAuto;
   if (name == "database_on_query") return NormFit::kDatabaseOnQuery;
   if (name == "query_on_database") return NormFit::kQueryOnDatabase;
-  throw OptionError("norm_fit must be auto, database_on_query or query_on_database, not '" + name +
-                    "'");
+  throw OptionError("norm_fit '" + name +
+                    "' unknown; allowed: auto, database_on_query, query_on_database");
 }
 
 std::string NormFitName(NormFit f) {
@@ -36,9 +36,10 @@ std::string NormFitName(NormFit f) {
       return "database_on_query";
     case NormFit::kQueryOnDatabase:
       return "query_on_database";
-    default:
+    case NormFit::kAuto:
       return "auto";
   }
+  return "auto";
 }
 
 void DetectOptions::Check() const {
@@ -184,7 +185,8 @@ void NoiseModel(const cv::Mat& score, const cv::Mat& mask, double floor, double&
   sigma = std::max(floor, 1.4826 * Median(std::move(v)));
 }
 
-// Smallest gain the inverse mapping divides by.
+// Smallest gain the inverse mapping divides by (a 20-fold amplification of the query); an inverse
+// fit whose gain reaches it anywhere in the overlap is replaced by the forward fit.
 constexpr double kMinGain = 0.05;
 
 struct NormSample {
@@ -269,18 +271,19 @@ double FitGainOffset(const std::vector<NormSample>& samples, int nb, const Detec
 }
 
 // Maps the query to the database image, q' = a(x, y) q + b(x, y) per channel (polynomial a, b),
-// fitted on the pixels of `overlap` in the direction `mode` (kDatabaseOnQuery or
-// kQueryOnDatabase; the latter falls back to the former, and says so in `mode`, when its gain is
-// not invertible); writes the normalised query (CV_32FC3) and returns the fraction of samples
-// kept by the last fit.
-double NormaliseRadiometry(const cv::Mat& q, const cv::Mat& d, const cv::Mat& overlap,
-                           const DetectOptions& o, NormFit& mode, cv::Mat& q_norm) {
+// fitted on the pixels of `fit` in the direction `want` (kDatabaseOnQuery or kQueryOnDatabase;
+// the latter falls back to the former when its gain is not invertible over `inside`, where the
+// mapping is applied); writes the normalised query (CV_32FC3) and the direction used, and returns
+// the fraction of samples kept by the last fit.
+double NormaliseRadiometry(const cv::Mat& q, const cv::Mat& d, const cv::Mat& fit,
+                           const cv::Mat& inside, const DetectOptions& o, NormFit want,
+                           NormFit& used, cv::Mat& q_norm) {
   const int w = q.cols, h = q.rows;
   const double sx = 2.0 / std::max(1, w - 1), sy = 2.0 / std::max(1, h - 1);
   std::vector<NormSample> samples;
   std::vector<double> phi;
   for (int y = o.norm_grid_px / 2; y < h; y += o.norm_grid_px) {
-    const uchar* m = overlap.ptr<uchar>(y);
+    const uchar* m = fit.ptr<uchar>(y);
     const cv::Vec3f* pq = q.ptr<cv::Vec3f>(y);
     const cv::Vec3f* pd = d.ptr<cv::Vec3f>(y);
     for (int x = o.norm_grid_px / 2; x < w; x += o.norm_grid_px) {
@@ -292,18 +295,26 @@ double NormaliseRadiometry(const cv::Mat& q, const cv::Mat& d, const cv::Mat& ov
   const int nb = (o.norm_degree + 1) * (o.norm_degree + 2) / 2;
   ChannelCoef fwd;
   std::vector<char> keep;
+  used = want == NormFit::kQueryOnDatabase ? NormFit::kQueryOnDatabase : NormFit::kDatabaseOnQuery;
   double kept_fraction =
-      FitGainOffset(samples, nb, o, mode == NormFit::kQueryOnDatabase, fwd, keep);
-  if (mode == NormFit::kQueryOnDatabase) {
-    // The inverse mapping divides by the fitted gain: where the query is nearly uncorrelated
-    // with the database image that gain nears zero over the fitted pixels, and the forward fit
-    // is used instead.
+      FitGainOffset(samples, nb, o, used == NormFit::kQueryOnDatabase, fwd, keep);
+  if (used == NormFit::kQueryOnDatabase) {
+    // The inverse mapping divides by the fitted gain. Where the query barely correlates with the
+    // database image that gain nears zero and the division amplifies the query's noise many
+    // times; so the gain is checked on the sample grid over all of `inside` (changed regions and
+    // the pixels a refit leaves out included), and the forward fit is used if it falls to
+    // kMinGain anywhere.
     double lowest = std::numeric_limits<double>::infinity();
-    for (std::size_t s = 0; s < samples.size(); ++s)
-      if (keep[s])
-        for (int c = 0; c < 3; ++c) lowest = std::min(lowest, PolyAt(fwd[c], 0, samples[s].phi));
+    for (int y = o.norm_grid_px / 2; y < h; y += o.norm_grid_px) {
+      const uchar* m = inside.ptr<uchar>(y);
+      for (int x = o.norm_grid_px / 2; x < w; x += o.norm_grid_px) {
+        if (!m[x]) continue;
+        Basis(x * sx - 1.0, y * sy - 1.0, o.norm_degree, phi);
+        for (int c = 0; c < 3; ++c) lowest = std::min(lowest, PolyAt(fwd[c], 0, phi));
+      }
+    }
     if (!(lowest > kMinGain)) {
-      mode = NormFit::kDatabaseOnQuery;
+      used = NormFit::kDatabaseOnQuery;
       kept_fraction = FitGainOffset(samples, nb, o, false, fwd, keep);
     }
   }
@@ -315,7 +326,7 @@ double NormaliseRadiometry(const cv::Mat& q, const cv::Mat& d, const cv::Mat& ov
       Basis(x * sx - 1.0, y * sy - 1.0, o.norm_degree, phi);
       for (int c = 0; c < 3; ++c) {
         const double a = PolyAt(fwd[c], 0, phi), b = PolyAt(fwd[c], nb, phi);
-        out[x][c] = static_cast<float>(mode == NormFit::kQueryOnDatabase
+        out[x][c] = static_cast<float>(used == NormFit::kQueryOnDatabase
                                            ? (pq[x][c] - b) / std::max(a, kMinGain)
                                            : a * pq[x][c] + b);
       }
@@ -510,8 +521,10 @@ double FineContrast(const cv::Mat& bgr, const cv::Mat& mask) {
 
 // The direction of the normalisation's fit (DetectOptions::norm_fit): least squares biases the
 // fitted gain towards zero by the regressor's noise relative to its contrast (errors in
-// variables), so under kAuto the lower-contrast image is regressed on the higher-contrast one,
-// their fine contrast compared over the overlap shrunk by the filter's reach.
+// variables), so under kAuto the lower-contrast image is regressed on the higher-contrast one.
+// Their fine contrast (texture and noise together) is compared over the overlap eroded by 2
+// sigma of the low-pass; with the same sensor noise in both visits the one of lower fine
+// contrast has the larger relative noise. A visit much noisier than the other breaks that.
 NormFit ChooseNormFit(const cv::Mat& qf, const cv::Mat& df, const cv::Mat& inside,
                       const DetectOptions& o, DetectResult& r) {
   cv::Mat core;
@@ -532,9 +545,9 @@ namespace {
 // Steps 1 and 2: the query normalised to the database image by fits on the pixels of `fit`, the
 // colour (and structure) z-scores under noise models estimated on the pixels of `noise`.
 void ScorePass(const cv::Mat& qf, const cv::Mat& df, const cv::Mat& inside, const cv::Mat& fit,
-               const cv::Mat& noise, const DetectOptions& o, NormFit& mode, DetectResult& r) {
+               const cv::Mat& noise, const DetectOptions& o, NormFit want, DetectResult& r) {
   cv::Mat qn;
-  r.norm_inlier_fraction = NormaliseRadiometry(qf, df, fit, o, mode, qn);
+  r.norm_inlier_fraction = NormaliseRadiometry(qf, df, fit, inside, o, want, r.norm_fit, qn);
   if (o.local_window_px > 0)
     SubtractLocalResidual(qn, df, fit, o.local_window_px, o.local_max_correction);
   // Outside the overlap the query takes the database image's values: no difference there, so
@@ -639,14 +652,16 @@ DetectResult DetectChange(const cv::Mat& db_bgr, const cv::Mat& query_warped_bgr
   cv::Mat qf, df;
   query_warped_bgr.convertTo(qf, CV_32FC3);
   db_bgr.convertTo(df, CV_32FC3);
-  NormFit mode = ChooseNormFit(qf, df, inside, o, r);
+  // The direction is chosen once; each pass fits in it (falling back on its own when the gain
+  // cannot be inverted), and r.norm_fit reports the last pass's.
+  const NormFit want = ChooseNormFit(qf, df, inside, o, r);
   // The first pass fits the normalisation and the noise model on the whole overlap (robustly);
   // each refit pass leaves out what the pass before detected, widened by `refit_margin_px`, so
   // large changes neither bend the normalisation towards themselves nor widen the noise model.
   cv::Mat fit = inside.clone();  // its own pixels: it is narrowed in place below
   for (int pass = 0; pass <= o.refit_passes; ++pass) {
     const cv::Mat& noise = o.noise_from_unchanged ? fit : inside;
-    ScorePass(qf, df, inside, fit, noise, o, mode, r);
+    ScorePass(qf, df, inside, fit, noise, o, want, r);
     Segment(inside, o, r);
     if (pass == o.refit_passes) break;
     cv::Mat grown;
@@ -655,7 +670,6 @@ DetectResult DetectChange(const cv::Mat& db_bgr, const cv::Mat& query_warped_bgr
     // Too little left to fit: keep this pass's result.
     if (cv::countNonZero(fit) < cv::countNonZero(inside) / 4) break;
   }
-  r.norm_fit = mode;
   return r;
 }
 

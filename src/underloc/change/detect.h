@@ -66,11 +66,11 @@ std::string ThresholdMethodName(ThresholdMethod m);
 enum class NormFit {
   kAuto,             // kQueryOnDatabase when the query's fine contrast is below the database's
   kDatabaseOnQuery,  // d = a q + b fitted, q' = a q + b
-  kQueryOnDatabase,  // q = a d + b fitted, q' = (q - b) / a; falls back to kDatabaseOnQuery where
-                     // the fitted gain nears zero (not invertible)
+  kQueryOnDatabase,  // q = a d + b fitted, q' = (q - b) / a; a pass whose gain falls to 0.05
+                     // anywhere in the overlap (not invertible) uses kDatabaseOnQuery instead
 };
-NormFit ParseNormFit(
-    const std::string& name);  // "auto" | "database_on_query" | "query_on_database"
+// "auto" | "database_on_query" | "query_on_database"
+NormFit ParseNormFit(const std::string& name);
 std::string NormFitName(NormFit f);
 
 struct DetectOptions {
@@ -120,7 +120,8 @@ struct DetectResult {
   int64_t min_region_px = 0;                               // minimum area used, pixels
   double norm_inlier_fraction = 1.0;  // overlap fraction the normalisation's last fit kept
   int regions = 0;                    // connected regions of `changed`
-  // The normalisation's fit direction used (kDatabaseOnQuery or kQueryOnDatabase), and the
+  // The normalisation's fit direction used by the last pass (kDatabaseOnQuery or
+  // kQueryOnDatabase; kDatabaseOnQuery when nothing was fitted, an empty overlap), and the
   // query's fine contrast over the database image's that chose it under kAuto (0 = unmeasured).
   NormFit norm_fit = NormFit::kDatabaseOnQuery;
   double contrast_ratio = 0.0;

@@ -223,22 +223,30 @@ TEST(DetectChange, TurbidQueryIsRegressedOnTheDatabaseImage) {
   EXPECT_LT(r.contrast_ratio, 0.6);
   EXPECT_GT(Iou(r.changed, truth), 0.85);
   EXPECT_GT(Iou(r.changed, truth), Iou(rf.changed, truth) + 0.2);
+  // What the forward fit gets wrong is the unchanged colony.
+  const int colony_px = cv::countNonZero(colony_mask);
+  EXPECT_GT(cv::countNonZero(rf.changed & colony_mask), colony_px / 10);
+  EXPECT_LT(cv::countNonZero(r.changed & colony_mask), colony_px / 100);
   // The other way round (the database visit was the turbid one) kAuto keeps the query as the
   // regressor.
   const DetectResult swapped = DetectChange(query, db, overlap, DetectOptions{});
   EXPECT_EQ(swapped.norm_fit, NormFit::kDatabaseOnQuery);
   EXPECT_GT(swapped.contrast_ratio, 1.5);
+  EXPECT_GT(Iou(swapped.changed, truth), 0.85);
 }
 
 // A query that shares nothing with the database image and has less contrast (flat grey and
 // noise): the inverse fit's gain nears zero, and the forward fit is used instead of dividing by it.
 TEST(DetectChange, UninvertibleGainFallsBackToTheForwardFit) {
   const cv::Mat db = Texture(kSize, 71, {120, 160, 180}, 80);
-  const cv::Mat query = AddNoise(cv::Mat(kSize, CV_8UC3, cv::Scalar(120, 160, 180)), 72, 3.0);
+  const cv::Mat query = AddNoise(cv::Mat(kSize, CV_8UC3, cv::Scalar(60, 90, 100)), 72, 3.0);
   const cv::Mat overlap(kSize, CV_8U, cv::Scalar(255));
   const DetectResult r = DetectChange(db, query, overlap, DetectOptions{});
   EXPECT_LT(r.contrast_ratio, 1.0);
   EXPECT_EQ(r.norm_fit, NormFit::kDatabaseOnQuery);
+  DetectOptions inverse;
+  inverse.norm_fit = NormFit::kQueryOnDatabase;
+  EXPECT_EQ(DetectChange(db, query, overlap, inverse).norm_fit, NormFit::kDatabaseOnQuery);
   // The forward fit maps the query near the database image's mean; dividing by the inverse
   // fit's gain would have spread it over the whole grey range.
   cv::Scalar mean_n, sd_n, mean_d, sd_d;
