@@ -42,13 +42,7 @@ CoverPointOptions CoverPointOptions::FromJson(const nlohmann::json& j) {
   const JsonFields f(j, "cover_points");
   CoverPointOptions o;
   f.Get("points", o.points);
-  std::string sampling = CoverSamplingName(o.sampling);
-  f.Get("sampling", sampling);
-  try {
-    o.sampling = ParseCoverSampling(sampling);
-  } catch (const OptionError& e) {
-    throw Error(f.Name("sampling") + ": " + e.what());
-  }
+  f.GetEnum("sampling", o.sampling, ParseCoverSampling);
   f.Get("seed", o.seed);
   o.Check();
   return o;

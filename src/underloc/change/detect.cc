@@ -114,13 +114,7 @@ DetectOptions DetectOptions::FromJson(const nlohmann::json& j) {
   f.Get("scales", o.scales);
   f.Get("ssim_sigma_px", o.ssim_sigma_px);
   f.Get("ssim_c2", o.ssim_c2);
-  std::string threshold = ThresholdMethodName(o.threshold);
-  f.Get("threshold", threshold);
-  try {
-    o.threshold = ParseThresholdMethod(threshold);
-  } catch (const OptionError& e) {
-    throw Error(f.Name("threshold") + ": " + e.what());
-  }
+  f.GetEnum("threshold", o.threshold, ParseThresholdMethod);
   f.Get("z_high", o.z_high);
   f.Get("z_low", o.z_low);
   f.Get("open_radius_px", o.open_radius_px);
@@ -136,13 +130,7 @@ DetectOptions DetectOptions::FromJson(const nlohmann::json& j) {
   f.Get("refit_passes", o.refit_passes);
   f.Get("refit_margin_px", o.refit_margin_px);
   f.Get("noise_from_unchanged", o.noise_from_unchanged);
-  std::string norm_fit = NormFitName(o.norm_fit);
-  f.Get("norm_fit", norm_fit);
-  try {
-    o.norm_fit = ParseNormFit(norm_fit);
-  } catch (const OptionError& e) {
-    throw Error(f.Name("norm_fit") + ": " + e.what());
-  }
+  f.GetEnum("norm_fit", o.norm_fit, ParseNormFit);
   o.Check();
   return o;
 }
@@ -527,13 +515,13 @@ double FineContrast(const cv::Mat& bgr, const cv::Mat& mask) {
 // contrast has the larger relative noise. A visit much noisier than the other breaks that.
 NormFit ChooseNormFit(const cv::Mat& qf, const cv::Mat& df, const cv::Mat& inside,
                       const DetectOptions& o, DetectResult& r) {
+  if (o.norm_fit != NormFit::kAuto) return o.norm_fit;
   cv::Mat core;
   cv::erode(inside, core, cv::Mat(), cv::Point(-1, -1), 12);
   if (cv::countNonZero(core) > 0) {
     const double cq = FineContrast(qf, core), cd = FineContrast(df, core);
     r.contrast_ratio = cd > 0 ? cq / cd : 0.0;
   }
-  if (o.norm_fit != NormFit::kAuto) return o.norm_fit;
   return r.contrast_ratio > 0 && r.contrast_ratio < 1.0 ? NormFit::kQueryOnDatabase
                                                         : NormFit::kDatabaseOnQuery;
 }

@@ -122,7 +122,8 @@ struct DetectResult {
   int regions = 0;                    // connected regions of `changed`
   // The normalisation's fit direction used by the last pass (kDatabaseOnQuery or
   // kQueryOnDatabase; kDatabaseOnQuery when nothing was fitted, an empty overlap), and the
-  // query's fine contrast over the database image's that chose it under kAuto (0 = unmeasured).
+  // query's fine contrast over the database image's that chose it (measured under kAuto only;
+  // 0 = not measured).
   NormFit norm_fit = NormFit::kDatabaseOnQuery;
   double contrast_ratio = 0.0;
 };

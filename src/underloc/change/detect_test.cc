@@ -220,6 +220,7 @@ TEST(DetectChange, TurbidQueryIsRegressedOnTheDatabaseImage) {
   const DetectResult rf = DetectChange(db, query, overlap, forward);
   EXPECT_EQ(r.norm_fit, NormFit::kQueryOnDatabase);
   EXPECT_EQ(rf.norm_fit, NormFit::kDatabaseOnQuery);
+  EXPECT_EQ(rf.contrast_ratio, 0.0);  // measured only to choose under kAuto
   EXPECT_LT(r.contrast_ratio, 0.6);
   EXPECT_GT(Iou(r.changed, truth), 0.85);
   EXPECT_GT(Iou(r.changed, truth), Iou(rf.changed, truth) + 0.2);

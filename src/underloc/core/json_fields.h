@@ -66,6 +66,21 @@ class JsonFields {
     }
   }
 
+  // Sets an enum `field` from the name at j[key] through `parse` (name -> enum, throwing
+  // OptionError for an unknown name, e.g. ParseThresholdMethod); leaves it unchanged when the key
+  // is missing. Errors name "<owner>.<key>".
+  template <class E, class Parse>
+  void GetEnum(const std::string& key, E& field, Parse parse) const {
+    if (!Find(key)) return;
+    std::string name;
+    Get(key, name);
+    try {
+      field = parse(name);
+    } catch (const OptionError& e) {
+      throw Error(Name(key) + ": " + e.what());
+    }
+  }
+
   // The value at `key`, or nullptr when the key is missing (for nested and optional fields).
   const nlohmann::json* Find(const std::string& key) const {
     const auto it = j_.find(key);
