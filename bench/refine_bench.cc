@@ -4,24 +4,35 @@
 //   build/bench/bench_refine [preset] [seed] [images_per_visit] [size_m] [threads] [out_dir]
 //                            [ecc_epsilon] [ecc_iterations] [ecc_levels]
 //   build/bench/bench_refine preset seed images_per_visit size_m threads out_dir
-//   '{"ecc_highpass_sigma": 2}'
+//   '{"ecc_highpass_sigma": 2}' ['{"contrast": "auto"}']
 //
 // The second form takes RefineOptions fields as JSON (RefineOptions::FromJson over the defaults)
-// instead of the three ECC numbers, and compares two rows: features only, and those options.
+// instead of the three ECC numbers, and compares two rows: features only, and those options. A
+// second JSON argument after it sets PreprocessOptions fields of the index (and so of the queries),
+// e.g. '{}' '{"contrast": "auto"}'.
 //
 // Prints one row per configuration: queries accepted, how many of those are correct (corner error
 // < 10 px), corner error median / p90 of all accepted, how many were refined / used the fallback,
-// and the mean time per query of the final registration (verify stage) and of the refinement.
+// and the mean time per query of the final registration (verify stage) and of the refinement;
+// then, for every configuration after the first, the pairs (the same query and database image
+// accepted by both) it left with a larger corner error than the first did, and the largest
+// increase: what "the refinement never makes a registration worse" is checked against. Those
+// pairs are written to OUT/pairs.csv, one row per pair and configuration after the first (corner
+// errors of both rows, and the refinement's NCC and inlier errors before and after), for
+// bench/refine_worse.py.
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
 #include <filesystem>
+#include <iomanip>
 #include <map>
 #include <nlohmann/json.hpp>
+#include <sstream>
 #include <string>
 #include <vector>
 
+#include "underloc/core/fs.h"
 #include "underloc/geometry/homography.h"
 #include "underloc/pipeline/query.h"
 #include "underloc/simulate/simulator.h"
@@ -55,6 +66,9 @@ int main(int argc, char** argv) {
     if (argc > 9) refine.ecc_levels = std::atoi(argv[9]);
   }
   refine.Check();
+  IndexOptions io;
+  if (given && argc > 8)
+    io.preprocess = PreprocessOptions::FromJson(nlohmann::json::parse(argv[8]));
   simulate::SimulatorOptions so = simulate::PresetOptions(preset);
   so.seed = seed;
   so.site.size_m = size_m;
@@ -63,7 +77,6 @@ int main(int argc, char** argv) {
   fs::remove_all(out);
   simulate::Simulate(so, survey);
   const auto truth = simulate::LoadSurveyTruth(survey);
-  IndexOptions io;
   io.quiet = true;
   io.threads = threads;
   BuildIndex(ImageItemsFromFolder(survey / "visit_1" / "rgb_0"), out / "index", io);
@@ -89,7 +102,15 @@ int main(int argc, char** argv) {
       "fallback used | final registration ms/query | refinement ms/query |\n",
       preset.c_str(), seed, queries.size());
   std::printf("|---|---|---|---|---|---|---|---|\n");
-  for (const auto& c : configs) {
+  std::map<std::string, std::pair<int, double>> first;  // query -> database image, error
+  std::ostringstream pairs;
+  pairs << std::setprecision(10);
+  pairs << "config,query,db,error_first_px,error_px,refined,ncc_before,ncc_after,"
+           "inlier_error_before_px,inlier_error_after_px,corner_shift_px\n";
+  for (std::size_t ci = 0; ci < configs.size(); ++ci) {
+    const Config& c = configs[ci];
+    int worse = 0, same_pairs = 0;
+    double worst = 0, worst_before = 0;
     QueryOptions qo;
     qo.quiet = true;
     qo.threads = threads;
@@ -123,6 +144,26 @@ int main(int argc, char** argv) {
       const double e = MeanCornerError(reg.H, Ht, truth.image_size.width, truth.image_size.height);
       correct += e < 10;
       err.push_back(e);
+      const std::string key = r.query.path.string();
+      if (ci == 0) {
+        first[key] = {r.candidates[r.best].db, e};
+      } else if (auto it = first.find(key);
+                 it != first.end() && it->second.first == r.candidates[r.best].db) {
+        ++same_pairs;
+        const auto& rf = reg.refinement;
+        pairs << '"' << c.name << "\"," << key << ',' << index.path(r.candidates[r.best].db) << ','
+              << it->second.second << ',' << e << ',' << rf.refined << ',' << rf.ncc_before << ','
+              << rf.ncc_after << ',' << rf.error_before_px << ',' << rf.error_after_px << ','
+              << rf.corner_shift_px << '\n';
+        // Increases below 0.001 px are rounding, not a worse registration.
+        if (e > it->second.second + 1e-3) {
+          ++worse;
+          if (e - it->second.second > worst) {
+            worst = e - it->second.second;
+            worst_before = it->second.second;
+          }
+        }
+      }
     }
     const double n = std::max<std::size_t>(1, run.results.size());
     std::printf("| %s | %d | %d | %.3f / %.3f | %d | %d | %.1f | %.1f |\n", c.name, accepted,
@@ -130,7 +171,13 @@ int main(int argc, char** argv) {
                 refine_ms / n);
     for (const auto& [why, count] : reasons)
       std::printf("    not refined (%d): %s\n", count, why.c_str());
+    if (ci > 0) {
+      std::printf("    worse than \"%s\" on %d of %d pairs", configs[0].name, worse, same_pairs);
+      if (worse > 0) std::printf(", most by %f px (from %f px)", worst, worst_before);
+      std::printf("\n");
+    }
     std::fflush(stdout);
   }
+  WriteFileAtomic(out / "pairs.csv", pairs.str());
   return 0;
 }
