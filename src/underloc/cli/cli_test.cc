@@ -108,6 +108,32 @@ TEST(CliGraf, RetrievalOfGraf1AmongUnrelatedImages) {
   EXPECT_TRUE(best == "graf2.png" || best == "graf3.png") << best;
 }
 
+// --keep-full-res-features and --full-res-keypoints reach IndexOptions (their effect on the final
+// registration is tested in pipeline/refine_test).
+TEST(Cli, IndexKeepsFullResolutionFeatures) {
+  const auto s = testing::WriteSyntheticSurvey(Tmp("survey_full"), 6, {1});
+  const fs::path idx = Tmp("idx_full");
+  auto r =
+      Cli("index --quiet --vlad-clusters 8 --keep-full-res-features --full-res-keypoints 1024 "
+          "--images " +
+          s.db.string() + " --out " + idx.string());
+  ASSERT_EQ(r.code, 0) << r.out;
+  const auto opts = ReadJsonFile(idx / "index.json")["producer"]["options"];
+  EXPECT_EQ(opts["keep_full_resolution_features"], true);
+  EXPECT_EQ(opts["full_resolution_keypoints"], 1024);
+  int full = 0;
+  for (const auto& e : fs::directory_iterator(idx / "features"))
+    full += e.path().string().ends_with(".full.ulf");
+  EXPECT_EQ(full, 6);
+  r = Cli("query --quiet --full-res-keypoints 1024 --index " + idx.string() + " --images " +
+          s.queries.string() + " --out " + Tmp("query_full").string());
+  EXPECT_EQ(r.code, 0) << r.out;
+  r = Cli("index --quiet --keep-full-res-features --full-res-keypoints 8 --images " +
+          s.db.string() + " --out " + Tmp("idx_full_bad").string());
+  EXPECT_NE(r.code, 0);
+  EXPECT_NE(r.out.find("full_resolution_keypoints"), std::string::npos) << r.out;
+}
+
 // Kills and resumes are tested with the fault-injection hook in crash_test.cc.
 TEST(Cli, IndexAndQuery) {
   const auto s = testing::WriteSyntheticSurvey(Tmp("survey"), 10, {2, 7});

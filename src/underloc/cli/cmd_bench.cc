@@ -205,8 +205,13 @@ CommandRegistrar reg(
       AddMatcherFlags(app, o.query.matcher);
       AddRerankFlags(app, o.query);
       AddRegistrationFlags(app, o.query.registration);
+      app.add_flag("--keep-full-res-features", o.index.keep_full_resolution_features,
+                   "The index also stores each database image's full-resolution features (with "
+                   "--full-res-keypoints), read by the final registration instead of extracted");
       app.callback([a]() {
         a->options.index.threads = a->options.query.threads;
+        a->options.index.full_resolution_keypoints =
+            a->options.query.registration.refine.full_resolution_keypoints;
         auto& model = a->options.index.global.model;
         if (model.model_dir.empty()) model.model_dir = a->options.index.features.model_dir;
         if (a->options.query.matcher.model_dir.empty())

@@ -96,6 +96,7 @@ CommandRegistrar reg(
       AddGlobalFlags(app, a->options.global);
       AddPcaFlags(app, a->options.pca);
       AddSearchFlags(app, a->options.search);
+      AddFullResIndexFlags(app, a->options);
       return [a]() { return Run(*a); };
     });
 

@@ -220,6 +220,15 @@ void AddFeatureCacheFlag(CLI::App& app, IndexOpenOptions& o) {
       ->default_str(std::to_string(o.feature_cache_bytes >> 20));
 }
 
+void AddFullResIndexFlags(CLI::App& app, IndexOptions& o) {
+  app.add_flag("--keep-full-res-features", o.keep_full_resolution_features,
+               "Also store each image's full-resolution features, so the final registration of a "
+               "query extracts only the query's (classical extractors)");
+  app.add_option("--full-res-keypoints", o.full_resolution_keypoints,
+                 "Strongest keypoints per image at full resolution")
+      ->default_val(o.full_resolution_keypoints);
+}
+
 void AddPcaFlags(CLI::App& app, PcaWhiteningOptions& o) {
   app.add_option("--pca-dim", o.dim,
                  "PCA-whitening of the global descriptors to this many dimensions, learned on "

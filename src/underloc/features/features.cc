@@ -306,6 +306,39 @@ double DescriptorQuantisationScale(const cv::Mat& descriptors) {
   return hi > 0 ? 255.0 / hi : 255.0;
 }
 
+namespace {
+// The bytes of CV_32F descriptors stored with `scale` (row by row): value = byte / scale, rounded
+// to nearest, so the error is at most 0.5 / scale per value.
+void QuantiseDescriptors(const cv::Mat& desc, double scale, uint8_t* out) {
+  std::size_t k = 0;
+  for (int r = 0; r < desc.rows; ++r) {
+    const float* p = desc.ptr<float>(r);
+    for (int c = 0; c < desc.cols; ++c)
+      out[k++] =
+          static_cast<uint8_t>(std::min(255.0, std::round(static_cast<double>(p[c]) * scale)));
+  }
+}
+
+// The CV_32F values of bytes stored with `scale` into `desc` (continuous, of their size).
+void DequantiseDescriptors(const uint8_t* q, double scale, cv::Mat* desc) {
+  const float inv = static_cast<float>(1.0 / scale);
+  auto* out = desc->ptr<float>();
+  for (std::size_t k = 0; k < desc->total(); ++k) out[k] = q[k] * inv;
+}
+}  // namespace
+
+void RoundTripDescriptors(LocalFeatures* f) {
+  if (f->binary() || f->descriptors.empty()) return;
+  cv::Mat desc = f->descriptors.isContinuous() ? f->descriptors : f->descriptors.clone();
+  const double scale = DescriptorQuantisationScale(desc);
+  if (!(scale > 0)) return;
+  std::vector<uint8_t> q(desc.total());
+  QuantiseDescriptors(desc, scale, q.data());
+  cv::Mat back(desc.rows, desc.cols, CV_32F);
+  DequantiseDescriptors(q.data(), scale, &back);
+  f->descriptors = back;
+}
+
 void WriteFeatureFile(const std::filesystem::path& path, const LocalFeatures& f,
                       const nlohmann::json& provenance) {
   cv::Mat desc = f.descriptors.isContinuous() ? f.descriptors : f.descriptors.clone();
@@ -326,15 +359,8 @@ void WriteFeatureFile(const std::filesystem::path& path, const LocalFeatures& f,
   out.append(reinterpret_cast<const char*>(f.keypoints.data()), f.keypoints.size() * 8);
   out.append(reinterpret_cast<const char*>(f.scores.data()), f.scores.size() * 4);
   if (scale > 0) {
-    // value = byte / scale: round to nearest, so the error is at most 0.5 / scale per value.
     std::string q(desc.total(), '\0');
-    std::size_t k = 0;
-    for (int r = 0; r < desc.rows; ++r) {
-      const float* p = desc.ptr<float>(r);
-      for (int c = 0; c < desc.cols; ++c)
-        q[k++] = static_cast<char>(
-            static_cast<uint8_t>(std::min(255.0, std::round(static_cast<double>(p[c]) * scale))));
-    }
+    QuantiseDescriptors(desc, scale, reinterpret_cast<uint8_t*>(q.data()));
     out += q;
   } else {
     out.append(reinterpret_cast<const char*>(desc.data), desc.total() * desc.elemSize());
@@ -416,10 +442,7 @@ LocalFeatures ReadFeatureFile(const std::filesystem::path& path, nlohmann::json*
   }
   f.descriptors.create(n, d, binary ? CV_8U : CV_32F);
   if (scale > 0 && n > 0) {
-    const float inv = static_cast<float>(1.0 / scale);
-    const auto* q = reinterpret_cast<const uint8_t*>(p);
-    auto* out = f.descriptors.ptr<float>();
-    for (std::size_t k = 0; k < static_cast<std::size_t>(n * d); ++k) out[k] = q[k] * inv;
+    DequantiseDescriptors(reinterpret_cast<const uint8_t*>(p), scale, &f.descriptors);
   } else if (n > 0) {
     std::memcpy(f.descriptors.data, p, n * d * esz);
   }

@@ -105,6 +105,10 @@ inline constexpr int kFeatureFileSchema = 2;
 // back differs from the one written by at most 0.5 / scale <= 0.5 / 255; 0 (stored raw) when a
 // value is outside [0, 1] or not finite, for empty descriptors and for other types.
 double DescriptorQuantisationScale(const cv::Mat& descriptors);
+// Replaces `f`'s descriptors by what a feature file of them reads back (the one-byte values of
+// uint8_scaled; unchanged when they would be stored raw), so features used from memory and from
+// a file give the same matches.
+void RoundTripDescriptors(LocalFeatures* f);
 void WriteFeatureFile(const std::filesystem::path& path, const LocalFeatures& f,
                       const nlohmann::json& provenance);
 // Throws Error naming the file when it is corrupt or of another schema version.

@@ -142,6 +142,27 @@ LocalFeatures FloatFeatures(int n, int dim, float lo, float hi) {
   return f;
 }
 
+// In memory as from a file: the values a feature file reads back, bit for bit; descriptors that
+// would be stored raw are left as they are.
+TEST(Features, RoundTripDescriptorsGivesWhatAFileReadsBack) {
+  const fs::path d = fs::path(UNDERLOC_TEST_TMP) / "features";
+  fs::create_directories(d);
+  for (const auto& [lo, hi] : {std::pair{0.f, 0.7f}, std::pair{-0.5f, 0.5f}}) {
+    LocalFeatures f = FloatFeatures(40, 64, lo, hi);
+    WriteFeatureFile(d / "round_trip.ulf", f, {});
+    const LocalFeatures from_file = ReadFeatureFile(d / "round_trip.ulf");
+    const cv::Mat before = f.descriptors.clone();
+    RoundTripDescriptors(&f);
+    ASSERT_EQ(f.descriptors.type(), CV_32F);
+    EXPECT_EQ(cv::norm(f.descriptors, from_file.descriptors, cv::NORM_INF), 0.0) << lo;
+    if (lo < 0) {
+      EXPECT_EQ(cv::norm(f.descriptors, before, cv::NORM_INF), 0.0);  // stored raw: unchanged
+    } else {
+      EXPECT_GT(cv::norm(f.descriptors, before, cv::NORM_INF), 0.0);  // quantised
+    }
+  }
+}
+
 TEST(Features, QuantisationScaleMapsTheLargestValueToByte255) {
   EXPECT_EQ(DescriptorQuantisationScale(cv::Mat(2, 2, CV_32F, cv::Scalar(0.5f))), 510.0);
   EXPECT_EQ(DescriptorQuantisationScale(cv::Mat(2, 2, CV_32F, cv::Scalar(0.f))), 255.0);

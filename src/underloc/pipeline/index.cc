@@ -21,6 +21,7 @@
 #include "underloc/core/progress.h"
 #include "underloc/core/thread_scope.h"
 #include "underloc/core/version.h"
+#include "underloc/pipeline/registration.h"
 
 namespace underloc {
 namespace fs = std::filesystem;
@@ -46,6 +47,14 @@ void IndexOptions::Check() const {
   if (shard < 0 || shard >= shards)
     throw OptionError("shard must be in [0, shards), got " + std::to_string(shard) + "/" +
                       std::to_string(shards));
+  if (full_resolution_keypoints < 16 || full_resolution_keypoints > 100000)
+    throw OptionError("full_resolution_keypoints must be in [16, 100000]");
+  if (keep_full_resolution_features && !FullResolutionSupported(features.type))
+    throw OptionError(
+        "keep_full_resolution_features: the final registration uses "
+        "full-resolution features of the classical extractors only (sift, rootsift, "
+        "orb, akaze), not " +
+        features.type);
 }
 
 nlohmann::json IndexOptions::ToJson() const {
@@ -53,7 +62,9 @@ nlohmann::json IndexOptions::ToJson() const {
           {"features", features.ToJson()},
           {"global", global.ToJson()},
           {"pca", pca.ToJson()},
-          {"search", search.ToJson()}};
+          {"search", search.ToJson()},
+          {"keep_full_resolution_features", keep_full_resolution_features},
+          {"full_resolution_keypoints", full_resolution_keypoints}};
 }
 
 IndexOptions IndexOptions::FromJson(const nlohmann::json& j) {
@@ -64,6 +75,8 @@ IndexOptions IndexOptions::FromJson(const nlohmann::json& j) {
   if (const auto* v = f.Find("global")) o.global = GlobalOptions::FromJson(*v);
   if (const auto* v = f.Find("pca")) o.pca = PcaWhiteningOptions::FromJson(*v);
   if (const auto* v = f.Find("search")) o.search = SearchOptions::FromJson(*v);
+  f.Get("keep_full_resolution_features", o.keep_full_resolution_features);
+  f.Get("full_resolution_keypoints", o.full_resolution_keypoints);
   o.Check();
   return o;
 }
@@ -115,6 +128,11 @@ std::string FeatureFileName(const std::string& key) {
   char hex[17];
   std::snprintf(hex, sizeof(hex), "%016llx", static_cast<unsigned long long>(h));
   return s + "-" + std::string(hex, 8) + ".ulf";
+}
+
+// The full-resolution feature file of a feature file: "<name>.full.ulf" for "<name>.ulf".
+std::string FullFeatureFileName(const std::string& feature_file) {
+  return fs::path(feature_file).replace_extension(".full.ulf").string();
 }
 
 // "a;b;c" vs "a;x;c" -> "b -> x": the parts of two producer tags that differ.
@@ -312,6 +330,10 @@ IndexSummary BuildIndexUnlocked(const std::vector<ImageItem>& images, const fs::
     files[i] = e != existing_files.end() ? e->second : FeatureFileName(images[i].key);
   }
 
+  // Full-resolution feature files carry the working features' tag and their keypoint budget.
+  const std::string full_tag =
+      tags.features + ";full_resolution_keypoints=" + std::to_string(opt.full_resolution_keypoints);
+
   // This run's slice of the images (all of them unless sharded).
   const bool features_only = opt.features_only || opt.shards > 1;
   const std::size_t lo = images.size() * static_cast<std::size_t>(opt.shard) / opt.shards;
@@ -349,13 +371,14 @@ IndexSummary BuildIndexUnlocked(const std::vector<ImageItem>& images, const fs::
               was = e->second;
             reuse = was == 0 || was == hashes[i];
           }
+          cv::Mat bgr;
           if (reuse) {
             reused[i] = 1;
           } else {
             if (!extractor)
               extractor = omp_get_thread_num() == 0 ? std::move(first_extractor)
                                                     : CreateFeatureExtractor(opt.features);
-            const cv::Mat bgr = LoadImageBgr(images[i].path, &hashes[i]);
+            bgr = LoadImageBgr(images[i].path, &hashes[i]);
             const auto prepared = Preprocess(bgr, opt.preprocess, images[i].nav);
             auto feats = ExtractFeatures(*extractor, prepared);
             SortByScore(&feats);
@@ -369,6 +392,30 @@ IndexSummary BuildIndexUnlocked(const std::vector<ImageItem>& images, const fs::
                               {"image", images[i].path.string()},
                               {"key", images[i].key},
                               {"underloc_version", Version()}});
+          }
+          if (opt.keep_full_resolution_features) {
+            // Reused only when made with this budget from this image's content.
+            const fs::path full_path = dir / "features" / FullFeatureFileName(files[i]);
+            bool have_full = false;
+            if (fs::exists(full_path)) {
+              nlohmann::json prov;
+              ReadFeatureFile(full_path, &prov);
+              have_full =
+                  prov.value("producer_tag", "") == full_tag &&
+                  StoredContentHash(prov, "feature file " + full_path.string()) == hashes[i];
+            }
+            if (!have_full) {
+              if (bgr.empty()) bgr = LoadImageBgr(images[i].path);
+              WriteFeatureFile(full_path,
+                               FullResolutionFeatures(FullResolutionImage(bgr, opt.preprocess),
+                                                      opt.features, opt.full_resolution_keypoints),
+                               {{"producer_tag", full_tag},
+                                {"content_hash", hashes[i]},
+                                {"image", images[i].path.string()},
+                                {"key", images[i].key},
+                                {"underloc_version", Version()}});
+              reused[i] = 0;
+            }
           }
           ok[i] = 1;
         } catch (const std::exception& e) {
@@ -393,7 +440,10 @@ IndexSummary BuildIndexUnlocked(const std::vector<ImageItem>& images, const fs::
     for (std::size_t i = lo; i < hi; ++i) {
       if (ok[i]) {
         (reused[i] ? s.reused : s.extracted)++;
-        done.push_back({{"key", images[i].key}, {"feature_file", files[i]}});
+        nlohmann::json im = {{"key", images[i].key}, {"feature_file", files[i]}};
+        if (opt.keep_full_resolution_features)
+          im["full_resolution_feature_file"] = FullFeatureFileName(files[i]);
+        done.push_back(std::move(im));
       } else {
         ++s.failed;
         s.errors.push_back({images[i].key, images[i].path.string(), errors[i]});
@@ -428,10 +478,13 @@ IndexSummary BuildIndexUnlocked(const std::vector<ImageItem>& images, const fs::
       names.push_back(images[i].key);
       good_hashes.push_back(hashes[i]);
       (reused[i] ? s.reused : s.extracted)++;
-      manifest_images.push_back({{"key", images[i].key},
-                                 {"path", fs::absolute(images[i].path).string()},
-                                 {"feature_file", files[i]},
-                                 {"content_hash", hashes[i]}});
+      nlohmann::json im = {{"key", images[i].key},
+                           {"path", fs::absolute(images[i].path).string()},
+                           {"feature_file", files[i]},
+                           {"content_hash", hashes[i]}};
+      if (opt.keep_full_resolution_features)
+        im["full_resolution_feature_file"] = FullFeatureFileName(files[i]);
+      manifest_images.push_back(std::move(im));
     } else {
       ++s.failed;
       s.errors.push_back({images[i].key, images[i].path.string(), errors[i]});
@@ -719,14 +772,18 @@ IndexSummary MergeShards(const std::vector<fs::path>& shard_dirs,
   fs::create_directories(dir / "features");
   for (const auto& [d, r] : reports) {
     for (const auto& im : r.at("images")) {
-      const std::string file = im.at("feature_file").get<std::string>();
-      const fs::path src = d / "features" / file, dst = dir / "features" / file;
-      if (!fs::is_regular_file(src))
-        throw Error("index merge: " + src.string() + " is listed by its shard report but missing");
-      if (fs::exists(dst)) continue;
-      std::error_code ec;
-      fs::create_hard_link(src, dst, ec);
-      if (ec) CopyFileAtomic(src, dst);
+      for (const char* field : {"feature_file", "full_resolution_feature_file"}) {
+        if (!im.contains(field)) continue;
+        const std::string file = im.at(field).get<std::string>();
+        const fs::path src = d / "features" / file, dst = dir / "features" / file;
+        if (!fs::is_regular_file(src))
+          throw Error("index merge: " + src.string() +
+                      " is listed by its shard report but missing");
+        if (fs::exists(dst)) continue;
+        std::error_code ec;
+        fs::create_hard_link(src, dst, ec);
+        if (ec) CopyFileAtomic(src, dst);
+      }
     }
   }
   if (images.empty()) return {};
@@ -768,6 +825,7 @@ Index Index::Open(const fs::path& dir, const IndexOpenOptions& open) {
       idx.keys_.push_back(im.at("key"));
       idx.paths_.push_back(im.at("path"));
       idx.feature_files_.push_back(im.at("feature_file"));
+      idx.full_feature_files_.push_back(im.value("full_resolution_feature_file", ""));
       idx.hashes_.push_back(StoredContentHash(im, "image \"" + idx.keys_.back() + "\""));
     }
   } catch (const nlohmann::json::exception& e) {
@@ -890,6 +948,12 @@ std::shared_ptr<const LocalFeatures> Index::Features(int i) const {
   cache_->map[i] = {f, bytes, cache_->order.begin()};
   cache_->bytes += bytes;
   return f;
+}
+
+std::shared_ptr<const LocalFeatures> Index::FullResolutionFeatures(int i) const {
+  if (full_feature_files_[i].empty()) return nullptr;
+  return std::make_shared<const LocalFeatures>(
+      ReadFeatureFile(dir_ / "features" / full_feature_files_[i]));
 }
 
 int64_t Index::FeatureCacheBytes() const {

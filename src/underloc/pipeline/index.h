@@ -7,6 +7,9 @@
 //                     images [{key, path, feature_file, content_hash}], errors
 //   features/*.ulf    one feature file per image (features/features.h); written atomically, so a
 //                     file that exists is complete: a killed run resumes where it stopped
+//   features/*.full.ulf  only with keep_full_resolution_features: the image's full-resolution
+//                     features for the final registration (pipeline/registration.h
+//                     FullResolutionFeatures), so a query extracts only its own
 //   vocabulary.bin    trained state of a trainable global descriptor (VLAD centres)
 //   global.bin        one global descriptor per indexed image, rows named by image key (after
 //                     PCA-whitening when the index has it); Index::Open maps it read-only
@@ -61,6 +64,12 @@ struct IndexOptions {
   // The search of the global descriptors: exact (default) or an approximate FAISS index trained
   // on the database and stored as search.faiss (retrieval/ann.h).
   SearchOptions search;
+  // Also store each image's full-resolution features (features/*.full.ulf), this many strongest
+  // (in [16, 100000]): the final registration of a query whose
+  // RefineOptions::full_resolution_keypoints is the same reads them instead of extracting the
+  // database image's again. Classical extractors only; a 4 096-keypoint SIFT file takes 0.6 MB.
+  bool keep_full_resolution_features = false;
+  int full_resolution_keypoints = 4096;
   int threads = 2;  // worker threads for extraction/encoding (>= 1)
   // With PCA: database rows described, projected and written at once (memory: this many raw
   // global descriptors besides the pca.max_training_rows training rows), in [1, 1048576].
@@ -193,6 +202,10 @@ class Index {
   std::shared_ptr<const LocalFeatures> Features(int i) const;
   // Bytes of features the cache holds now (<= feature_cache_bytes).
   int64_t FeatureCacheBytes() const;
+  // The stored full-resolution features of database image i (full-resolution pixels, strongest
+  // first; IndexOptions::keep_full_resolution_features), read from disk, not cached; null when the
+  // index has none for it.
+  std::shared_ptr<const LocalFeatures> FullResolutionFeatures(int i) const;
 
  private:
   std::filesystem::path dir_;
@@ -200,6 +213,7 @@ class Index {
   IndexOptions options_;
   ProducerTags tags_;
   std::vector<std::string> keys_, paths_, feature_files_;
+  std::vector<std::string> full_feature_files_;  // empty entry: none stored
   std::vector<uint64_t> hashes_;
   MappedMatrixFile global_;
   std::shared_ptr<GlobalDescriptor> descriptor_;

@@ -10,6 +10,8 @@
 
 #include "underloc/core/error.h"
 #include "underloc/geometry/homography.h"
+#include "underloc/pipeline/index.h"
+#include "underloc/pipeline/query.h"
 #include "underloc/pipeline/registration.h"
 #include "underloc/simulate/simulator.h"
 #include "underloc/simulate/truth.h"
@@ -179,6 +181,100 @@ TEST(RefineGraf, FullResolutionAndEccImproveOrKeepTheFeatureEstimate) {
     // (the measured values are in docs/accuracy.md).
     EXPECT_LT(e2, n == 4 ? 1.5 : 1.0) << name;
   }
+}
+
+// An index built with keep_full_resolution_features stores each image's full-resolution
+// features; a query's final registration reads them instead of extracting them and ends with the
+// same homography.
+TEST(RefineIndex, StoredFullResolutionFeaturesGiveTheSameFinalRegistration) {
+  ASSERT_GE(Pairs().size(), 3u);
+  const fs::path root = fs::path(UNDERLOC_TEST_TMP) / "pipeline" / "refine_full_index";
+  fs::remove_all(root);
+  fs::create_directories(root / "db");
+  fs::create_directories(root / "queries");
+  // 1.5 x the simulator's 640 x 480, so the working images are smaller than the originals and the
+  // full-resolution pass runs.
+  std::vector<ImageItem> db, queries;
+  for (int i = 0; i < 3; ++i) {
+    const auto save = [&](const cv::Mat& im, const fs::path& path) {
+      cv::Mat big;
+      cv::resize(im, big, {}, 1.5, 1.5, cv::INTER_CUBIC);
+      ASSERT_TRUE(cv::imwrite(path.string(), big));
+    };
+    const fs::path q = root / "queries" / ("q" + std::to_string(i) + ".png");
+    const fs::path d = root / "db" / ("d" + std::to_string(i) + ".png");
+    save(Pairs()[i].first, q);
+    save(Pairs()[i].second, d);
+    queries.push_back({q.filename().string(), q});
+    db.push_back({d.filename().string(), d});
+  }
+  IndexOptions plain;
+  plain.quiet = true;
+  IndexOptions kept = plain;
+  kept.keep_full_resolution_features = true;
+  BuildIndex(db, root / "plain", plain);
+  const IndexSummary built = BuildIndex(db, root / "kept", kept);
+  EXPECT_EQ(built.extracted, 3);
+  const Index plain_index = Index::Open(root / "plain");
+  const Index kept_index = Index::Open(root / "kept");
+  EXPECT_TRUE(kept_index.options().keep_full_resolution_features);
+  for (int i = 0; i < 3; ++i) {
+    EXPECT_EQ(plain_index.FullResolutionFeatures(i), nullptr);
+    const auto full = kept_index.FullResolutionFeatures(i);
+    ASSERT_NE(full, nullptr);
+    EXPECT_GT(full->size(), kept_index.Features(i)->size());  // more keypoints than the working
+    EXPECT_LE(full->size(), kept.full_resolution_keypoints);
+    EXPECT_EQ(full->frame.work_width, 960);  // full-resolution pixels
+  }
+
+  const QueryRun a = Relocalizer(plain_index).Run(queries);
+  const QueryRun b = Relocalizer(kept_index).Run(queries);
+  QueryOptions other_budget;
+  other_budget.registration.refine.full_resolution_keypoints = 2048;
+  const QueryRun c = Relocalizer(kept_index, other_budget).Run(queries);
+  int full_resolution = 0;
+  for (int q = 0; q < 3; ++q) {
+    const QueryResult &ra = a.results[q], &rb = b.results[q];
+    ASSERT_TRUE(ra.accepted() && rb.accepted()) << queries[q].key;
+    const RegistrationResult& fa = ra.candidates[ra.best].registration;
+    const RegistrationResult& fb = rb.candidates[rb.best].registration;
+    EXPECT_EQ(ra.candidates[ra.best].db, rb.candidates[rb.best].db);
+    // Extracted features are given the stored descriptors' one-byte values
+    // (FullResolutionFeatures), so both give the same matches and the same homography.
+    EXPECT_EQ(cv::norm(fa.H - fb.H, cv::NORM_INF), 0.0) << queries[q].key;
+    EXPECT_EQ(fa.num_inliers, fb.num_inliers);
+    EXPECT_FALSE(fa.refinement.full_resolution_stored);
+    if (!fb.refinement.fallback_applied) {
+      EXPECT_TRUE(fb.refinement.full_resolution_stored);
+    }
+    full_resolution += fb.refinement.full_resolution;
+    // Stored with another budget than the query asks for: extracted again.
+    const QueryResult& rc = c.results[q];
+    if (rc.best >= 0) {
+      EXPECT_FALSE(rc.candidates[rc.best].registration.refinement.full_resolution_stored);
+    }
+  }
+  EXPECT_GE(full_resolution, 1);
+
+  // Resumed: nothing is extracted again; turned on for an index without them, only the
+  // full-resolution files are written (and the working features kept).
+  EXPECT_EQ(BuildIndex(db, root / "kept", kept).reused, 3);
+  const auto working_before = fs::last_write_time(
+      root / "plain" / "features" / plain_index.manifest()["images"][0]["feature_file"]);
+  EXPECT_EQ(BuildIndex(db, root / "plain", kept).extracted, 3);
+  EXPECT_EQ(fs::last_write_time(root / "plain" / "features" /
+                                plain_index.manifest()["images"][0]["feature_file"]),
+            working_before);
+  EXPECT_NE(Index::Open(root / "plain").FullResolutionFeatures(0), nullptr);
+
+  // Options: round trip, and only for the classical extractors.
+  EXPECT_EQ(IndexOptions::FromJson(kept.ToJson()).ToJson(), kept.ToJson());
+  IndexOptions learned = kept;
+  learned.features.type = "xfeat";
+  EXPECT_THROW(learned.Check(), OptionError);
+  IndexOptions tiny = kept;
+  tiny.full_resolution_keypoints = 3;
+  EXPECT_THROW(tiny.Check(), OptionError);
 }
 
 TEST(Refine, OptionsRoundTripAndCheck) {

@@ -200,6 +200,7 @@ nlohmann::json RefinementReport::ToJson() const {
           {"fallback_inliers", fallback_inliers},
           {"full_resolution", full_resolution},
           {"full_resolution_inliers", full_resolution_inliers},
+          {"full_resolution_stored", full_resolution_stored},
           {"refined", refined},
           {"refine_method", refine_method},
           {"note", note},
@@ -321,15 +322,6 @@ void AddNote(RefinementReport* rep, const std::string& note) {
 
 bool IsIdentity(const ImageFrame& f) { return f.sx == 1.0 && f.sy == 1.0; }
 
-// The preprocessing of `p` at the image's original resolution (undistortion and contrast kept).
-PreparedImage FullResolution(const cv::Mat& bgr, PreprocessOptions p) {
-  p.max_long_side = 16384;
-  p.max_short_side = 16384;
-  p.allow_upscale = false;
-  p.resize = "fit";
-  return Preprocess(bgr, p);
-}
-
 // Features of the full-resolution image `full`, keypoints mapped to the working pixels of `work`.
 LocalFeatures InWorkingPixels(LocalFeatures f, const ImageFrame& work) {
   for (auto& k : f.keypoints) {
@@ -340,10 +332,30 @@ LocalFeatures InWorkingPixels(LocalFeatures f, const ImageFrame& work) {
   return f;
 }
 
-bool Classical(const std::string& type) {
+}  // namespace
+
+PreparedImage FullResolutionImage(const cv::Mat& bgr, PreprocessOptions p) {
+  p.max_long_side = 16384;
+  p.max_short_side = 16384;
+  p.allow_upscale = false;
+  p.resize = "fit";
+  return Preprocess(bgr, p);
+}
+
+bool FullResolutionSupported(const std::string& type) {
   return type == "sift" || type == "rootsift" || type == "orb" || type == "akaze";
 }
-}  // namespace
+
+LocalFeatures FullResolutionFeatures(const PreparedImage& full, const FeatureOptions& features,
+                                     int keypoints) {
+  FeatureOptions fo = features;
+  fo.max_keypoints = keypoints;
+  LocalFeatures f = CreateFeatureExtractor(fo)->Extract(full);
+  SortByScore(&f);
+  // As an index stores them: stored or extracted, the final registration is the same.
+  RoundTripDescriptors(&f);
+  return f;
+}
 
 void RefineRegistration(const RefineImage& first, const RefineImage& second,
                         const FeatureOptions& features, const Matcher& matcher,
@@ -384,19 +396,20 @@ void RefineRegistration(const RefineImage& first, const RefineImage& second,
     r->refinement = rep;
     return;
   }
-  const PreparedImage fa = FullResolution(first.bgr, first.preprocess);
-  const PreparedImage fb = FullResolution(second.bgr, second.preprocess);
+  const PreparedImage fa = FullResolutionImage(first.bgr, first.preprocess);
+  const PreparedImage fb = FullResolutionImage(second.bgr, second.preprocess);
   if (want_full && rep.fallback_applied) {
     AddNote(&rep, "full resolution skipped: the fallback's features registered the pair");
-  } else if (want_full && !Classical(features.type)) {
+  } else if (want_full && !FullResolutionSupported(features.type)) {
     AddNote(&rep, "full resolution skipped: only for the classical extractors");
   } else if (want_full) {
-    FeatureOptions fo = features;
-    fo.max_keypoints = ro.full_resolution_keypoints;
-    const auto ex = CreateFeatureExtractor(fo);
-    LocalFeatures ka = ex->Extract(fa), kb = ex->Extract(fb);
-    SortByScore(&ka);
-    SortByScore(&kb);
+    const auto full_features = [&](const RefineImage& im, const PreparedImage& full) {
+      return im.full_resolution_features
+                 ? *im.full_resolution_features
+                 : FullResolutionFeatures(full, features, ro.full_resolution_keypoints);
+    };
+    LocalFeatures ka = full_features(first, fa), kb = full_features(second, fb);
+    rep.full_resolution_stored = second.full_resolution_features != nullptr;
     RegistrationResult fr = RegisterFeatures(InWorkingPixels(std::move(ka), wa),
                                              InWorkingPixels(std::move(kb), wb), matcher, opt);
     rep.full_resolution_inliers = fr.num_inliers;

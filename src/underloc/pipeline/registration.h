@@ -63,6 +63,9 @@ struct RefinementReport {
   int fallback_inliers = 0;       // of the fallback registration (0 when none)
   bool full_resolution = false;   // the registration comes from full-resolution features
   int full_resolution_inliers = 0;
+  // The second image's full-resolution features came from the index (RefineImage::
+  // full_resolution_features) instead of being extracted.
+  bool full_resolution_stored = false;
   bool refined = false;                  // the photometric result was kept
   std::string refine_method;             // "ecc" when refined
   std::string note;                      // why a step was skipped or refused (empty: none)
@@ -130,7 +133,23 @@ struct RefineImage {
   const cv::Mat& bgr;
   const PreprocessOptions& preprocess;
   const LocalFeatures& features;
+  // Its full-resolution features when stored (an index built with --keep-full-res-features):
+  // FullResolutionFeatures with options.refine.full_resolution_keypoints, used instead of
+  // extracting them again. Null: extracted when needed.
+  const LocalFeatures* full_resolution_features = nullptr;
 };
+
+// The image the final registration works on: `p`'s preprocessing (undistortion, contrast) at the
+// image's original resolution, without resizing or view normalisation.
+PreparedImage FullResolutionImage(const cv::Mat& bgr, PreprocessOptions p);
+// Whether the full-resolution re-registration is made for this extractor type (the classical
+// ones: sift, rootsift, orb, akaze).
+bool FullResolutionSupported(const std::string& feature_type);
+// The full-resolution features of the final registration: `features` on `full`
+// (FullResolutionImage) with at most `keypoints`, strongest first, in full-resolution pixels,
+// the descriptors as a feature file holds them (RoundTripDescriptors).
+LocalFeatures FullResolutionFeatures(const PreparedImage& full, const FeatureOptions& features,
+                                     int keypoints);
 
 // The final registration of a pair already registered into `r` from the working features:
 // the affine-covariant fallback when `r` is rejected or weak, the full-resolution re-registration
