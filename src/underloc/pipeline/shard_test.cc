@@ -77,6 +77,30 @@ TEST(ShardedIndex, ByteIdenticalToOneMachine) {
   MergeShards(parts, items, merged, Options());
   EXPECT_EQ(Artefacts(merged), expected);
 
+  // With the full-resolution features kept: the shards' are joined too, and the index is the
+  // same as one machine's.
+  IndexOptions keep = Options();
+  keep.keep_full_resolution_features = true;
+  keep.full_resolution_keypoints = 256;
+  const fs::path single_full = Tmp("single_full");
+  BuildIndex(items, single_full, keep);
+  const auto expected_full = Artefacts(single_full);
+  int full_files = 0;
+  for (const auto& [rel, bytes] : expected_full) full_files += rel.ends_with(".full.ulf");
+  EXPECT_EQ(full_files, 10);
+  std::vector<fs::path> full_parts;
+  for (int i = 0; i < 2; ++i) {
+    IndexOptions o = keep;
+    o.shard = i;
+    o.shards = 2;
+    full_parts.push_back(Tmp("full_part" + std::to_string(i)));
+    BuildIndex(items, full_parts.back(), o);
+  }
+  const fs::path merged_full = Tmp("merged_full");
+  const IndexSummary joined = MergeShards(full_parts, items, merged_full, keep);
+  EXPECT_EQ(joined.reused, 10);  // nothing extracted again: the shards' files were joined
+  EXPECT_EQ(Artefacts(merged_full), expected_full);
+
   // A missing, duplicated or mismatched shard is an error naming it, and nothing is written.
   auto expect_error = [&](const std::vector<fs::path>& dirs, const IndexOptions& o,
                           const std::string& text) {
