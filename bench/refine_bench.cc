@@ -106,7 +106,8 @@ int main(int argc, char** argv) {
   std::ostringstream pairs;
   pairs << std::setprecision(10);
   pairs << "config,query,db,error_first_px,error_px,refined,ncc_before,ncc_after,"
-           "inlier_error_before_px,inlier_error_after_px,corner_shift_px\n";
+           "inlier_error_before_px,inlier_error_after_px,corner_shift_px,ecc_iterations_made,ecc_"
+           "converged\n";
   for (std::size_t ci = 0; ci < configs.size(); ++ci) {
     const Config& c = configs[ci];
     int worse = 0, same_pairs = 0;
@@ -154,7 +155,8 @@ int main(int argc, char** argv) {
         pairs << '"' << c.name << "\"," << key << ',' << index.path(r.candidates[r.best].db) << ','
               << it->second.second << ',' << e << ',' << rf.refined << ',' << rf.ncc_before << ','
               << rf.ncc_after << ',' << rf.error_before_px << ',' << rf.error_after_px << ','
-              << rf.corner_shift_px << '\n';
+              << rf.corner_shift_px << ',' << rf.ecc_iterations_made << ',' << rf.ecc_converged
+              << '\n';
         // Increases below 0.001 px are rounding, not a worse registration.
         if (e > it->second.second + 1e-3) {
           ++worse;

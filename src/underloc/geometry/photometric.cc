@@ -295,9 +295,18 @@ EccSums AccumulateEcc(const EccImages& e, const cv::Matx33d& W) {
 // the template (AccumulateEcc) instead of whole-image passes, and exact bilinear sampling.
 // W (normalised, W(2,2) = 1) maps template pixels to input pixels and is updated in place.
 // Returns "" on success, or why not.
-std::string IterateEcc(const EccImages& e, int iterations, double epsilon, cv::Matx33d* W) {
+// `made` counts the iterations; `converged` says whether they stopped by epsilon.
+std::string IterateEcc(const EccImages& e, int iterations, double epsilon, cv::Matx33d* W,
+                       int* made, bool* converged) {
   double rho = -1, last_rho = -epsilon;
-  for (int it = 1; it <= iterations && std::abs(rho - last_rho) >= epsilon; ++it) {
+  *made = 0;
+  *converged = false;
+  for (int it = 1; it <= iterations; ++it) {
+    if (std::abs(rho - last_rho) < epsilon) {
+      *converged = true;
+      break;
+    }
+    ++*made;
     const EccSums s = AccumulateEcc(e, *W);
     if (s.n < 16) return "overlap too small for photometric alignment";
     const double mi = s.i / s.n, mt = s.t / s.n;
@@ -332,6 +341,7 @@ std::string IterateEcc(const EccImages& e, int iterations, double epsilon, cv::M
     w(0, 1) += dp[3], w(1, 1) += dp[4], w(2, 1) += dp[5];
     w(0, 2) += dp[6], w(1, 2) += dp[7];
   }
+  if (*made == iterations && std::abs(rho - last_rho) < epsilon) *converged = true;
   return "";
 }
 
@@ -407,9 +417,10 @@ EccResult RefineHomographyEcc(const cv::Mat& first, const cv::Mat& second, const
       return r;
     }
     // ECC's work per iteration grows with the template, and its start-up with the input image:
-    // both are cropped to what the overlap covers, with a margin larger than any shift the
-    // refinement is allowed (RefineOptions::max_corner_shift_px). Pixels outside the overlap
-    // carry no weight in ECC anyway. Hc maps the template crop to the input crop.
+    // both are cropped to what the overlap covers, with a margin. Pixels outside the overlap
+    // carry no weight in ECC anyway, and template pixels the warp moves off the input crop count
+    // as outside it: a warp moved further than the margin loses only the overlap's edge from
+    // the sums. Hc maps the template crop to the input crop.
     const int margin = 16;
     const cv::Rect crop1 = GrownBoundingRect(overlap, margin);
     const cv::Mat in_second = OverlapMask(s.size(), f.size(), Hl.inv(), 0);
@@ -432,8 +443,14 @@ EccResult RefineHomographyEcc(const cv::Mat& first, const cv::Mat& second, const
     cv::Mat valid_c(sc.size(), CV_8U, cv::Scalar(0));
     valid_c(cv::Rect(2, 2, sc.cols - 4, sc.rows - 4)).setTo(255);
     cv::Matx33d Hc = Normalised(to_crop);
+    int made = 0;
+    bool converged = false;
     const std::string failed =
-        IterateEcc(PrepareEcc(fc, sc, valid_c), o.iterations, o.epsilon, &Hc);
+        IterateEcc(PrepareEcc(fc, sc, valid_c), o.iterations, o.epsilon, &Hc, &made, &converged);
+    if (level == 0) {
+      r.iterations = made;
+      r.converged = converged;
+    }
     if (!failed.empty()) {
       r.failure = failed;
       return r;

@@ -10,7 +10,7 @@ struct EccOptions {
   // Pyramid levels, each half the size of the next, >= 1. One: a feature estimate to start from
   // is already within a pixel, and coarse levels of partially overlapping pairs can drift.
   int levels = 1;
-  int iterations = 10;       // at most, per level
+  int iterations = 30;       // at most, per level
   double epsilon = 1e-3;     // stop when the correlation coefficient gains less
   int max_long_side = 1024;  // the finest level is shrunk to fit this long side
   // Both images are high-passed first (minus their Gaussian blur of this sigma, finest-level
@@ -27,6 +27,10 @@ struct EccResult {
   cv::Matx33d H = cv::Matx33d::eye();
   double ncc_before = 0;  // overlap NCC (OverlapNcc) of the high-passed finest level, initial H
   double ncc_after = 0;   // the same with the refined H
+  int iterations = 0;     // made at the finest level
+  // The finest level stopped because the correlation gained less than epsilon, not at the
+  // iteration limit.
+  bool converged = false;
 };
 
 // Maximises the enhanced correlation coefficient between `first` and `second` warped by H,

@@ -54,6 +54,16 @@ TEST(Photometric, EccRecoversTheTruthFromAPerturbedStart) {
   const EccResult d = RefineHomographyEcc(p.first, p.second, start);
   ASSERT_TRUE(d.success) << d.failure;
   EXPECT_LT(MeanCornerError(d.H, p.truth, 640, 480), 0.15);
+  EXPECT_TRUE(d.converged);
+  EXPECT_GE(d.iterations, 2);
+  EXPECT_LT(d.iterations, EccOptions{}.iterations);
+  // Stopped at the iteration limit while still moving: reported as not converged.
+  EccOptions one = exact;
+  one.iterations = 1;
+  const EccResult o = RefineHomographyEcc(p.first, p.second, start, one);
+  ASSERT_TRUE(o.success) << o.failure;
+  EXPECT_EQ(o.iterations, 1);
+  EXPECT_FALSE(o.converged);
 }
 
 // RefineHomographyEcc runs cv::findTransformECC's algorithm in its own code. At one level without

@@ -152,6 +152,36 @@ TEST(Refine, GuardRefusesAPhotometricOptimumTheFeaturesDisagreeWith) {
   EXPECT_FALSE(with_guard.refinement.note.empty());
 }
 
+// A photometric result still moving at the iteration limit is no optimum: refused, the feature
+// estimate kept.
+TEST(Refine, GuardRefusesAnEccThatDidNotConverge) {
+  ASSERT_FALSE(Pairs().empty());
+  const SimPair& p = Pairs()[1];
+  const RegisterOptions o = Unrefined();
+  LocalFeatures fa, fb;
+  const RegistrationResult r = FeatureRegistration(p, o, &fa, &fb);
+  ASSERT_TRUE(r.accepted) << r.reason;
+  const auto matcher = CreateMatcher(o.matcher);
+  RegistrationOptions ecc = o.registration;
+  ecc.refine.photometric = "ecc";
+  RegistrationResult converged = r;
+  RefineRegistration({p.first, o.preprocess, fa}, {p.second, o.preprocess, fb}, o.features,
+                     *matcher, ecc, &converged);
+  ASSERT_TRUE(converged.refinement.refined) << converged.refinement.note;
+  EXPECT_TRUE(converged.refinement.ecc_converged);
+  ASSERT_GE(converged.refinement.ecc_iterations_made, 2);
+  RegistrationOptions capped = ecc;
+  capped.refine.ecc_iterations = 1;
+  RegistrationResult stopped = r;
+  RefineRegistration({p.first, o.preprocess, fa}, {p.second, o.preprocess, fb}, o.features,
+                     *matcher, capped, &stopped);
+  EXPECT_FALSE(stopped.refinement.refined);
+  EXPECT_FALSE(stopped.refinement.ecc_converged);
+  EXPECT_NE(stopped.refinement.note.find("still moving"), std::string::npos)
+      << stopped.refinement.note;
+  EXPECT_EQ(cv::norm(stopped.H - r.H, cv::NORM_INF), 0.0);
+}
+
 // Oxford graf (real images, exact homographies; ../shared/data, absent on a fresh clone).
 TEST(RefineGraf, FullResolutionAndEccImproveOrKeepTheFeatureEstimate) {
   const fs::path g = fs::path(UNDERLOC_SHARED_DATA) / "graf";

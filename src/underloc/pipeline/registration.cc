@@ -208,7 +208,9 @@ nlohmann::json RefinementReport::ToJson() const {
           {"ncc_after", Num(ncc_after)},
           {"error_before_px", Num(error_before_px)},
           {"error_after_px", Num(error_after_px)},
-          {"corner_shift_px", Num(corner_shift_px)}};
+          {"corner_shift_px", Num(corner_shift_px)},
+          {"ecc_iterations_made", ecc_iterations_made},
+          {"ecc_converged", ecc_converged}};
 }
 
 void RegistrationResult::DropPoints() {
@@ -432,6 +434,8 @@ void RefineRegistration(const RefineImage& first, const RefineImage& second,
                                              ro.ecc_max_long_side, ro.ecc_highpass_sigma});
     rep.ncc_before = e.ncc_before;
     rep.ncc_after = e.ncc_after;
+    rep.ecc_iterations_made = e.iterations;
+    rep.ecc_converged = e.converged;
     if (!e.success) {
       AddNote(&rep, e.failure);
     } else {
@@ -448,7 +452,9 @@ void RefineRegistration(const RefineImage& first, const RefineImage& second,
       // The guard: a photometric optimum that disagrees with the feature inliers or moves far
       // from their estimate (changed seafloor, repeated texture, shading) is not kept.
       std::string refused;
-      if (!(e.ncc_after > e.ncc_before)) {
+      if (!e.converged) {
+        refused = "ECC still moving after " + std::to_string(e.iterations) + " iterations";
+      } else if (!(e.ncc_after > e.ncc_before)) {
         refused = "NCC did not increase";
       } else if (!(rep.corner_shift_px <= ro.max_corner_shift_px)) {
         refused = "corners moved " + std::to_string(rep.corner_shift_px) + " px";

@@ -39,8 +39,12 @@ struct RefineOptions {
   // max_error_increase_px + max_error_increase_ratio x its value before (working pixels; the
   // first two > 0, the ratio >= 0). The relative part: keypoints on a slanted or blurred surface
   // are displaced by about their own residual, in a direction that does not average out, so a
-  // photometric optimum may move the inlier error by a fraction of it (docs/accuracy.md).
-  double max_corner_shift_px = 4.0;
+  // photometric optimum may move the inlier error by a fraction of it (docs/accuracy.md). The
+  // corner bound is wide: a homography fitted to keypoints of one part of a blurred, turbid image
+  // fits them well and may still be pixels off at the corners, which the photometric optimum over
+  // the whole overlap corrects; the inlier-error bound is what refuses an optimum the features
+  // contradict.
+  double max_corner_shift_px = 16.0;
   double max_error_increase_px = 0.05;
   double max_error_increase_ratio = 0.3;
   // Fallback when the working registration is rejected or weak (fewer than
@@ -72,6 +76,8 @@ struct RefinementReport {
   double ncc_before = 0, ncc_after = 0;  // overlap NCC with the feature / photometric H
   double error_before_px = 0, error_after_px = 0;  // bidirectional error before / after ECC
   double corner_shift_px = 0;     // mean corner displacement of the photometric H (working px)
+  int ecc_iterations_made = 0;    // ECC iterations at the finest level
+  bool ecc_converged = false;     // ECC stopped by its epsilon, not at the iteration limit
   double ms = 0;                  // time spent in RefineRegistration
   nlohmann::json ToJson() const;  // every field but the time (outputs compare across runs)
 };
