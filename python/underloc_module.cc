@@ -135,6 +135,11 @@ const std::vector<OptionKey> kGlobalKeys = {
     {"pca_dim", "/pca/dim"},
     {"pca_eps", "/pca/eps"},
 };
+// What an index stores besides the working features (IndexOptions).
+const std::vector<OptionKey> kIndexStorageKeys = {
+    {"keep_full_res_features", "/keep_full_resolution_features"},
+    {"full_res_keypoints", "/full_resolution_keypoints"},
+};
 const std::vector<OptionKey> kThreadsKey = {{"threads", "/threads"}};
 const std::vector<OptionKey> kQueryKeys = {
     {"top_k", "/top_k"},     {"retrieve_k", "/retrieve_k"},
@@ -232,7 +237,8 @@ std::vector<underloc::ImageItem> ItemsOf(const fs::path& dir) {
 }
 
 underloc::IndexOptions IndexOptionsFrom(const py::kwargs& kwargs) {
-  static const auto keys = Concat({&kPreprocessKeys, &kFeatureKeys, &kGlobalKeys});
+  static const auto keys =
+      Concat({&kPreprocessKeys, &kFeatureKeys, &kGlobalKeys, &kIndexStorageKeys});
   const underloc::IndexOptions defaults;
   nlohmann::json j = defaults.ToJson();
   const py::dict rest =
@@ -502,7 +508,8 @@ PYBIND11_MODULE(underloc, m) {
           "features, max_keypoints, models,\n"
           "global_ (or global_descriptor), vlad_clusters, vlad_seed, global_model, global_width,\n"
           "global_height, global_multiple, global_mean, global_std, global_channel_order,\n"
-          "global_output, global_threads, pca_dim, pca_eps, threads, strict, quiet.")
+          "global_output, global_threads, pca_dim, pca_eps, keep_full_res_features,\n"
+          "full_res_keypoints, threads, strict, quiet.")
       .def_static(
           "open",
           [](const fs::path& index_dir, std::optional<fs::path> models,

@@ -156,6 +156,21 @@ def test_index_build(database):
         underloc.Index.open(root / "index", feature_cache_mb=-1)
 
 
+def test_index_keeps_full_resolution_features(tmp_path):
+    images = tmp_path / "images"
+    images.mkdir()
+    for i in range(3):
+        assert cv2.imwrite(str(images / f"img_{i}.png"), synthetic_image(20 + i))
+    index = underloc.Index.build(images, tmp_path / "index", vlad_clusters=8, quiet=True,
+                                 keep_full_res_features=True, full_res_keypoints=512)
+    assert index.options["keep_full_resolution_features"] is True
+    assert index.options["full_resolution_keypoints"] == 512
+    assert len(list((tmp_path / "index" / "features").glob("*.full.ulf"))) == 3
+    with pytest.raises(underloc.OptionError, match="full_resolution_keypoints"):
+        underloc.Index.build(images, tmp_path / "bad", keep_full_res_features=True,
+                             full_res_keypoints=3, quiet=True)
+
+
 def test_query_finds_the_right_image(database):
     root, index = database
     relocalizer = underloc.Relocalizer(index, top_k=3, quiet=True)
