@@ -205,9 +205,7 @@ CommandRegistrar reg(
       AddMatcherFlags(app, o.query.matcher);
       AddRerankFlags(app, o.query);
       AddRegistrationFlags(app, o.query.registration);
-      app.add_flag("--keep-full-res-features", o.index.keep_full_resolution_features,
-                   "The index also stores each database image's full-resolution features (with "
-                   "--full-res-keypoints), read by the final registration instead of extracted");
+      AddKeepFullResFlag(app, o.index);
       app.callback([a]() {
         a->options.index.threads = a->options.query.threads;
         a->options.index.full_resolution_keypoints =

@@ -96,7 +96,10 @@ CommandRegistrar reg(
       AddGlobalFlags(app, a->options.global);
       AddPcaFlags(app, a->options.pca);
       AddSearchFlags(app, a->options.search);
-      AddFullResIndexFlags(app, a->options);
+      AddKeepFullResFlag(app, a->options);
+      app.add_option("--full-res-keypoints", a->options.full_resolution_keypoints,
+                     "Strongest keypoints per image at full resolution")
+          ->default_val(a->options.full_resolution_keypoints);
       return [a]() { return Run(*a); };
     });
 

@@ -220,13 +220,11 @@ void AddFeatureCacheFlag(CLI::App& app, IndexOpenOptions& o) {
       ->default_str(std::to_string(o.feature_cache_bytes >> 20));
 }
 
-void AddFullResIndexFlags(CLI::App& app, IndexOptions& o) {
+void AddKeepFullResFlag(CLI::App& app, IndexOptions& o) {
   app.add_flag("--keep-full-res-features", o.keep_full_resolution_features,
-               "Also store each image's full-resolution features, so the final registration of a "
-               "query extracts only the query's (classical extractors)");
-  app.add_option("--full-res-keypoints", o.full_resolution_keypoints,
-                 "Strongest keypoints per image at full resolution")
-      ->default_val(o.full_resolution_keypoints);
+               "Also store each database image's full-resolution features (--full-res-keypoints "
+               "of them), so the final registration of a query extracts only the query's "
+               "(classical extractors)");
 }
 
 void AddPcaFlags(CLI::App& app, PcaWhiteningOptions& o) {

@@ -24,9 +24,9 @@ void AddPcaFlags(CLI::App& app, PcaWhiteningOptions& o);
 void AddSearchFlags(CLI::App& app, SearchOptions& o);
 // Query-time settings of an approximate search index (query, bench).
 void AddSearchQueryFlags(CLI::App& app, IndexOpenOptions& o);
-// --keep-full-res-features, --full-res-keypoints: the index also stores each database image's
-// full-resolution features for the final registration (index).
-void AddFullResIndexFlags(CLI::App& app, IndexOptions& o);
+// --keep-full-res-features: the index also stores each database image's full-resolution features
+// for the final registration (index, bench).
+void AddKeepFullResFlag(CLI::App& app, IndexOptions& o);
 // --feature-cache-mb: the bound of an opened index's cache of database features (query).
 void AddFeatureCacheFlag(CLI::App& app, IndexOpenOptions& o);
 

@@ -299,14 +299,7 @@ EccSums AccumulateEcc(const EccImages& e, const cv::Matx33d& W) {
 std::string IterateEcc(const EccImages& e, int iterations, double epsilon, cv::Matx33d* W,
                        int* made, bool* converged) {
   double rho = -1, last_rho = -epsilon;
-  *made = 0;
-  *converged = false;
-  for (int it = 1; it <= iterations; ++it) {
-    if (std::abs(rho - last_rho) < epsilon) {
-      *converged = true;
-      break;
-    }
-    ++*made;
+  for (*made = 0; *made < iterations && std::abs(rho - last_rho) >= epsilon; ++*made) {
     const EccSums s = AccumulateEcc(e, *W);
     if (s.n < 16) return "overlap too small for photometric alignment";
     const double mi = s.i / s.n, mt = s.t / s.n;
@@ -341,7 +334,7 @@ std::string IterateEcc(const EccImages& e, int iterations, double epsilon, cv::M
     w(0, 1) += dp[3], w(1, 1) += dp[4], w(2, 1) += dp[5];
     w(0, 2) += dp[6], w(1, 2) += dp[7];
   }
-  if (*made == iterations && std::abs(rho - last_rho) < epsilon) *converged = true;
+  *converged = std::abs(rho - last_rho) < epsilon;
   return "";
 }
 

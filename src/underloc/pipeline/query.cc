@@ -254,11 +254,12 @@ void Relocalizer::State::Process(const cv::Mat& bgr, uint64_t hash, bool has_has
         const cv::Mat db_bgr = LoadImageBgr(index.path(b.db));
         const PreprocessOptions& db_pre = index.options().preprocess;
         // The database image's stored full-resolution features, when made with this budget.
-        std::shared_ptr<const LocalFeatures> db_full;
-        if (ro.full_resolution &&
-            index.options().full_resolution_keypoints == ro.full_resolution_keypoints)
-          db_full = index.FullResolutionFeatures(b.db);
-        RefineRegistration({bgr, preprocess, qf}, {db_bgr, db_pre, *dbf, db_full.get()},
+        const auto db_full = [&]() -> std::shared_ptr<const LocalFeatures> {
+          if (index.options().full_resolution_keypoints != ro.full_resolution_keypoints)
+            return nullptr;
+          return index.FullResolutionFeatures(b.db);
+        };
+        RefineRegistration({bgr, preprocess, qf}, {db_bgr, db_pre, *dbf, db_full},
                            index.options().features, final_matcher, winner, &b.registration);
       } catch (const Error& e) {
         b.registration.refinement.note =

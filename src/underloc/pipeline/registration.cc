@@ -405,13 +405,16 @@ void RefineRegistration(const RefineImage& first, const RefineImage& second,
   } else if (want_full && !FullResolutionSupported(features.type)) {
     AddNote(&rep, "full resolution skipped: only for the classical extractors");
   } else if (want_full) {
-    const auto full_features = [&](const RefineImage& im, const PreparedImage& full) {
-      return im.full_resolution_features
-                 ? *im.full_resolution_features
-                 : FullResolutionFeatures(full, features, ro.full_resolution_keypoints);
+    const auto full_features = [&](const RefineImage& im, const PreparedImage& full, bool* stored) {
+      if (im.stored_full_resolution)
+        if (const auto f = im.stored_full_resolution()) {
+          if (stored) *stored = true;
+          return *f;
+        }
+      return FullResolutionFeatures(full, features, ro.full_resolution_keypoints);
     };
-    LocalFeatures ka = full_features(first, fa), kb = full_features(second, fb);
-    rep.full_resolution_stored = second.full_resolution_features != nullptr;
+    LocalFeatures ka = full_features(first, fa, nullptr);
+    LocalFeatures kb = full_features(second, fb, &rep.full_resolution_stored);
     RegistrationResult fr = RegisterFeatures(InWorkingPixels(std::move(ka), wa),
                                              InWorkingPixels(std::move(kb), wb), matcher, opt);
     rep.full_resolution_inliers = fr.num_inliers;

@@ -2,6 +2,8 @@
 // Pairwise registration: match local features, estimate the homography, gate it with the paper's
 // bidirectional reprojection error (paper §IV-B/C). H follows geometry/homography.h: it maps a
 // pixel of the FIRST image (the query) to the SECOND (the database image).
+#include <functional>
+#include <memory>
 #include <nlohmann/json.hpp>
 #include <string>
 
@@ -139,10 +141,10 @@ struct RefineImage {
   const cv::Mat& bgr;
   const PreprocessOptions& preprocess;
   const LocalFeatures& features;
-  // Its full-resolution features when stored (an index built with --keep-full-res-features):
-  // FullResolutionFeatures with options.refine.full_resolution_keypoints, used instead of
-  // extracting them again. Null: extracted when needed.
-  const LocalFeatures* full_resolution_features = nullptr;
+  // Reads its stored full-resolution features (an index built with --keep-full-res-features:
+  // FullResolutionFeatures with options.refine.full_resolution_keypoints), called only when the
+  // full-resolution pass runs; empty, or returning null: they are extracted.
+  std::function<std::shared_ptr<const LocalFeatures>()> stored_full_resolution = {};
 };
 
 // The image the final registration works on: `p`'s preprocessing (undistortion, contrast) at the
