@@ -9,7 +9,8 @@
 // The second form takes RefineOptions fields as JSON (RefineOptions::FromJson over the defaults)
 // instead of the three ECC numbers, and compares two rows: features only, and those options. A
 // second JSON argument after it sets PreprocessOptions fields of the index (and so of the queries),
-// e.g. '{}' '{"contrast": "auto"}'.
+// e.g. '{}' '{"contrast": "auto"}', and a third one simulator options over the preset's
+// (simulate::ApplyYaml), e.g. '{}' '{}' '{"optics": {"enabled": false}}'.
 //
 // Prints one row per configuration: queries accepted, how many of those are correct (corner error
 // < 10 px), corner error median / p90 of all accepted, how many were refined / used the fallback,
@@ -42,6 +43,13 @@ namespace fs = std::filesystem;
 using namespace underloc;
 
 namespace {
+// `s` as one CSV field: in double quotes, its own double quotes doubled (a JSON configuration).
+std::string CsvQuoted(const std::string& s) {
+  std::string out = "\"";
+  for (char ch : s) out += ch == '"' ? std::string("\"\"") : std::string(1, ch);
+  return out + '"';
+}
+
 double Quantile(std::vector<double> v, double q) {
   if (v.empty()) return std::nan("");
   std::sort(v.begin(), v.end());
@@ -61,15 +69,16 @@ int main(int argc, char** argv) {
   if (given) {
     refine = RefineOptions::FromJson(nlohmann::json::parse(argv[7]));  // missing keys: defaults
   } else {
-    if (argc > 7) refine.ecc_epsilon = std::atof(argv[7]);
-    if (argc > 8) refine.ecc_iterations = std::atoi(argv[8]);
-    if (argc > 9) refine.ecc_levels = std::atoi(argv[9]);
+    if (argc > 7) refine.ecc.epsilon = std::atof(argv[7]);
+    if (argc > 8) refine.ecc.iterations = std::atoi(argv[8]);
+    if (argc > 9) refine.ecc.levels = std::atoi(argv[9]);
   }
   refine.Check();
   IndexOptions io;
   if (given && argc > 8)
     io.preprocess = PreprocessOptions::FromJson(nlohmann::json::parse(argv[8]));
   simulate::SimulatorOptions so = simulate::PresetOptions(preset);
+  if (given && argc > 9) simulate::ApplyYaml(so, argv[9], "the third JSON argument");
   so.seed = seed;
   so.site.size_m = size_m;
   so.site.images_per_visit = per_visit;
@@ -107,7 +116,7 @@ int main(int argc, char** argv) {
   pairs << std::setprecision(10);
   pairs << "config,query,db,error_first_px,error_px,refined,ncc_before,ncc_after,"
            "inlier_error_before_px,inlier_error_after_px,corner_shift_px,ecc_iterations_made,ecc_"
-           "converged\n";
+           "converged,ecc_robust_excluded\n";
   for (std::size_t ci = 0; ci < configs.size(); ++ci) {
     const Config& c = configs[ci];
     int worse = 0, same_pairs = 0;
@@ -152,11 +161,11 @@ int main(int argc, char** argv) {
                  it != first.end() && it->second.first == r.candidates[r.best].db) {
         ++same_pairs;
         const auto& rf = reg.refinement;
-        pairs << '"' << c.name << "\"," << key << ',' << index.path(r.candidates[r.best].db) << ','
-              << it->second.second << ',' << e << ',' << rf.refined << ',' << rf.ncc_before << ','
-              << rf.ncc_after << ',' << rf.error_before_px << ',' << rf.error_after_px << ','
+        pairs << CsvQuoted(c.name) << ',' << key << ',' << index.path(r.candidates[r.best].db)
+              << ',' << it->second.second << ',' << e << ',' << rf.refined << ',' << rf.ncc_before
+              << ',' << rf.ncc_after << ',' << rf.error_before_px << ',' << rf.error_after_px << ','
               << rf.corner_shift_px << ',' << rf.ecc_iterations_made << ',' << rf.ecc_converged
-              << '\n';
+              << ',' << rf.ecc_robust_excluded << '\n';
         // Increases below 0.001 px are rounding, not a worse registration.
         if (e > it->second.second + 1e-3) {
           ++worse;

@@ -117,6 +117,11 @@ def test_final_registration_options_and_report():
     assert {"refined", "refine_method", "fallback_applied", "full_resolution", "note"} <= set(
         r.refinement)
     assert r.refined == r.refinement["refined"]
+    # The ECC's robust second pass is on by default and can be switched off by its flag's name.
+    one = underloc.register(a, b, ecc_robust=False)
+    assert one.accepted, one.reason
+    assert one.refinement["ecc_robust_excluded"] == 0
+    assert "ecc_robust_excluded" in r.refinement
     off = underloc.register(a, b, refine="none", full_res=False, fallback="none", contrast="auto")
     assert off.accepted, off.reason
     assert not off.refined and off.refinement["refine_method"] == ""

@@ -114,16 +114,18 @@ void AddRegistrationFlags(CLI::App& app, RegistrationOptions& o) {
          "Photometric refinement of the final H: ecc (enhanced correlation coefficient) | none")
       ->check(CLI::IsMember({"ecc", "none"}))
       ->default_val(r.photometric);
-  app.add_option("--ecc-levels", r.ecc_levels, "ECC pyramid levels (coarse to fine)")
-      ->default_val(r.ecc_levels);
-  app.add_option("--ecc-iterations", r.ecc_iterations, "ECC iterations per level, at most")
-      ->default_val(r.ecc_iterations);
-  app.add_option("--ecc-max-long-side", r.ecc_max_long_side,
+  app.add_option("--ecc-levels", r.ecc.levels, "ECC pyramid levels (coarse to fine)")
+      ->default_val(r.ecc.levels);
+  app.add_option("--ecc-iterations", r.ecc.iterations, "ECC iterations per level, at most")
+      ->default_val(r.ecc.iterations);
+  app.add_option("--ecc-max-long-side", r.ecc.max_long_side,
                  "ECC's finest level fits this long side, pixels")
-      ->default_val(r.ecc_max_long_side);
-  app.add_option("--ecc-highpass", r.ecc_highpass_sigma,
+      ->default_val(r.ecc.max_long_side);
+  app.add_option("--ecc-highpass", r.ecc.highpass_sigma,
                  "ECC on images minus their Gaussian blur of this sigma, px (0: off)")
-      ->default_val(r.ecc_highpass_sigma);
+      ->default_val(r.ecc.highpass_sigma);
+  app.add_flag("--ecc-robust,!--no-ecc-robust", r.ecc.robust,
+               "ECC again without the pixels whose neighbourhood does not correlate (change)");
   app.add_option("--refine-max-shift", r.max_corner_shift_px,
                  "Keep the ECC result only if the corners move at most this far (working px)")
       ->default_val(r.max_corner_shift_px);

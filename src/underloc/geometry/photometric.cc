@@ -106,6 +106,7 @@ struct EccImages {
   cv::Mat tmpl;   // float
   cv::Mat input;  // float, 3 channels: the smoothed input, its x and y gradients
   cv::Mat valid;  // 8-bit 0/1, of the input
+  cv::Mat tmask;  // 8-bit, of the template: its zero pixels are left out; empty: none
 };
 
 EccImages PrepareEcc(const cv::Mat& tmpl, const cv::Mat& input, const cv::Mat& input_mask) {
@@ -216,10 +217,12 @@ EccSums AccumulateEcc(const EccImages& e, const cv::Matx33d& W) {
       for (int x_start = 0; x_start < cols; x_start += kTile)
         for (int y = b * kBand; y < std::min(rows, (b + 1) * kBand); ++y) {
           const float* t_row = e.tmpl.ptr<float>(y);
+          const std::uint8_t* m_row = e.tmask.empty() ? nullptr : e.tmask.ptr<std::uint8_t>(y);
           const double nx = W(0, 1) * y + W(0, 2), ny = W(1, 1) * y + W(1, 2),
                        nw = W(2, 1) * y + W(2, 2);
           int m = 0;
           for (int x = x_start; x < std::min(cols, x_start + kTile); ++x) {
+            if (m_row && !m_row[x]) continue;
             const double w = W(2, 0) * x + nw;
             if (!(w > 0)) continue;
             const double inv = 1 / w;
@@ -347,13 +350,50 @@ cv::Mat Resized(const cv::Mat& m, double s) {
   return out;
 }
 
+// The pixels of `tmpl` (float) that H maps inside `input` (float) and whose neighbourhood
+// correlates with it: local NCC over a Gaussian window of `window` px at least `ratio` x the NCC
+// of the whole overlap.
+cv::Mat ConsistentPixels(const cv::Mat& tmpl, const cv::Mat& input, const cv::Matx33d& H,
+                         double window, double ratio) {
+  cv::Mat warped, inside;
+  cv::warpPerspective(input, warped, cv::Mat(H), tmpl.size(),
+                      cv::INTER_LINEAR | cv::WARP_INVERSE_MAP, cv::BORDER_CONSTANT, 0);
+  const cv::Mat overlap = OverlapMask(tmpl.size(), input.size(), H, 2);
+  overlap.convertTo(inside, CV_32F, 1.0 / 255);
+  const cv::Mat t = tmpl.mul(inside), i = warped.mul(inside);
+  const auto local = [&](const cv::Mat& m) {
+    cv::Mat out;
+    cv::GaussianBlur(m, out, cv::Size(0, 0), window, window, cv::BORDER_CONSTANT);
+    return out;
+  };
+  const cv::Mat tt = t.mul(t), ii = i.mul(i), ti = t.mul(i);
+  // The overlap's NCC from the same sums.
+  const double n = cv::sum(inside)[0];
+  if (n < 16) return cv::Mat::zeros(tmpl.size(), CV_8U);
+  const double st = cv::sum(t)[0], si = cv::sum(i)[0];
+  const double vt_all = cv::sum(tt)[0] - st * st / n, vi_all = cv::sum(ii)[0] - si * si / n;
+  const double rho =
+      vt_all > 0 && vi_all > 0 ? (cv::sum(ti)[0] - st * si / n) / std::sqrt(vt_all * vi_all) : 0;
+  cv::Mat w = local(inside);
+  cv::max(w, 1e-6, w);
+  const cv::Mat mt = local(t) / w, mi = local(i) / w;
+  const cv::Mat vt = local(tt) / w - mt.mul(mt), vi = local(ii) / w - mi.mul(mi);
+  const cv::Mat cov = local(ti) / w - mt.mul(mi);
+  cv::Mat denom;
+  cv::sqrt(cv::max(vt.mul(vi), 1e-12), denom);
+  cv::Mat keep = cov / denom >= ratio * rho;
+  keep &= overlap;
+  return keep;
+}
+
 }  // namespace
 
 cv::Matx33d ScaleHomography(const cv::Matx33d& H, double s1x, double s1y, double s2x, double s2y) {
   return Normalised(ScaleMatrix(s2x, s2y) * H * ScaleMatrix(s1x, s1y).inv());
 }
 
-double OverlapNcc(const cv::Mat& first, const cv::Mat& second, const cv::Matx33d& H) {
+double OverlapNcc(const cv::Mat& first, const cv::Mat& second, const cv::Matx33d& H,
+                  const cv::Mat& mask_first) {
   // Float views as they are (the refinement passes its high-passed float images), else copies.
   cv::Mat a = first, b = second;
   if (a.type() != CV_32F) first.convertTo(a, CV_32F);
@@ -363,9 +403,11 @@ double OverlapNcc(const cv::Mat& first, const cv::Mat& second, const cv::Matx33d
   double n = 0, sa = 0, sb = 0, saa = 0, sbb = 0, sab = 0;
   for (int y = 0; y < a.rows; ++y) {
     const float* row = a.ptr<float>(y);
+    const std::uint8_t* m_row = mask_first.empty() ? nullptr : mask_first.ptr<std::uint8_t>(y);
     double rsa = 0, rsb = 0, rsaa = 0, rsbb = 0, rsab = 0;
     int rn = 0;
     for (int x = 0; x < a.cols; ++x) {
+      if (m_row && !m_row[x]) continue;
       double X, Y;
       if (!Map(H, x, y, &X, &Y) || !(X >= 2 && Y >= 2 && X <= xmax && Y <= ymax)) continue;
       const double u = row[x], v = Bilinear(b, static_cast<float>(X), static_cast<float>(Y));
@@ -425,11 +467,6 @@ EccResult RefineHomographyEcc(const cv::Mat& first, const cv::Mat& second, const
     const cv::Mat fc = f(crop1), sc = s(crop2);
     const cv::Matx33d to_crop =
         Translation(-crop2.x, -crop2.y) * Hl * Translation(crop1.x, crop1.y);
-    if (level == 0)
-      r.ncc_before =
-          OverlapNcc(fc, sc,
-                     Translation(-crop2.x, -crop2.y) * ScaleHomography(H0, f1x, f1y, f2x, f2y) *
-                         Translation(crop1.x, crop1.y));
     // The valid pixels of the INPUT image (`second`): a template pixel counts while the warp
     // maps it onto one, so the overlap follows the warp. A 2-px border of the crop is left out
     // (interpolation and gradients there would read outside it).
@@ -438,8 +475,9 @@ EccResult RefineHomographyEcc(const cv::Mat& first, const cv::Mat& second, const
     cv::Matx33d Hc = Normalised(to_crop);
     int made = 0;
     bool converged = false;
+    EccImages prepared = PrepareEcc(fc, sc, valid_c);
     const std::string failed =
-        IterateEcc(PrepareEcc(fc, sc, valid_c), o.iterations, o.epsilon, &Hc, &made, &converged);
+        IterateEcc(prepared, o.iterations, o.epsilon, &Hc, &made, &converged);
     if (level == 0) {
       r.iterations = made;
       r.converged = converged;
@@ -453,7 +491,37 @@ EccResult RefineHomographyEcc(const cv::Mat& first, const cv::Mat& second, const
         r.failure = "ECC gave a non-finite warp";
         return r;
       }
-    if (level == 0) r.ncc_after = OverlapNcc(fc, sc, Hc);
+    cv::Mat robust_mask;  // the pixels the robust pass kept (empty: it did not run)
+    if (level == 0 && o.robust) {
+      // The second pass, from where the first stopped, without the pixels that disagree. It
+      // runs even when the first did not converge: changed seafloor can keep that one moving.
+      const cv::Mat keep = ConsistentPixels(fc, sc, Hc, o.robust_window_px, o.robust_ncc_ratio);
+      const double in_overlap = cv::countNonZero(OverlapMask(fc.size(), sc.size(), Hc, 2));
+      const double kept = cv::countNonZero(keep);
+      if (in_overlap > 0 && kept >= 0.25 * in_overlap) {
+        cv::Matx33d Hr = Hc;
+        int made_r = 0;
+        bool converged_r = false;
+        prepared.tmask = keep;
+        if (IterateEcc(prepared, o.iterations, o.epsilon, &Hr, &made_r, &converged_r).empty() &&
+            converged_r &&
+            std::all_of(Hr.val, Hr.val + 9, [](double v) { return std::isfinite(v); })) {
+          Hc = Hr;
+          robust_mask = keep;
+          r.iterations += made_r;
+          r.converged = true;
+          r.robust_excluded = 1 - kept / in_overlap;
+        }
+      }
+    }
+    if (level == 0) {
+      // Both NCCs over the same pixels: the overlap, less what the robust pass left out.
+      const cv::Matx33d H0c = Translation(-crop2.x, -crop2.y) *
+                              ScaleHomography(H0, f1x, f1y, f2x, f2y) *
+                              Translation(crop1.x, crop1.y);
+      r.ncc_before = OverlapNcc(fc, sc, H0c, robust_mask);
+      r.ncc_after = OverlapNcc(fc, sc, Hc, robust_mask);
+    }
     const cv::Matx33d Hn =
         Normalised(Translation(crop2.x, crop2.y) * Hc * Translation(-crop1.x, -crop1.y));
     H = ScaleHomography(Hn, 1 / f1x, 1 / f1y, 1 / f2x, 1 / f2y);

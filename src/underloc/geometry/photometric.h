@@ -19,18 +19,33 @@ struct EccOptions {
   // (1 px) keeps the texture's edges, which pin the geometry best, and drops the shading and
   // colour casts that differ between visits. 0 = off.
   double highpass_sigma = 1.0;
+  // Robust second pass: once the alignment has converged, the pixels whose neighbourhood does
+  // not correlate with the other image (local NCC over a Gaussian window of robust_window_px
+  // finest-level pixels below robust_ncc_ratio x the overlap's NCC) are left out and the
+  // alignment is run again from where it stopped. Seafloor that changed between the visits (a
+  // colony grown or gone, moved sediment) has strong gradients that do not correlate, and they pull
+  // the least-squares optimum off the truth. The second pass is kept only when it converges and
+  // leaves at least a quarter of the overlap.
+  bool robust = true;
+  double robust_window_px = 4.0;  // in [1, 50]
+  double robust_ncc_ratio = 0.5;  // in [0, 1)
+  bool operator==(const EccOptions&) const = default;
 };
 
 struct EccResult {
   bool success = false;
   std::string failure;  // why not, when !success
   cv::Matx33d H = cv::Matx33d::eye();
-  double ncc_before = 0;  // overlap NCC (OverlapNcc) of the high-passed finest level, initial H
-  double ncc_after = 0;   // the same with the refined H
-  int iterations = 0;     // made at the finest level
+  // Overlap NCC (OverlapNcc) of the high-passed finest level with the initial H (0 on failure).
+  double ncc_before = 0;
+  double ncc_after = 0;  // the same with the refined H
+  int iterations = 0;    // made at the finest level (both passes)
   // The finest level stopped because the correlation gained less than epsilon, not at the
-  // iteration limit.
+  // iteration limit (the robust pass, when it was kept).
   bool converged = false;
+  // Share of the finest level's overlap the robust pass left out (0 when it did not run); the
+  // two NCCs are then over the pixels it kept.
+  double robust_excluded = 0;
 };
 
 // Maximises the enhanced correlation coefficient between `first` and `second` warped by H,
@@ -44,10 +59,12 @@ EccResult RefineHomographyEcc(const cv::Mat& first, const cv::Mat& second, const
                               const EccOptions& options = {});
 
 // Zero-mean normalised cross-correlation of `first` and `second` warped into it by H (bilinear),
-// over the pixels of `first` whose image lies inside `second` with a margin of 2 px; 0 with fewer
+// over the pixels of `first` whose image lies inside `second` with a margin of 2 px (and, when
+// `mask_first` is given, that are non-zero in it: 8-bit, the size of `first`); 0 with fewer
 // than 16 such pixels.
 // Images of one type, 8-bit or 32-bit float, single channel.
-double OverlapNcc(const cv::Mat& first, const cv::Mat& second, const cv::Matx33d& H);
+double OverlapNcc(const cv::Mat& first, const cv::Mat& second, const cv::Matx33d& H,
+                  const cv::Mat& mask_first = {});
 
 // H for images resized by (s1x, s1y) (first) and (s2x, s2y) (second) in the pixel-centre
 // convention of io/image.h (u' = (u + 0.5) s - 0.5).

@@ -81,7 +81,8 @@ TEST(Photometric, EccTakesTheStepsOfOpenCvsFindTransformEcc) {
     o.levels = 1;
     o.highpass_sigma = 0;
     o.iterations = iterations;
-    o.epsilon = 0;  // every iteration runs, in both
+    o.epsilon = 0;     // every iteration runs, in both
+    o.robust = false;  // OpenCV has no second pass
     const EccResult ours = RefineHomographyEcc(p.first, p.second, start, o);
     ASSERT_TRUE(ours.success) << ours.failure;
     cv::Mat W(start);
@@ -100,6 +101,52 @@ TEST(Photometric, EccTakesTheStepsOfOpenCvsFindTransformEcc) {
     EXPECT_LT(apart, 0.01 * step) << "ours moved " << step << " px, OpenCV's result is " << apart
                                   << " px from ours";
   }
+}
+
+// Seafloor that changed between the views: a patch of the second view covering about two fifths
+// of the overlap shows other seafloor (a colony grown over sand, one gone). Its strong,
+// uncorrelated gradients pull the least-squares optimum away from the truth; the robust pass
+// leaves out the pixels whose neighbourhood no longer correlates and lands on the truth of the
+// rest.
+TEST(Photometric, RobustPassLeavesOutChangedSeafloor) {
+  const cv::Mat plane = RandomSeafloor(7, 1200, 900);
+  const cv::Matx33d V1 = Similarity(-250, -200, 0, 1);
+  cv::Matx33d V2 = Similarity(-150, -40, 12, 0.9);
+  V2(2, 0) = 1e-4;
+  const cv::Mat first = Gray(RenderView(plane, V1));
+  cv::Mat second = Gray(RenderView(plane, V2));
+  const cv::Mat moved = Gray(RenderView(RandomSeafloor(8, 1200, 900), V2));
+  const cv::Rect changed(100, 250, 250, 200);
+  moved(changed).copyTo(second(changed));
+  cv::Matx33d truth = V2 * V1.inv();
+  truth *= 1.0 / truth(2, 2);
+  const cv::Matx33d start = Similarity(1.0, -0.8, 0.1, 1.002) * truth;
+  EccOptions one_pass;
+  one_pass.robust = false;
+  const EccResult plain = RefineHomographyEcc(first, second, start, one_pass);
+  ASSERT_TRUE(plain.success) << plain.failure;
+  const EccResult robust = RefineHomographyEcc(first, second, start);  // the defaults
+  ASSERT_TRUE(robust.success) << robust.failure;
+  const double e_plain = MeanCornerError(plain.H, truth, 640, 480);
+  const double e_robust = MeanCornerError(robust.H, truth, 640, 480);
+  std::printf("changed patch: plain ECC %.4f px, robust %.4f px (left out %.3f of the overlap)\n",
+              e_plain, e_robust, robust.robust_excluded);
+  EXPECT_GT(e_plain, 0.5);
+  EXPECT_LT(e_robust, 0.1);
+  EXPECT_GT(robust.robust_excluded, 0.25);
+  EXPECT_TRUE(robust.converged);
+  EXPECT_GT(robust.ncc_after, robust.ncc_before);
+  EXPECT_EQ(plain.robust_excluded, 0.0);
+  // Nothing changed: the robust pass leaves out little and ends where one pass does.
+  const Pair p = MakePair();
+  const cv::Matx33d s2 = Similarity(1.0, -0.8, 0.1, 1.002) * p.truth;
+  const EccResult one = RefineHomographyEcc(p.first, p.second, s2, one_pass);
+  const EccResult two = RefineHomographyEcc(p.first, p.second, s2);
+  ASSERT_TRUE(one.success && two.success);
+  std::printf("unchanged: left out %.3f, %.4f px from one pass\n", two.robust_excluded,
+              MeanCornerError(two.H, one.H, 640, 480));
+  EXPECT_LT(two.robust_excluded, 0.3);
+  EXPECT_LT(MeanCornerError(two.H, one.H, 640, 480), 0.02);
 }
 
 TEST(Photometric, NccIsHighestAtTheTruth) {

@@ -17,15 +17,19 @@ void RefineOptions::Check() const {
   if (photometric != "ecc" && photometric != "none")
     throw OptionError("registration.refine.photometric must be ecc or none, got '" + photometric +
                       "'");
-  if (ecc_levels < 1 || ecc_levels > 8)
+  if (ecc.levels < 1 || ecc.levels > 8)
     throw OptionError("registration.refine.ecc_levels must be in [1, 8]");
-  if (ecc_iterations < 1 || ecc_iterations > 1000)
+  if (ecc.iterations < 1 || ecc.iterations > 1000)
     throw OptionError("registration.refine.ecc_iterations must be in [1, 1000]");
-  if (!(ecc_epsilon > 0)) throw OptionError("registration.refine.ecc_epsilon must be > 0");
-  if (ecc_max_long_side < 64 || ecc_max_long_side > 16384)
+  if (!(ecc.epsilon > 0)) throw OptionError("registration.refine.ecc_epsilon must be > 0");
+  if (ecc.max_long_side < 64 || ecc.max_long_side > 16384)
     throw OptionError("registration.refine.ecc_max_long_side must be in [64, 16384]");
-  if (!(ecc_highpass_sigma >= 0 && ecc_highpass_sigma <= 1000))
+  if (!(ecc.highpass_sigma >= 0 && ecc.highpass_sigma <= 1000))
     throw OptionError("registration.refine.ecc_highpass_sigma must be in [0, 1000]");
+  if (!(ecc.robust_window_px >= 1 && ecc.robust_window_px <= 50))
+    throw OptionError("registration.refine.ecc_robust_window_px must be in [1, 50]");
+  if (!(ecc.robust_ncc_ratio >= 0 && ecc.robust_ncc_ratio < 1))
+    throw OptionError("registration.refine.ecc_robust_ncc_ratio must be in [0, 1)");
   if (!(max_corner_shift_px > 0))
     throw OptionError("registration.refine.max_corner_shift_px must be > 0");
   if (!(max_error_increase_px > 0))
@@ -44,11 +48,14 @@ nlohmann::json RefineOptions::ToJson() const {
   return {{"full_resolution", full_resolution},
           {"full_resolution_keypoints", full_resolution_keypoints},
           {"photometric", photometric},
-          {"ecc_levels", ecc_levels},
-          {"ecc_iterations", ecc_iterations},
-          {"ecc_epsilon", ecc_epsilon},
-          {"ecc_max_long_side", ecc_max_long_side},
-          {"ecc_highpass_sigma", ecc_highpass_sigma},
+          {"ecc_levels", ecc.levels},
+          {"ecc_iterations", ecc.iterations},
+          {"ecc_epsilon", ecc.epsilon},
+          {"ecc_max_long_side", ecc.max_long_side},
+          {"ecc_highpass_sigma", ecc.highpass_sigma},
+          {"ecc_robust", ecc.robust},
+          {"ecc_robust_window_px", ecc.robust_window_px},
+          {"ecc_robust_ncc_ratio", ecc.robust_ncc_ratio},
           {"max_corner_shift_px", max_corner_shift_px},
           {"max_error_increase_px", max_error_increase_px},
           {"max_error_increase_ratio", max_error_increase_ratio},
@@ -63,11 +70,14 @@ RefineOptions RefineOptions::FromJson(const nlohmann::json& j) {
   f.Get("full_resolution", o.full_resolution);
   f.Get("full_resolution_keypoints", o.full_resolution_keypoints);
   f.Get("photometric", o.photometric);
-  f.Get("ecc_levels", o.ecc_levels);
-  f.Get("ecc_iterations", o.ecc_iterations);
-  f.Get("ecc_epsilon", o.ecc_epsilon);
-  f.Get("ecc_max_long_side", o.ecc_max_long_side);
-  f.Get("ecc_highpass_sigma", o.ecc_highpass_sigma);
+  f.Get("ecc_levels", o.ecc.levels);
+  f.Get("ecc_iterations", o.ecc.iterations);
+  f.Get("ecc_epsilon", o.ecc.epsilon);
+  f.Get("ecc_max_long_side", o.ecc.max_long_side);
+  f.Get("ecc_highpass_sigma", o.ecc.highpass_sigma);
+  f.Get("ecc_robust", o.ecc.robust);
+  f.Get("ecc_robust_window_px", o.ecc.robust_window_px);
+  f.Get("ecc_robust_ncc_ratio", o.ecc.robust_ncc_ratio);
   f.Get("max_corner_shift_px", o.max_corner_shift_px);
   f.Get("max_error_increase_px", o.max_error_increase_px);
   f.Get("max_error_increase_ratio", o.max_error_increase_ratio);
@@ -210,7 +220,8 @@ nlohmann::json RefinementReport::ToJson() const {
           {"error_after_px", Num(error_after_px)},
           {"corner_shift_px", Num(corner_shift_px)},
           {"ecc_iterations_made", ecc_iterations_made},
-          {"ecc_converged", ecc_converged}};
+          {"ecc_converged", ecc_converged},
+          {"ecc_robust_excluded", Num(ecc_robust_excluded)}};
 }
 
 void RegistrationResult::DropPoints() {
@@ -432,13 +443,12 @@ void RefineRegistration(const RefineImage& first, const RefineImage& second,
     }
   }
   if (ro.photometric == "ecc") {
-    const EccResult e = RefineHomographyEcc(fa.gray, fb.gray, r->H,
-                                            {ro.ecc_levels, ro.ecc_iterations, ro.ecc_epsilon,
-                                             ro.ecc_max_long_side, ro.ecc_highpass_sigma});
+    const EccResult e = RefineHomographyEcc(fa.gray, fb.gray, r->H, ro.ecc);
     rep.ncc_before = e.ncc_before;
     rep.ncc_after = e.ncc_after;
     rep.ecc_iterations_made = e.iterations;
     rep.ecc_converged = e.converged;
+    rep.ecc_robust_excluded = e.robust_excluded;
     if (!e.success) {
       AddNote(&rep, e.failure);
     } else {

@@ -28,24 +28,22 @@ struct RefineOptions {
   // (geometry/photometric.h: cv::findTransformECC's algorithm, MOTION_HOMOGRAPHY, coarse to fine)
   // or "none".
   std::string photometric = "ecc";
-  // The ECC settings' defaults are EccOptions' (geometry/photometric.h, with their reasons).
-  int ecc_levels = EccOptions{}.levels;
-  int ecc_iterations = EccOptions{}.iterations;        // at most, per level, in [1, 1000]
-  double ecc_epsilon = EccOptions{}.epsilon;           // stop when the correlation gains less, > 0
-  int ecc_max_long_side = EccOptions{}.max_long_side;  // finest level's long side (>= 64)
-  // High-pass both images first (finest-level pixels, >= 0; 0 off).
-  double ecc_highpass_sigma = EccOptions{}.highpass_sigma;
-  // The photometric result is kept only when the normalised cross-correlation of the overlap
-  // increases, the image corners move at most max_corner_shift_px from the feature estimate and
-  // the bidirectional reprojection error over the inliers grows by at most
-  // max_error_increase_px + max_error_increase_ratio x its value before (working pixels; the
-  // first two > 0, the ratio >= 0). The relative part: keypoints on a slanted or blurred surface
-  // are displaced by about their own residual, in a direction that does not average out, so a
-  // photometric optimum may move the inlier error by a fraction of it (docs/accuracy.md). The
-  // corner bound is wide: a homography fitted to keypoints of one part of a blurred, turbid image
-  // fits them well and may still be pixels off at the corners, which the photometric optimum over
-  // the whole overlap corrects; the inlier-error bound is what refuses an optimum the features
-  // contradict.
+  // The ECC settings (geometry/photometric.h, with their reasons); in JSON as ecc_<field>
+  // (ecc_levels, ecc_iterations, ...). levels in [1, 8], iterations in [1, 1000], epsilon > 0,
+  // max_long_side in [64, 16384], highpass_sigma in [0, 1000], robust_window_px in [1, 50],
+  // robust_ncc_ratio in [0, 1).
+  EccOptions ecc;
+  // The photometric result is kept only when the ECC converged, the normalised
+  // cross-correlation of the overlap (less what the robust pass left out) increases, the image
+  // corners move at most max_corner_shift_px from the feature estimate and the bidirectional
+  // reprojection error over the inliers grows by at most max_error_increase_px +
+  // max_error_increase_ratio x its value before (working pixels; the first two > 0, the ratio >=
+  // 0). The relative part: keypoints on a slanted or blurred surface are displaced by about their
+  // own residual, in a direction that does not average out, so a photometric optimum may move the
+  // inlier error by a fraction of it (docs/accuracy.md). The corner bound is wide: a homography
+  // fitted to keypoints of one part of a blurred, turbid image fits them well and may still be
+  // pixels off at the corners, which the photometric optimum over the whole overlap corrects; the
+  // inlier-error bound is what refuses an optimum the features contradict.
   double max_corner_shift_px = 16.0;
   double max_error_increase_px = 0.05;
   double max_error_increase_ratio = 0.3;
@@ -77,11 +75,12 @@ struct RefinementReport {
   std::string note;                      // why a step was skipped or refused (empty: none)
   double ncc_before = 0, ncc_after = 0;  // overlap NCC with the feature / photometric H
   double error_before_px = 0, error_after_px = 0;  // bidirectional error before / after ECC
-  double corner_shift_px = 0;     // mean corner displacement of the photometric H (working px)
-  int ecc_iterations_made = 0;    // ECC iterations at the finest level
-  bool ecc_converged = false;     // ECC stopped by its epsilon, not at the iteration limit
-  double ms = 0;                  // time spent in RefineRegistration
-  nlohmann::json ToJson() const;  // every field but the time (outputs compare across runs)
+  double corner_shift_px = 0;      // mean corner displacement of the photometric H (working px)
+  int ecc_iterations_made = 0;     // ECC iterations at the finest level
+  bool ecc_converged = false;      // ECC stopped by its epsilon, not at the iteration limit
+  double ecc_robust_excluded = 0;  // share of the overlap the robust pass left out
+  double ms = 0;                   // time spent in RefineRegistration
+  nlohmann::json ToJson() const;   // every field but the time (outputs compare across runs)
 };
 
 struct RegistrationOptions {
