@@ -116,7 +116,7 @@ int main(int argc, char** argv) {
   pairs << std::setprecision(10);
   pairs << "config,query,db,error_first_px,error_px,refined,ncc_before,ncc_after,"
            "inlier_error_before_px,inlier_error_after_px,corner_shift_px,ecc_iterations_made,ecc_"
-           "converged,ecc_robust_excluded\n";
+           "converged,ecc_robust_kept,ecc_robust_excluded\n";
   for (std::size_t ci = 0; ci < configs.size(); ++ci) {
     const Config& c = configs[ci];
     int worse = 0, same_pairs = 0;
@@ -165,7 +165,7 @@ int main(int argc, char** argv) {
               << ',' << it->second.second << ',' << e << ',' << rf.refined << ',' << rf.ncc_before
               << ',' << rf.ncc_after << ',' << rf.error_before_px << ',' << rf.error_after_px << ','
               << rf.corner_shift_px << ',' << rf.ecc_iterations_made << ',' << rf.ecc_converged
-              << ',' << rf.ecc_robust_excluded << '\n';
+              << ',' << rf.ecc_robust_kept << ',' << rf.ecc_robust_excluded << '\n';
         // Increases below 0.001 px are rounding, not a worse registration.
         if (e > it->second.second + 1e-3) {
           ++worse;

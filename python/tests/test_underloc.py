@@ -120,8 +120,8 @@ def test_final_registration_options_and_report():
     # The ECC's robust second pass is on by default and can be switched off by its flag's name.
     one = underloc.register(a, b, ecc_robust=False)
     assert one.accepted, one.reason
-    assert one.refinement["ecc_robust_excluded"] == 0
-    assert "ecc_robust_excluded" in r.refinement
+    assert one.refinement["ecc_robust_excluded"] == 0 and not one.refinement["ecc_robust_kept"]
+    assert r.refinement["ecc_robust_kept"] and r.refinement["ecc_robust_excluded"] > 0
     off = underloc.register(a, b, refine="none", full_res=False, fallback="none", contrast="auto")
     assert off.accepted, off.reason
     assert not off.refined and off.refinement["refine_method"] == ""

@@ -125,7 +125,8 @@ void AddRegistrationFlags(CLI::App& app, RegistrationOptions& o) {
                  "ECC on images minus their Gaussian blur of this sigma, px (0: off)")
       ->default_val(r.ecc.highpass_sigma);
   app.add_flag("--ecc-robust,!--no-ecc-robust", r.ecc.robust,
-               "ECC again without the pixels whose neighbourhood does not correlate (change)");
+               "ECC again without the pixels whose neighbourhood does not correlate (change)")
+      ->default_str(r.ecc.robust ? "true" : "false");
   app.add_option("--refine-max-shift", r.max_corner_shift_px,
                  "Keep the ECC result only if the corners move at most this far (working px)")
       ->default_val(r.max_corner_shift_px);

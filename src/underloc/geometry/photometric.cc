@@ -83,6 +83,8 @@ inline bool Map(const cv::Matx33d& H, double x, double y, double* X, double* Y) 
 // Rows are processed in bands of kBand, each band summed on its own and the bands added in
 // order: the result does not depend on the number of threads.
 constexpr int kBand = 16;
+// The robust pass is kept only when it leaves at least this share of the overlap.
+constexpr double kRobustMinKept = 0.25;
 constexpr int kTile = 64;
 
 // Sums of one ECC iteration over the template pixels whose image under the warp falls on a valid
@@ -351,10 +353,11 @@ cv::Mat Resized(const cv::Mat& m, double s) {
 }
 
 // The pixels of `tmpl` (float) that H maps inside `input` (float) and whose neighbourhood
-// correlates with it: local NCC over a Gaussian window of `window` px at least `ratio` x the NCC
-// of the whole overlap.
+// correlates with it: local NCC over a Gaussian window of σ `sigma` px at least `ratio` x the
+// NCC of the whole overlap. `*overlap_px` gets the overlap's pixel count. Empty when the overlap
+// is too small or does not correlate (NCC <= 0): there is nothing to be robust about.
 cv::Mat ConsistentPixels(const cv::Mat& tmpl, const cv::Mat& input, const cv::Matx33d& H,
-                         double window, double ratio) {
+                         double sigma, double ratio, double* overlap_px) {
   cv::Mat warped, inside;
   cv::warpPerspective(input, warped, cv::Mat(H), tmpl.size(),
                       cv::INTER_LINEAR | cv::WARP_INVERSE_MAP, cv::BORDER_CONSTANT, 0);
@@ -363,21 +366,26 @@ cv::Mat ConsistentPixels(const cv::Mat& tmpl, const cv::Mat& input, const cv::Ma
   const cv::Mat t = tmpl.mul(inside), i = warped.mul(inside);
   const auto local = [&](const cv::Mat& m) {
     cv::Mat out;
-    cv::GaussianBlur(m, out, cv::Size(0, 0), window, window, cv::BORDER_CONSTANT);
+    cv::GaussianBlur(m, out, cv::Size(0, 0), sigma, sigma, cv::BORDER_CONSTANT);
     return out;
   };
   const cv::Mat tt = t.mul(t), ii = i.mul(i), ti = t.mul(i);
   // The overlap's NCC from the same sums.
   const double n = cv::sum(inside)[0];
-  if (n < 16) return cv::Mat::zeros(tmpl.size(), CV_8U);
+  *overlap_px = n;
+  if (n < 16) return {};
   const double st = cv::sum(t)[0], si = cv::sum(i)[0];
   const double vt_all = cv::sum(tt)[0] - st * st / n, vi_all = cv::sum(ii)[0] - si * si / n;
   const double rho =
       vt_all > 0 && vi_all > 0 ? (cv::sum(ti)[0] - st * si / n) / std::sqrt(vt_all * vi_all) : 0;
+  if (!(rho > 0)) return {};
   cv::Mat w = local(inside);
   cv::max(w, 1e-6, w);
   const cv::Mat mt = local(t) / w, mi = local(i) / w;
-  const cv::Mat vt = local(tt) / w - mt.mul(mt), vi = local(ii) / w - mi.mul(mi);
+  // Variances clamped at 0 (float cancellation); flat neighbourhoods get NCC 0 and are left
+  // out, which costs nothing: they have no gradient to align.
+  const cv::Mat vt = cv::max(local(tt) / w - mt.mul(mt), 0);
+  const cv::Mat vi = cv::max(local(ii) / w - mi.mul(mi), 0);
   const cv::Mat cov = local(ti) / w - mt.mul(mi);
   cv::Mat denom;
   cv::sqrt(cv::max(vt.mul(vi), 1e-12), denom);
@@ -467,6 +475,10 @@ EccResult RefineHomographyEcc(const cv::Mat& first, const cv::Mat& second, const
     const cv::Mat fc = f(crop1), sc = s(crop2);
     const cv::Matx33d to_crop =
         Translation(-crop2.x, -crop2.y) * Hl * Translation(crop1.x, crop1.y);
+    // The starting estimate in the crops, for the NCC before.
+    const cv::Matx33d H0c = Translation(-crop2.x, -crop2.y) *
+                            ScaleHomography(H0, f1x, f1y, f2x, f2y) * Translation(crop1.x, crop1.y);
+    if (level == 0) r.ncc_before = OverlapNcc(fc, sc, H0c);
     // The valid pixels of the INPUT image (`second`): a template pixel counts while the warp
     // maps it onto one, so the overlap follows the warp. A 2-px border of the crop is left out
     // (interpolation and gradients there would read outside it).
@@ -495,10 +507,11 @@ EccResult RefineHomographyEcc(const cv::Mat& first, const cv::Mat& second, const
     if (level == 0 && o.robust) {
       // The second pass, from where the first stopped, without the pixels that disagree. It
       // runs even when the first did not converge: changed seafloor can keep that one moving.
-      const cv::Mat keep = ConsistentPixels(fc, sc, Hc, o.robust_window_px, o.robust_ncc_ratio);
-      const double in_overlap = cv::countNonZero(OverlapMask(fc.size(), sc.size(), Hc, 2));
-      const double kept = cv::countNonZero(keep);
-      if (in_overlap > 0 && kept >= 0.25 * in_overlap) {
+      double in_overlap = 0;
+      const cv::Mat keep =
+          ConsistentPixels(fc, sc, Hc, o.robust_sigma_px, o.robust_ncc_ratio, &in_overlap);
+      const double kept = keep.empty() ? 0 : cv::countNonZero(keep);
+      if (o.iterations >= 2 && in_overlap > 0 && kept >= kRobustMinKept * in_overlap) {
         cv::Matx33d Hr = Hc;
         int made_r = 0;
         bool converged_r = false;
@@ -510,18 +523,14 @@ EccResult RefineHomographyEcc(const cv::Mat& first, const cv::Mat& second, const
           robust_mask = keep;
           r.iterations += made_r;
           r.converged = true;
+          r.robust_kept = true;
           r.robust_excluded = 1 - kept / in_overlap;
+          // Both NCCs over the same pixels: the overlap less what the robust pass left out.
+          r.ncc_before = OverlapNcc(fc, sc, H0c, robust_mask);
         }
       }
     }
-    if (level == 0) {
-      // Both NCCs over the same pixels: the overlap, less what the robust pass left out.
-      const cv::Matx33d H0c = Translation(-crop2.x, -crop2.y) *
-                              ScaleHomography(H0, f1x, f1y, f2x, f2y) *
-                              Translation(crop1.x, crop1.y);
-      r.ncc_before = OverlapNcc(fc, sc, H0c, robust_mask);
-      r.ncc_after = OverlapNcc(fc, sc, Hc, robust_mask);
-    }
+    if (level == 0) r.ncc_after = OverlapNcc(fc, sc, Hc, robust_mask);
     const cv::Matx33d Hn =
         Normalised(Translation(crop2.x, crop2.y) * Hc * Translation(-crop1.x, -crop1.y));
     H = ScaleHomography(Hn, 1 / f1x, 1 / f1y, 1 / f2x, 1 / f2y);

@@ -19,15 +19,16 @@ struct EccOptions {
   // (1 px) keeps the texture's edges, which pin the geometry best, and drops the shading and
   // colour casts that differ between visits. 0 = off.
   double highpass_sigma = 1.0;
-  // Robust second pass: once the alignment has converged, the pixels whose neighbourhood does
-  // not correlate with the other image (local NCC over a Gaussian window of robust_window_px
-  // finest-level pixels below robust_ncc_ratio x the overlap's NCC) are left out and the
-  // alignment is run again from where it stopped. Seafloor that changed between the visits (a
+  // Robust second pass, at the finest level: once the alignment stops (converged or at the
+  // iteration limit), the pixels whose neighbourhood does not correlate with the other image
+  // (local NCC over a Gaussian window of σ robust_sigma_px finest-level pixels below
+  // robust_ncc_ratio x the overlap's NCC) are left out and the alignment is run again from there
+  // (up to `iterations` more). Seafloor that changed between the visits (a
   // colony grown or gone, moved sediment) has strong gradients that do not correlate, and they pull
   // the least-squares optimum off the truth. The second pass is kept only when it converges and
   // leaves at least a quarter of the overlap.
   bool robust = true;
-  double robust_window_px = 4.0;  // in [1, 50]
+  double robust_sigma_px = 4.0;   // in [1, 50]
   double robust_ncc_ratio = 0.5;  // in [0, 1)
   bool operator==(const EccOptions&) const = default;
 };
@@ -39,12 +40,14 @@ struct EccResult {
   // Overlap NCC (OverlapNcc) of the high-passed finest level with the initial H (0 on failure).
   double ncc_before = 0;
   double ncc_after = 0;  // the same with the refined H
-  int iterations = 0;    // made at the finest level (both passes)
+  int iterations = 0;    // made at the finest level (both passes when the second was kept)
   // The finest level stopped because the correlation gained less than epsilon, not at the
-  // iteration limit (the robust pass, when it was kept).
+  // iteration limit: the robust pass's when it was kept (it is kept only so), else the first's.
+  // A first pass at its limit may so be followed by a converged robust one.
   bool converged = false;
-  // Share of the finest level's overlap the robust pass left out (0 when it did not run); the
-  // two NCCs are then over the pixels it kept.
+  // The robust pass's result was kept: the two NCCs are then over the pixels it kept, and
+  // robust_excluded is the share of the finest level's overlap it left out (else 0).
+  bool robust_kept = false;
   double robust_excluded = 0;
 };
 

@@ -135,6 +135,8 @@ TEST(Photometric, RobustPassLeavesOutChangedSeafloor) {
   EXPECT_LT(e_robust, 0.1);
   EXPECT_GT(robust.robust_excluded, 0.25);
   EXPECT_TRUE(robust.converged);
+  EXPECT_TRUE(robust.robust_kept);
+  EXPECT_FALSE(plain.converged);  // the changed patch keeps one pass moving
   EXPECT_GT(robust.ncc_after, robust.ncc_before);
   EXPECT_EQ(plain.robust_excluded, 0.0);
   // Nothing changed: the robust pass leaves out little and ends where one pass does.
@@ -145,6 +147,8 @@ TEST(Photometric, RobustPassLeavesOutChangedSeafloor) {
   ASSERT_TRUE(one.success && two.success);
   std::printf("unchanged: left out %.3f, %.4f px from one pass\n", two.robust_excluded,
               MeanCornerError(two.H, one.H, 640, 480));
+  EXPECT_TRUE(two.robust_kept);
+  EXPECT_GT(two.robust_excluded, 0.0);
   EXPECT_LT(two.robust_excluded, 0.3);
   EXPECT_LT(MeanCornerError(two.H, one.H, 640, 480), 0.02);
 }

@@ -207,9 +207,9 @@ TEST(RefineGraf, FullResolutionAndEccImproveOrKeepTheFeatureEstimate) {
               << ", + ECC " << e2 << " px\n";
     EXPECT_TRUE(full.detail.refinement.full_resolution) << name;
     // Never worse on graf2 and graf3. On graf4 (the widest viewpoint change, no change of the
-    // scene) the converged photometric optimum lies 0.94 px from H1to4p, a little further than
-    // the full-resolution features (0.88 px), and the guard cannot tell: the one graf pair the
-    // refinement makes worse, by 0.06 px (docs/accuracy.md). The bound holds it to that.
+    // scene) the converged photometric optimum lies a little further from H1to4p than the
+    // full-resolution features, and the guard cannot tell: the one graf pair the refinement makes
+    // worse (docs/accuracy.md "Robust second pass"). This bound holds it to a tenth of a pixel.
     EXPECT_LE(e2, e1 + (n == 4 ? 0.1 : 1e-9))
         << name << ": " << fine.detail.refinement.ToJson().dump();
     // The accuracy targets: graf1->graf2 and graf1->graf3 under 1 px, graf1->graf4 under 1.5 px
@@ -319,6 +319,11 @@ TEST(Refine, OptionsRoundTripAndCheck) {
   o.refine.ecc.levels = 2;
   o.refine.ecc.robust = false;
   o.refine.ecc.robust_ncc_ratio = 0.25;
+  o.refine.ecc.robust_sigma_px = 6;
+  o.refine.ecc.epsilon = 1e-4;
+  o.refine.ecc.iterations = 12;
+  o.refine.ecc.max_long_side = 512;
+  o.refine.ecc.highpass_sigma = 2;
   o.refine.max_corner_shift_px = 1.5;
   o.refine.fallback = "none";
   o.refine.fallback_below_inliers = 7;
@@ -337,7 +342,7 @@ TEST(Refine, OptionsRoundTripAndCheck) {
         nlohmann::json{{"fallback", "sift"}}, nlohmann::json{{"max_corner_shift_px", 0}},
         nlohmann::json{{"full_resolution_keypoints", 3}},
         nlohmann::json{{"max_error_increase_ratio", -0.1}},
-        nlohmann::json{{"ecc_highpass_sigma", -1}}, nlohmann::json{{"ecc_robust_window_px", 0}},
+        nlohmann::json{{"ecc_highpass_sigma", -1}}, nlohmann::json{{"ecc_robust_sigma_px", 0}},
         nlohmann::json{{"ecc_robust_ncc_ratio", 1}}}) {
     nlohmann::json jj = registration_defaults.ToJson();
     jj["refine"].update(bad);

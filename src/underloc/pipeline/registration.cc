@@ -26,8 +26,8 @@ void RefineOptions::Check() const {
     throw OptionError("registration.refine.ecc_max_long_side must be in [64, 16384]");
   if (!(ecc.highpass_sigma >= 0 && ecc.highpass_sigma <= 1000))
     throw OptionError("registration.refine.ecc_highpass_sigma must be in [0, 1000]");
-  if (!(ecc.robust_window_px >= 1 && ecc.robust_window_px <= 50))
-    throw OptionError("registration.refine.ecc_robust_window_px must be in [1, 50]");
+  if (!(ecc.robust_sigma_px >= 1 && ecc.robust_sigma_px <= 50))
+    throw OptionError("registration.refine.ecc_robust_sigma_px must be in [1, 50]");
   if (!(ecc.robust_ncc_ratio >= 0 && ecc.robust_ncc_ratio < 1))
     throw OptionError("registration.refine.ecc_robust_ncc_ratio must be in [0, 1)");
   if (!(max_corner_shift_px > 0))
@@ -54,7 +54,7 @@ nlohmann::json RefineOptions::ToJson() const {
           {"ecc_max_long_side", ecc.max_long_side},
           {"ecc_highpass_sigma", ecc.highpass_sigma},
           {"ecc_robust", ecc.robust},
-          {"ecc_robust_window_px", ecc.robust_window_px},
+          {"ecc_robust_sigma_px", ecc.robust_sigma_px},
           {"ecc_robust_ncc_ratio", ecc.robust_ncc_ratio},
           {"max_corner_shift_px", max_corner_shift_px},
           {"max_error_increase_px", max_error_increase_px},
@@ -76,7 +76,7 @@ RefineOptions RefineOptions::FromJson(const nlohmann::json& j) {
   f.Get("ecc_max_long_side", o.ecc.max_long_side);
   f.Get("ecc_highpass_sigma", o.ecc.highpass_sigma);
   f.Get("ecc_robust", o.ecc.robust);
-  f.Get("ecc_robust_window_px", o.ecc.robust_window_px);
+  f.Get("ecc_robust_sigma_px", o.ecc.robust_sigma_px);
   f.Get("ecc_robust_ncc_ratio", o.ecc.robust_ncc_ratio);
   f.Get("max_corner_shift_px", o.max_corner_shift_px);
   f.Get("max_error_increase_px", o.max_error_increase_px);
@@ -221,6 +221,7 @@ nlohmann::json RefinementReport::ToJson() const {
           {"corner_shift_px", Num(corner_shift_px)},
           {"ecc_iterations_made", ecc_iterations_made},
           {"ecc_converged", ecc_converged},
+          {"ecc_robust_kept", ecc_robust_kept},
           {"ecc_robust_excluded", Num(ecc_robust_excluded)}};
 }
 
@@ -448,6 +449,7 @@ void RefineRegistration(const RefineImage& first, const RefineImage& second,
     rep.ncc_after = e.ncc_after;
     rep.ecc_iterations_made = e.iterations;
     rep.ecc_converged = e.converged;
+    rep.ecc_robust_kept = e.robust_kept;
     rep.ecc_robust_excluded = e.robust_excluded;
     if (!e.success) {
       AddNote(&rep, e.failure);

@@ -30,8 +30,9 @@ struct RefineOptions {
   std::string photometric = "ecc";
   // The ECC settings (geometry/photometric.h, with their reasons); in JSON as ecc_<field>
   // (ecc_levels, ecc_iterations, ...). levels in [1, 8], iterations in [1, 1000], epsilon > 0,
-  // max_long_side in [64, 16384], highpass_sigma in [0, 1000], robust_window_px in [1, 50],
-  // robust_ncc_ratio in [0, 1).
+  // max_long_side in [64, 16384], highpass_sigma in [0, 1000], robust_sigma_px in [1, 50],
+  // robust_ncc_ratio in [0, 1). Options stored without ecc_robust read back with the default
+  // (on).
   EccOptions ecc;
   // The photometric result is kept only when the ECC converged, the normalised
   // cross-correlation of the overlap (less what the robust pass left out) increases, the image
@@ -75,10 +76,12 @@ struct RefinementReport {
   std::string note;                      // why a step was skipped or refused (empty: none)
   double ncc_before = 0, ncc_after = 0;  // overlap NCC with the feature / photometric H
   double error_before_px = 0, error_after_px = 0;  // bidirectional error before / after ECC
-  double corner_shift_px = 0;      // mean corner displacement of the photometric H (working px)
-  int ecc_iterations_made = 0;     // ECC iterations at the finest level
-  bool ecc_converged = false;      // ECC stopped by its epsilon, not at the iteration limit
-  double ecc_robust_excluded = 0;  // share of the overlap the robust pass left out
+  double corner_shift_px = 0;   // mean corner displacement of the photometric H (working px)
+  int ecc_iterations_made = 0;  // ECC iterations at the finest level
+  // ECC stopped by its epsilon, not at the iteration limit (EccResult::converged).
+  bool ecc_converged = false;
+  bool ecc_robust_kept = false;    // the robust pass's result was kept (EccResult::robust_kept)
+  double ecc_robust_excluded = 0;  // share of the overlap it left out (0 when not kept)
   double ms = 0;                   // time spent in RefineRegistration
   nlohmann::json ToJson() const;   // every field but the time (outputs compare across runs)
 };
