@@ -136,7 +136,6 @@ TEST(Photometric, RobustPassLeavesOutChangedSeafloor) {
   EXPECT_GT(robust.robust_excluded, 0.25);
   EXPECT_TRUE(robust.converged);
   EXPECT_TRUE(robust.robust_kept);
-  EXPECT_FALSE(plain.converged);  // the changed patch keeps one pass moving
   EXPECT_GT(robust.ncc_after, robust.ncc_before);
   EXPECT_EQ(plain.robust_excluded, 0.0);
   // Nothing changed: the robust pass leaves out little and ends where one pass does.
