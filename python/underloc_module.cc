@@ -110,7 +110,9 @@ const std::vector<OptionKey> kRegistrationKeys = {
     {"ecc_iterations", "/registration/refine/ecc_iterations"},
     {"ecc_max_long_side", "/registration/refine/ecc_max_long_side"},
     {"ecc_highpass", "/registration/refine/ecc_highpass_sigma"},
+    {"ecc_epsilon", "/registration/refine/ecc_epsilon"},
     {"ecc_robust", "/registration/refine/ecc_robust"},
+    {"ecc_robust_ratio", "/registration/refine/ecc_robust_ncc_ratio"},
     {"refine_max_shift", "/registration/refine/max_corner_shift_px"},
     {"refine_max_error_increase", "/registration/refine/max_error_increase_px"},
     {"refine_max_error_ratio", "/registration/refine/max_error_increase_ratio"},
@@ -413,7 +415,9 @@ PYBIND11_MODULE(underloc, m) {
       "match_backend, matcher_models, homography, ransac_threshold, magsac_restarts, min_inliers,\n"
       "chi, min_inlier_ratio, reprojection_over, full_res, full_res_keypoints, refine, "
       "ecc_levels,\n"
-      "ecc_iterations, ecc_max_long_side, ecc_highpass, ecc_robust, refine_max_shift, "
+      "ecc_iterations, ecc_max_long_side, ecc_highpass, ecc_epsilon, ecc_robust, "
+      "ecc_robust_ratio,\n"
+      "refine_max_shift, "
       "refine_max_error_increase, refine_max_error_ratio, fallback,\n"
       "fallback_below_inliers, fallback_keypoints, threads.");
 
@@ -587,7 +591,8 @@ PYBIND11_MODULE(underloc, m) {
            "matcher_models, homography,\n"
            "ransac_threshold, magsac_restarts, min_inliers, chi, min_inlier_ratio,\n"
            "reprojection_over, full_res, full_res_keypoints, refine, ecc_levels, ecc_iterations,\n"
-           "ecc_max_long_side, ecc_highpass, ecc_robust, refine_max_shift, "
+           "ecc_max_long_side, ecc_highpass, ecc_epsilon, ecc_robust, ecc_robust_ratio,\n"
+           "refine_max_shift, "
            "refine_max_error_increase, "
            "refine_max_error_ratio, fallback,\n"
            "fallback_below_inliers, fallback_keypoints.")

@@ -124,6 +124,12 @@ void AddRegistrationFlags(CLI::App& app, RegistrationOptions& o) {
   app.add_option("--ecc-highpass", r.ecc.highpass_sigma,
                  "ECC on images minus their Gaussian blur of this sigma, px (0: off)")
       ->default_val(r.ecc.highpass_sigma);
+  app.add_option("--ecc-epsilon", r.ecc.epsilon,
+                 "ECC stops when the correlation coefficient gains less than this")
+      ->default_val(r.ecc.epsilon);
+  app.add_option("--ecc-robust-ratio", r.ecc.robust_ncc_ratio,
+                 "The robust pass leaves out pixels whose local NCC is below this x the overlap's")
+      ->default_val(r.ecc.robust_ncc_ratio);
   app.add_flag("--ecc-robust,!--no-ecc-robust", r.ecc.robust,
                "ECC again without the pixels whose neighbourhood does not correlate (change)")
       ->default_str(r.ecc.robust ? "true" : "false");

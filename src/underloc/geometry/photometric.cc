@@ -53,6 +53,10 @@ cv::Mat HighPass(const cv::Mat& m, double sigma) {
 
 cv::Matx33d Translation(double x, double y) { return {1, 0, x, 0, 1, y, 0, 0, 1}; }
 
+bool Finite(const cv::Matx33d& H) {
+  return std::all_of(H.val, H.val + 9, [](double v) { return std::isfinite(v); });
+}
+
 // The smallest rectangle holding the non-zero pixels of `mask`, grown by `margin` px and clipped
 // to the mask's size.
 cv::Rect GrownBoundingRect(const cv::Mat& mask, int margin) {
@@ -498,27 +502,26 @@ EccResult RefineHomographyEcc(const cv::Mat& first, const cv::Mat& second, const
       r.failure = failed;
       return r;
     }
-    for (double v : Hc.val)
-      if (!std::isfinite(v)) {
-        r.failure = "ECC gave a non-finite warp";
-        return r;
-      }
+    if (!Finite(Hc)) {
+      r.failure = "ECC gave a non-finite warp";
+      return r;
+    }
     cv::Mat robust_mask;  // the pixels the robust pass kept (empty: it did not run)
-    if (level == 0 && o.robust) {
+    // A second pass stops by epsilon only after two iterations.
+    if (level == 0 && o.robust && o.iterations >= 2) {
       // The second pass, from where the first stopped, without the pixels that disagree. It
       // runs even when the first did not converge: changed seafloor can keep that one moving.
       double in_overlap = 0;
       const cv::Mat keep =
           ConsistentPixels(fc, sc, Hc, o.robust_sigma_px, o.robust_ncc_ratio, &in_overlap);
       const double kept = keep.empty() ? 0 : cv::countNonZero(keep);
-      if (o.iterations >= 2 && in_overlap > 0 && kept >= kRobustMinKept * in_overlap) {
+      if (in_overlap > 0 && kept >= kRobustMinKept * in_overlap) {
         cv::Matx33d Hr = Hc;
         int made_r = 0;
         bool converged_r = false;
         prepared.tmask = keep;
         if (IterateEcc(prepared, o.iterations, o.epsilon, &Hr, &made_r, &converged_r).empty() &&
-            converged_r &&
-            std::all_of(Hr.val, Hr.val + 9, [](double v) { return std::isfinite(v); })) {
+            converged_r && Finite(Hr)) {
           Hc = Hr;
           robust_mask = keep;
           r.iterations += made_r;

@@ -99,14 +99,17 @@ TEST(Refine, NeverWorseThanTheFeatureEstimateOnSimulatorPairs) {
   EXPECT_GE(refined, 1);                   // the refinement does run on these pairs
 }
 
-// The feature registration of a pair, with the points RefineRegistration needs.
+// The feature registration of a pair, with the points RefineRegistration needs; it must be
+// accepted (a failed EXPECT otherwise, and the caller's checks fail on it).
 RegistrationResult FeatureRegistration(const SimPair& p, const RegisterOptions& o,
                                        LocalFeatures* fa, LocalFeatures* fb) {
   auto ex = CreateFeatureExtractor(o.features);
   *fa = ex->Extract(Preprocess(p.first, o.preprocess));
   *fb = ex->Extract(Preprocess(p.second, o.preprocess));
   const auto matcher = CreateMatcher(o.matcher);
-  return RegisterFeatures(*fa, *fb, *matcher, o.registration);
+  RegistrationResult r = RegisterFeatures(*fa, *fb, *matcher, o.registration);
+  EXPECT_TRUE(r.accepted) << r.reason;
+  return r;
 }
 
 TEST(Refine, GuardRefusesAPhotometricOptimumTheFeaturesDisagreeWith) {
@@ -115,7 +118,6 @@ TEST(Refine, GuardRefusesAPhotometricOptimumTheFeaturesDisagreeWith) {
   const RegisterOptions o = Unrefined();
   LocalFeatures fa, fb;
   const RegistrationResult r = FeatureRegistration(p, o, &fa, &fb);
-  ASSERT_TRUE(r.accepted) << r.reason;
   const double before = CornerError(r.H, p);
   // The seafloor seen by the database image changed after the features were matched: most of it
   // now shows the same texture 2.5 px further right (a consistent photometric optimum that the
@@ -160,7 +162,6 @@ TEST(Refine, GuardRefusesAnEccThatDidNotConverge) {
   const RegisterOptions o = Unrefined();
   LocalFeatures fa, fb;
   const RegistrationResult r = FeatureRegistration(p, o, &fa, &fb);
-  ASSERT_TRUE(r.accepted) << r.reason;
   const auto matcher = CreateMatcher(o.matcher);
   RegistrationOptions ecc = o.registration;
   ecc.refine.photometric = "ecc";
