@@ -400,6 +400,18 @@ cv::Mat ConsistentPixels(const cv::Mat& tmpl, const cv::Mat& input, const cv::Ma
 
 }  // namespace
 
+std::string EccOptions::Problem() const {
+  if (levels < 1 || levels > 8) return "levels must be in [1, 8]";
+  if (iterations < 1 || iterations > 1000) return "iterations must be in [1, 1000]";
+  if (!(epsilon >= 0)) return "epsilon must be >= 0";
+  if (max_long_side < 64 || max_long_side > 16384) return "max_long_side must be in [64, 16384]";
+  if (!(highpass_sigma >= 0 && highpass_sigma <= 1000))
+    return "highpass_sigma must be in [0, 1000]";
+  if (!(robust_sigma_px >= 1 && robust_sigma_px <= 50)) return "robust_sigma_px must be in [1, 50]";
+  if (!(robust_ncc_ratio >= 0 && robust_ncc_ratio < 1)) return "robust_ncc_ratio must be in [0, 1)";
+  return "";
+}
+
 cv::Matx33d ScaleHomography(const cv::Matx33d& H, double s1x, double s1y, double s2x, double s2y) {
   return Normalised(ScaleMatrix(s2x, s2y) * H * ScaleMatrix(s1x, s1y).inv());
 }
@@ -437,6 +449,10 @@ EccResult RefineHomographyEcc(const cv::Mat& first, const cv::Mat& second, const
   EccResult r;
   if (first.empty() || second.empty() || first.type() != CV_8U || second.type() != CV_8U) {
     r.failure = "ECC needs two non-empty 8-bit grey images";
+    return r;
+  }
+  if (const std::string problem = o.Problem(); !problem.empty()) {
+    r.failure = "ECC option " + problem;
     return r;
   }
   // The finest level fits max_long_side; each level halves the one below.

@@ -11,7 +11,7 @@ struct EccOptions {
   // is already within a pixel, and coarse levels of partially overlapping pairs can drift.
   int levels = 1;
   int iterations = 30;       // at most, per level
-  double epsilon = 1e-3;     // stop when the correlation coefficient gains less
+  double epsilon = 1e-3;     // stop when the correlation coefficient gains less (0: never)
   int max_long_side = 1024;  // the finest level is shrunk to fit this long side
   // Both images are high-passed first (minus their Gaussian blur of this sigma, finest-level
   // pixels, scaled with the level): illumination that moves with the camera (vignetting, a
@@ -30,6 +30,10 @@ struct EccOptions {
   bool robust = true;
   double robust_sigma_px = 4.0;   // in [1, 50]
   double robust_ncc_ratio = 0.5;  // in [0, 1)
+  // Empty when every field is in its range, else which is not ("levels must be in [1, 8]"):
+  // levels in [1, 8], iterations in [1, 1000], epsilon >= 0, max_long_side in [64, 16384],
+  // highpass_sigma in [0, 1000], robust_sigma_px in [1, 50], robust_ncc_ratio in [0, 1).
+  std::string Problem() const;
   bool operator==(const EccOptions&) const = default;
 };
 
@@ -57,7 +61,8 @@ struct EccResult {
 // same smoothing, mask, update and stopping rule), each iteration made in one pass over the
 // overlap's pixels with exact bilinear sampling. Both images are 8-bit single channel. Never
 // throws for data problems (no overlap, no convergence): success = false with a reason.
-// Deterministic whatever the number of OpenCV threads.
+// Deterministic whatever the number of OpenCV threads. Options out of range (EccOptions::Problem)
+// give success = false with the problem as the reason.
 EccResult RefineHomographyEcc(const cv::Mat& first, const cv::Mat& second, const cv::Matx33d& H0,
                               const EccOptions& options = {});
 

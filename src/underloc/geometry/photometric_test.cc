@@ -2,6 +2,7 @@
 
 #include <gtest/gtest.h>
 
+#include <cmath>
 #include <cstdio>
 #include <opencv2/imgproc.hpp>
 #include <opencv2/video/tracking.hpp>
@@ -27,13 +28,33 @@ struct Pair {
   cv::Mat first, second;
   cv::Matx33d truth;
 };
+// The second view of MakePair: a similarity with a little perspective.
+cv::Matx33d SecondView() {
+  cv::Matx33d V2 = Similarity(-150, -40, 12, 0.9);
+  V2(2, 0) = 1e-4;
+  return V2;
+}
 Pair MakePair() {
   const cv::Mat plane = RandomSeafloor(7, 1200, 900);
-  const cv::Matx33d V1 = Similarity(-250, -200, 0, 1);
-  cv::Matx33d V2 = Similarity(-150, -40, 12, 0.9);
-  V2(2, 0) = 1e-4;  // a little perspective
+  const cv::Matx33d V1 = Similarity(-250, -200, 0, 1), V2 = SecondView();
   Pair p{Gray(RenderView(plane, V1)), Gray(RenderView(plane, V2)), V2 * V1.inv()};
   p.truth *= 1.0 / p.truth(2, 2);
+  return p;
+}
+
+// The pair of MakePair, with a patch of the second view covering about two fifths of the overlap
+// showing other seafloor (a colony grown over sand, one gone), and a start near the truth.
+struct ChangedPair {
+  cv::Mat first, second;
+  cv::Matx33d truth, start;
+};
+ChangedPair MakeChangedPair() {
+  const Pair base = MakePair();
+  ChangedPair p{base.first, base.second.clone(), base.truth,
+                Similarity(1.0, -0.8, 0.1, 1.002) * base.truth};
+  const cv::Mat moved = Gray(RenderView(RandomSeafloor(8, 1200, 900), SecondView()));
+  const cv::Rect changed(100, 250, 250, 200);
+  moved(changed).copyTo(p.second(changed));
   return p;
 }
 
@@ -103,32 +124,19 @@ TEST(Photometric, EccTakesTheStepsOfOpenCvsFindTransformEcc) {
   }
 }
 
-// Seafloor that changed between the views: a patch of the second view covering about two fifths
-// of the overlap shows other seafloor (a colony grown over sand, one gone). Its strong,
-// uncorrelated gradients pull the least-squares optimum away from the truth; the robust pass
-// leaves out the pixels whose neighbourhood no longer correlates and lands on the truth of the
-// rest.
+// Seafloor that changed between the views (MakeChangedPair): its strong, uncorrelated gradients
+// pull the least-squares optimum away from the truth; the robust pass leaves out the pixels whose
+// neighbourhood no longer correlates and lands on the truth of the rest.
 TEST(Photometric, RobustPassLeavesOutChangedSeafloor) {
-  const cv::Mat plane = RandomSeafloor(7, 1200, 900);
-  const cv::Matx33d V1 = Similarity(-250, -200, 0, 1);
-  cv::Matx33d V2 = Similarity(-150, -40, 12, 0.9);
-  V2(2, 0) = 1e-4;
-  const cv::Mat first = Gray(RenderView(plane, V1));
-  cv::Mat second = Gray(RenderView(plane, V2));
-  const cv::Mat moved = Gray(RenderView(RandomSeafloor(8, 1200, 900), V2));
-  const cv::Rect changed(100, 250, 250, 200);
-  moved(changed).copyTo(second(changed));
-  cv::Matx33d truth = V2 * V1.inv();
-  truth *= 1.0 / truth(2, 2);
-  const cv::Matx33d start = Similarity(1.0, -0.8, 0.1, 1.002) * truth;
+  const ChangedPair c = MakeChangedPair();
   EccOptions one_pass;
   one_pass.robust = false;
-  const EccResult plain = RefineHomographyEcc(first, second, start, one_pass);
+  const EccResult plain = RefineHomographyEcc(c.first, c.second, c.start, one_pass);
   ASSERT_TRUE(plain.success) << plain.failure;
-  const EccResult robust = RefineHomographyEcc(first, second, start);  // the defaults
+  const EccResult robust = RefineHomographyEcc(c.first, c.second, c.start);  // the defaults
   ASSERT_TRUE(robust.success) << robust.failure;
-  const double e_plain = MeanCornerError(plain.H, truth, 640, 480);
-  const double e_robust = MeanCornerError(robust.H, truth, 640, 480);
+  const double e_plain = MeanCornerError(plain.H, c.truth, 640, 480);
+  const double e_robust = MeanCornerError(robust.H, c.truth, 640, 480);
   std::printf("changed patch: plain ECC %.4f px, robust %.4f px (left out %.3f of the overlap)\n",
               e_plain, e_robust, robust.robust_excluded);
   EXPECT_GT(e_plain, 0.5);
@@ -150,6 +158,92 @@ TEST(Photometric, RobustPassLeavesOutChangedSeafloor) {
   EXPECT_GT(two.robust_excluded, 0.0);
   EXPECT_LT(two.robust_excluded, 0.3);
   EXPECT_LT(MeanCornerError(two.H, one.H, 640, 480), 0.02);
+}
+
+// When the second pass would keep less than a quarter of the overlap, or does not converge, its
+// result is discarded: the result is one pass's, exactly.
+TEST(Photometric, RobustPassIsDiscardedWhenItKeepsTooLittleOrDoesNotConverge) {
+  EccOptions one_pass;
+  one_pass.robust = false;
+  {
+    // Flat sand but for a textured patch of a tenth of the first view: the flat pixels have no
+    // correlation to keep (local NCC 0), so the second pass would keep less than a quarter.
+    const cv::Mat plane = RandomSeafloor(7, 1200, 900);
+    cv::Mat flat(plane.size(), plane.type(), cv::Scalar::all(128));
+    const cv::Rect textured(450, 350, 200,
+                            150);  // plane pixels; the first view is offset by 250, 200
+    plane(textured).copyTo(flat(textured));
+    const cv::Matx33d V1 = Similarity(-250, -200, 0, 1), V2 = SecondView();
+    cv::Matx33d truth = V2 * V1.inv();
+    truth *= 1.0 / truth(2, 2);
+    const cv::Mat first = Gray(RenderView(flat, V1)), second = Gray(RenderView(flat, V2));
+    const cv::Matx33d start = Similarity(1.0, -0.8, 0.1, 1.002) * truth;
+    const EccResult plain = RefineHomographyEcc(first, second, start, one_pass);
+    const EccResult few = RefineHomographyEcc(first, second, start);  // the defaults
+    ASSERT_TRUE(plain.success && few.success) << plain.failure << few.failure;
+    EXPECT_TRUE(plain.converged);
+    EXPECT_FALSE(few.robust_kept);
+    EXPECT_EQ(few.robust_excluded, 0.0);
+    EXPECT_EQ(few.H, plain.H);
+    EXPECT_EQ(few.iterations, plain.iterations);
+    EXPECT_EQ(few.ncc_before, plain.ncc_before);
+    EXPECT_EQ(few.ncc_after, plain.ncc_after);
+    // A textured patch twice as wide keeps more than a quarter: the second pass runs and is kept.
+    const cv::Rect wider(450, 350, 300, 225);
+    plane(wider).copyTo(flat(wider));
+    const EccResult kept =
+        RefineHomographyEcc(Gray(RenderView(flat, V1)), Gray(RenderView(flat, V2)), start);
+    ASSERT_TRUE(kept.success) << kept.failure;
+    EXPECT_TRUE(kept.robust_kept);
+    EXPECT_LT(kept.robust_excluded, 0.75);
+  }
+  // Two iterations a pass and a stopping threshold no step meets: neither pass converges.
+  const ChangedPair p = MakeChangedPair();
+  EccOptions short_one = one_pass, short_two;
+  short_one.iterations = short_two.iterations = 2;
+  short_one.epsilon = short_two.epsilon = 0;
+  const EccResult a = RefineHomographyEcc(p.first, p.second, p.start, short_one);
+  const EccResult b = RefineHomographyEcc(p.first, p.second, p.start, short_two);
+  ASSERT_TRUE(a.success && b.success) << a.failure << b.failure;
+  EXPECT_FALSE(b.converged);
+  EXPECT_FALSE(b.robust_kept);
+  EXPECT_EQ(b.H, a.H);
+  EXPECT_EQ(b.iterations, 2);
+}
+
+// With a pyramid the second pass runs at the finest level, after the coarse levels.
+TEST(Photometric, RobustPassWorksAfterCoarseLevels) {
+  const ChangedPair p = MakeChangedPair();
+  EccOptions three;
+  three.levels = 3;
+  EccOptions three_one_pass = three;
+  three_one_pass.robust = false;
+  const EccResult plain = RefineHomographyEcc(p.first, p.second, p.start, three_one_pass);
+  const EccResult robust = RefineHomographyEcc(p.first, p.second, p.start, three);
+  ASSERT_TRUE(plain.success && robust.success) << plain.failure << robust.failure;
+  const double e_plain = MeanCornerError(plain.H, p.truth, 640, 480);
+  const double e_robust = MeanCornerError(robust.H, p.truth, 640, 480);
+  std::printf("changed patch, 3 levels: plain ECC %.4f px, robust %.4f px\n", e_plain, e_robust);
+  EXPECT_TRUE(robust.robust_kept);
+  EXPECT_LT(e_robust, 0.1);
+  EXPECT_LT(e_robust, e_plain);
+}
+
+TEST(Photometric, OptionsOutOfRangeAreRefusedByName) {
+  const Pair p = MakePair();
+  EccOptions o;
+  EXPECT_EQ(o.Problem(), "");
+  o.robust_ncc_ratio = 1;
+  EXPECT_NE(o.Problem().find("robust_ncc_ratio"), std::string::npos);
+  const EccResult r = RefineHomographyEcc(p.first, p.second, p.truth, o);
+  EXPECT_FALSE(r.success);
+  EXPECT_NE(r.failure.find("robust_ncc_ratio"), std::string::npos) << r.failure;
+  o = {};
+  o.levels = 0;
+  EXPECT_NE(o.Problem().find("levels"), std::string::npos);
+  o = {};
+  o.epsilon = -1;
+  EXPECT_NE(o.Problem().find("epsilon"), std::string::npos);
 }
 
 TEST(Photometric, NccIsHighestAtTheTruth) {

@@ -17,19 +17,10 @@ void RefineOptions::Check() const {
   if (photometric != "ecc" && photometric != "none")
     throw OptionError("registration.refine.photometric must be ecc or none, got '" + photometric +
                       "'");
-  if (ecc.levels < 1 || ecc.levels > 8)
-    throw OptionError("registration.refine.ecc_levels must be in [1, 8]");
-  if (ecc.iterations < 1 || ecc.iterations > 1000)
-    throw OptionError("registration.refine.ecc_iterations must be in [1, 1000]");
+  if (const std::string problem = ecc.Problem(); !problem.empty())
+    throw OptionError("registration.refine.ecc_" + problem);
+  // Only a converged ECC is kept, and with epsilon 0 it never is.
   if (!(ecc.epsilon > 0)) throw OptionError("registration.refine.ecc_epsilon must be > 0");
-  if (ecc.max_long_side < 64 || ecc.max_long_side > 16384)
-    throw OptionError("registration.refine.ecc_max_long_side must be in [64, 16384]");
-  if (!(ecc.highpass_sigma >= 0 && ecc.highpass_sigma <= 1000))
-    throw OptionError("registration.refine.ecc_highpass_sigma must be in [0, 1000]");
-  if (!(ecc.robust_sigma_px >= 1 && ecc.robust_sigma_px <= 50))
-    throw OptionError("registration.refine.ecc_robust_sigma_px must be in [1, 50]");
-  if (!(ecc.robust_ncc_ratio >= 0 && ecc.robust_ncc_ratio < 1))
-    throw OptionError("registration.refine.ecc_robust_ncc_ratio must be in [0, 1)");
   if (!(max_corner_shift_px > 0))
     throw OptionError("registration.refine.max_corner_shift_px must be > 0");
   if (!(max_error_increase_px > 0))

@@ -28,11 +28,9 @@ struct RefineOptions {
   // (geometry/photometric.h: cv::findTransformECC's algorithm, MOTION_HOMOGRAPHY, coarse to fine)
   // or "none".
   std::string photometric = "ecc";
-  // The ECC settings (geometry/photometric.h, with their reasons); in JSON as ecc_<field>
-  // (ecc_levels, ecc_iterations, ...). levels in [1, 8], iterations in [1, 1000], epsilon > 0,
-  // max_long_side in [64, 16384], highpass_sigma in [0, 1000], robust_sigma_px in [1, 50],
-  // robust_ncc_ratio in [0, 1). Options stored without ecc_robust read back with the default
-  // (on).
+  // The ECC settings (geometry/photometric.h, with their reasons and ranges, EccOptions::Problem);
+  // in JSON as ecc_<field> (ecc_levels, ecc_iterations, ...); epsilon > 0 here, since only a
+  // converged ECC is kept. Options stored without ecc_robust read back with the default (on).
   EccOptions ecc;
   // The photometric result is kept only when the ECC converged, the normalised
   // cross-correlation of the overlap (less what the robust pass left out) increases, the image
