@@ -17,7 +17,10 @@
 // and the mean time per query of the final registration (verify stage) and of the refinement;
 // then, for every configuration after the first, the pairs (the same query and database image
 // accepted by both) it left with a larger corner error than the first did, and the largest
-// increase: what "the refinement never makes a registration worse" is checked against. Those
+// increase: what "the refinement never makes a registration worse" is checked against; and the
+// median of the first row's corner error over its predicted one (RegistrationResult::
+// predicted_corner_error_px), on those pairs and on all: below 1, the features were luckier than
+// their inliers let one expect. Those
 // pairs are written to OUT/pairs.csv, one row per pair and configuration after the first (corner
 // errors of both rows, and the refinement's NCC and inlier errors before and after), for
 // bench/refine_worse.py.
@@ -111,16 +114,24 @@ int main(int argc, char** argv) {
       "fallback used | final registration ms/query | refinement ms/query |\n",
       preset.c_str(), seed, queries.size());
   std::printf("|---|---|---|---|---|---|---|---|\n");
-  std::map<std::string, std::pair<int, double>> first;  // query -> database image, error
+  // Query -> the first row's database image, corner error and its predicted corner error.
+  struct First {
+    int db;
+    double error, predicted;
+  };
+  std::map<std::string, First> first;
   std::ostringstream pairs;
   pairs << std::setprecision(10);
-  pairs << "config,query,db,error_first_px,error_px,refined,ncc_before,ncc_after,"
-           "inlier_error_before_px,inlier_error_after_px,corner_shift_px,ecc_iterations_made,ecc_"
-           "converged,ecc_robust_kept,ecc_robust_excluded\n";
+  pairs
+      << "config,query,db,error_first_px,predicted_first_px,error_px,refined,ncc_before,ncc_after,"
+         "inlier_error_before_px,inlier_error_after_px,corner_shift_px,ecc_iterations_made,ecc_"
+         "converged,ecc_robust_kept,ecc_robust_excluded\n";
   for (std::size_t ci = 0; ci < configs.size(); ++ci) {
     const Config& c = configs[ci];
     int worse = 0, same_pairs = 0;
     double worst = 0, worst_before = 0;
+    // The first row's corner error over its prediction, of the pairs made worse and of all.
+    std::vector<double> luck_worse, luck_all;
     QueryOptions qo;
     qo.quiet = true;
     qo.threads = threads;
@@ -156,22 +167,26 @@ int main(int argc, char** argv) {
       err.push_back(e);
       const std::string key = r.query.path.string();
       if (ci == 0) {
-        first[key] = {r.candidates[r.best].db, e};
+        first[key] = {r.candidates[r.best].db, e, reg.predicted_corner_error_px};
       } else if (auto it = first.find(key);
-                 it != first.end() && it->second.first == r.candidates[r.best].db) {
+                 it != first.end() && it->second.db == r.candidates[r.best].db) {
         ++same_pairs;
         const auto& rf = reg.refinement;
         pairs << CsvQuoted(c.name) << ',' << key << ',' << index.path(r.candidates[r.best].db)
-              << ',' << it->second.second << ',' << e << ',' << rf.refined << ',' << rf.ncc_before
-              << ',' << rf.ncc_after << ',' << rf.error_before_px << ',' << rf.error_after_px << ','
-              << rf.corner_shift_px << ',' << rf.ecc_iterations_made << ',' << rf.ecc_converged
-              << ',' << rf.ecc_robust_kept << ',' << rf.ecc_robust_excluded << '\n';
+              << ',' << it->second.error << ',' << it->second.predicted << ',' << e << ','
+              << rf.refined << ',' << rf.ncc_before << ',' << rf.ncc_after << ','
+              << rf.error_before_px << ',' << rf.error_after_px << ',' << rf.corner_shift_px << ','
+              << rf.ecc_iterations_made << ',' << rf.ecc_converged << ',' << rf.ecc_robust_kept
+              << ',' << rf.ecc_robust_excluded << '\n';
+        const double luck = it->second.error / it->second.predicted;
+        if (std::isfinite(luck)) luck_all.push_back(luck);
         // Increases below 0.001 px are rounding, not a worse registration.
-        if (e > it->second.second + 1e-3) {
+        if (e > it->second.error + 1e-3) {
           ++worse;
-          if (e - it->second.second > worst) {
-            worst = e - it->second.second;
-            worst_before = it->second.second;
+          if (std::isfinite(luck)) luck_worse.push_back(luck);
+          if (e - it->second.error > worst) {
+            worst = e - it->second.error;
+            worst_before = it->second.error;
           }
         }
       }
@@ -186,6 +201,12 @@ int main(int argc, char** argv) {
       std::printf("    worse than \"%s\" on %d of %d pairs", configs[0].name, worse, same_pairs);
       if (worse > 0) std::printf(", most by %f px (from %f px)", worst, worst_before);
       std::printf("\n");
+      // How lucky the first row was on the pairs made worse: its corner error over the one its
+      // inliers predict (PredictedCornerError), median, against all compared pairs.
+      std::printf(
+          "    \"%s\" corner error / predicted, median: %.3f on the pairs made worse, %.3f "
+          "on all\n",
+          configs[0].name, Quantile(luck_worse, 0.5), Quantile(luck_all, 0.5));
     }
     std::fflush(stdout);
   }

@@ -1,6 +1,7 @@
 #!/usr/bin/env python3
 """Whether the refined pairs that `bench_refine` left worse than the features alone can be told
-from the others by what a query has: the NCC gain and the inlier error of the refinement.
+from the others by what a query has: the NCC gain and the inlier error of the refinement, and the
+corner error the features' inliers predict.
 
     bench/refine_worse.py OUT [OUT ...] [--floors 0.0002,0.0005]
 
@@ -8,12 +9,43 @@ Reads OUT/pairs.csv of each `build/bench/bench_refine ... OUT '{...}'` run and p
 pairs (the same query and database image accepted by both rows, the refinement kept). A pair is
 worse when its corner error exceeds the features-only one by more than 0.001 px, as bench_refine
 counts. Prints, for worse and for the other pairs, the median NCC gain, how many a minimum NCC
-gain of each floor would refuse, and on how many the inlier error grew.
+gain of each floor would refuse, and on how many the inlier error grew; then the features' corner
+error over the one they predict (`predicted_first_px`, RegistrationResult::
+predicted_corner_error_px), median and quartiles, for both, and over all compared pairs how well
+the prediction ranks the features' errors (Spearman's rank correlation) with the median of that
+ratio: near 1, the prediction is calibrated.
 """
 import argparse
 import csv
+import math
 import os
 import statistics
+
+
+def ranks(v):
+    order = sorted(range(len(v)), key=lambda i: v[i])
+    r = [0.0] * len(v)
+    i = 0
+    while i < len(order):  # ties share their mean rank
+        j = i
+        while j + 1 < len(order) and v[order[j + 1]] == v[order[i]]:
+            j += 1
+        for k in range(i, j + 1):
+            r[order[k]] = (i + j) / 2
+        i = j + 1
+    return r
+
+
+def spearman(a, b):
+    ra, rb = ranks(a), ranks(b)
+    ma, mb = statistics.fmean(ra), statistics.fmean(rb)
+    cov = sum((x - ma) * (y - mb) for x, y in zip(ra, rb))
+    return cov / math.sqrt(sum((x - ma) ** 2 for x in ra) * sum((y - mb) ** 2 for y in rb))
+
+
+def quartiles(v):
+    q = statistics.quantiles(v, n=4) if len(v) > 1 else [v[0]] * 3
+    return f"{q[1]:.3f} ({q[0]:.3f}-{q[2]:.3f})"
 
 
 def main():
@@ -22,23 +54,39 @@ def main():
     ap.add_argument("--floors", default="0.0002,0.0005", help="NCC-gain floors to try")
     a = ap.parse_args()
     worse, other = [], []
+    errors, predicted = [], []  # of the features, every compared pair
     for d in a.out:
         with open(os.path.join(d, "pairs.csv"), newline="") as f:
             for r in csv.DictReader(f):
+                first = float(r["error_first_px"])
+                pred = float(r.get("predicted_first_px") or "nan")
+                if math.isfinite(pred) and pred > 0:
+                    errors.append(first)
+                    predicted.append(pred)
                 if r["refined"] != "1":
                     continue
                 row = {"gain": float(r["ncc_after"]) - float(r["ncc_before"]),
-                       "grew": float(r["inlier_error_after_px"]) > float(r["inlier_error_before_px"])}
-                bad = float(r["error_px"]) > float(r["error_first_px"]) + 1e-3
+                       "grew": float(r["inlier_error_after_px"]) > float(r["inlier_error_before_px"]),
+                       "luck": first / pred if math.isfinite(pred) and pred > 0 else None}
+                bad = float(r["error_px"]) > first + 1e-3
                 (worse if bad else other).append(row)
     if not worse or not other:
         raise SystemExit(f"{len(worse)} worse and {len(other)} other refined pairs: nothing to compare")
     for name, rows in (("worse", worse), ("other", other)):
         refused = ", ".join(f"gain < {fl}: {sum(r['gain'] < float(fl) for r in rows)}"
                             for fl in a.floors.split(","))
-        print(f"{name}: {len(rows)} refined pairs, median NCC gain "
-              f"{statistics.median(r['gain'] for r in rows):.5f}, refused by {refused}; "
-              f"inlier error grew on {sum(r['grew'] for r in rows)}")
+        line = (f"{name}: {len(rows)} refined pairs, median NCC gain "
+                f"{statistics.median(r['gain'] for r in rows):.5f}, refused by {refused}; "
+                f"inlier error grew on {sum(r['grew'] for r in rows)}")
+        luck = [r["luck"] for r in rows if r["luck"] is not None]
+        if luck:
+            line += f"; features' corner error / predicted, median (quartiles) {quartiles(luck)}"
+        print(line)
+    if len(errors) > 2:
+        ratio = [e / p for e, p in zip(errors, predicted)]
+        print(f"all {len(errors)} compared pairs: features' corner error / predicted, median "
+              f"(quartiles) {quartiles(ratio)}; Spearman rank correlation of predicted and "
+              f"actual {spearman(predicted, errors):.3f}")
 
 
 if __name__ == "__main__":

@@ -372,6 +372,11 @@ PYBIND11_MODULE(underloc, m) {
       .def_readonly("reason", &underloc::Registration::reason,
                     "Why not accepted ('' when accepted)")
       .def_property_readonly(
+          "predicted_corner_error_px",
+          [](const underloc::Registration& r) { return r.detail.predicted_corner_error_px; },
+          "Mean corner error the feature estimate's inliers predict, working pixels (NaN when "
+          "none)")
+      .def_property_readonly(
           "has_homography", [](const underloc::Registration& r) { return r.detail.has_homography; })
       .def_property_readonly("num_keypoints",
                              [](const underloc::Registration& r) {
@@ -439,6 +444,11 @@ PYBIND11_MODULE(underloc, m) {
       .def_property_readonly(
           "reprojection_error_px", [](const Candidate& c) { return ErrorOrNan(c.registration); },
           "Bidirectional reprojection error, working pixels (NaN when no homography)")
+      .def_property_readonly(
+          "predicted_corner_error_px",
+          [](const Candidate& c) { return c.registration.predicted_corner_error_px; },
+          "Mean corner error the feature estimate's inliers predict, working pixels (NaN when "
+          "none)")
       .def_property_readonly("reason", [](const Candidate& c) { return c.registration.reason; })
       .def_property_readonly("has_homography",
                              [](const Candidate& c) { return c.registration.has_homography; })

@@ -64,6 +64,7 @@ def test_register_known_homography():
     assert r.H.shape == (3, 3) and r.H.dtype == np.float64
     assert r.num_inliers >= 100 and r.num_matches >= r.num_inliers
     assert 0 <= r.reprojection_error_px < 1.0
+    assert 0 < r.predicted_corner_error_px < 1.0
     # Measured 0.04-0.09 px over five seeds; 1 px leaves margin for other OpenCV builds.
     assert corner_error(r.H, KNOWN_H) < 1.0
 
@@ -192,6 +193,7 @@ def test_query_finds_the_right_image(database):
     assert corner_error(result.best.H, np.linalg.inv(KNOWN_H)) < 1.5
     assert result.best.num_inliers > 50
     assert result.best.reprojection_error_px < 1.0
+    assert 0 < result.best.predicted_corner_error_px < 1.5
 
 
 def test_relocalizer_keeps_its_index_alive(database):

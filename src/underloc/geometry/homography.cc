@@ -223,6 +223,64 @@ double MeanCornerError(const cv::Matx33d& He, const cv::Matx33d& Ht, int width, 
   return s / 4;
 }
 
+namespace {
+// Where H (H(2,2) = 1) maps (x, y), and the derivatives of that point by the 8 free entries of H
+// (row-major, H(2,2) left out); false when the point maps to infinity.
+bool MapWithJacobian(const cv::Matx33d& H, double x, double y, cv::Point2d* q,
+                     cv::Matx<double, 2, 8>* J) {
+  const double d = H(2, 0) * x + H(2, 1) * y + 1;
+  if (!(std::abs(d) > 1e-12)) return false;
+  const double X = (H(0, 0) * x + H(0, 1) * y + H(0, 2)) / d;
+  const double Y = (H(1, 0) * x + H(1, 1) * y + H(1, 2)) / d;
+  *q = {X, Y};
+  *J = cv::Matx<double, 2, 8>::zeros();
+  (*J)(0, 0) = x / d, (*J)(0, 1) = y / d, (*J)(0, 2) = 1 / d;
+  (*J)(1, 3) = x / d, (*J)(1, 4) = y / d, (*J)(1, 5) = 1 / d;
+  (*J)(0, 6) = -x * X / d, (*J)(0, 7) = -y * X / d;
+  (*J)(1, 6) = -x * Y / d, (*J)(1, 7) = -y * Y / d;
+  return true;
+}
+}  // namespace
+
+double PredictedCornerError(const cv::Matx33d& H0, const std::vector<cv::Point2d>& p1,
+                            const std::vector<cv::Point2d>& p2,
+                            const std::vector<unsigned char>& mask, int width, int height) {
+  const double nan = std::numeric_limits<double>::quiet_NaN();
+  if (!(std::abs(H0(2, 2)) > 1e-12) || p1.size() != p2.size()) return nan;
+  const cv::Matx33d H = H0 * (1.0 / H0(2, 2));
+  cv::Matx<double, 8, 8> JtJ = cv::Matx<double, 8, 8>::zeros();
+  double sum_sq = 0;
+  int n = 0;
+  for (std::size_t i = 0; i < p1.size(); ++i) {
+    if (!mask.empty() && (i >= mask.size() || !mask[i])) continue;
+    cv::Point2d q;
+    cv::Matx<double, 2, 8> J;
+    if (!MapWithJacobian(H, p1[i].x, p1[i].y, &q, &J)) return nan;
+    JtJ += J.t() * J;
+    const cv::Point2d r = q - p2[i];
+    sum_sq += r.dot(r);
+    ++n;
+  }
+  if (n < 5) return nan;
+  const double sigma2 = sum_sq / (2.0 * n - 8);
+  cv::Matx<double, 8, 8> inv;
+  if (cv::invert(JtJ, inv, cv::DECOMP_SVD) == 0) return nan;
+  const cv::Matx<double, 8, 8> C = inv * sigma2;
+  const double cx[4] = {0, width - 1.0, width - 1.0, 0};
+  const double cy[4] = {0, 0, height - 1.0, height - 1.0};
+  double s = 0;
+  for (int c = 0; c < 4; ++c) {
+    cv::Point2d q;
+    cv::Matx<double, 2, 8> G;
+    if (!MapWithJacobian(H, cx[c], cy[c], &q, &G)) return nan;
+    const cv::Matx22d S = G * C * G.t();
+    // E|e| of a 2-D Gaussian displacement of per-axis variance v is sqrt(pi / 2 v) =
+    // sqrt(pi) / 2 sqrt(trace).
+    s += std::sqrt(std::acos(-1.0)) / 2 * std::sqrt(std::max(0.0, S(0, 0) + S(1, 1)));
+  }
+  return s / 4;
+}
+
 void CheckHomography(const cv::Matx33d& H, const std::string& what) {
   for (int i = 0; i < 9; ++i) {
     if (!std::isfinite(H.val[i])) throw Error(what + ": homography has a non-finite entry");

@@ -85,6 +85,19 @@ std::string HomographyDegeneracy(const cv::Matx33d& H, int width, int height,
 // second image): the usual registration accuracy measure (e.g. for the Oxford graf pairs).
 double MeanCornerError(const cv::Matx33d& H_est, const cv::Matx33d& H_true, int width, int height);
 
+// The mean corner error (MeanCornerError against the truth) that H is expected to have when it is
+// the least-squares fit of the correspondences whose mask entry is non-zero (all when `mask` is
+// empty) and their points in the second image carry independent, isotropic noise: first-order
+// error propagation, with the noise's variance estimated from the forward residuals (sum of
+// squares / (2n - 8)), the 8 parameters' covariance sigma^2 (J^T J)^-1, and each corner's
+// expected displacement 0.886 sqrt(trace of its 2x2 covariance) (exact for isotropic Gaussian
+// displacements). It says how well the correspondences pin the corners down: few or clustered
+// correspondences extrapolate to uncertain corners. NaN with fewer than 5 correspondences or a
+// singular fit. Pixels of the second image, as the correspondences.
+double PredictedCornerError(const cv::Matx33d& H, const std::vector<cv::Point2d>& p1,
+                            const std::vector<cv::Point2d>& p2,
+                            const std::vector<unsigned char>& mask, int width, int height);
+
 // Throws Error ("<what>: homography ...") unless H is finite and invertible
 // (|det H| > 1e-12 ||H||_inf^3).
 void CheckHomography(const cv::Matx33d& H, const std::string& what);

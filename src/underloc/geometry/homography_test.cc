@@ -3,7 +3,9 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <cstdio>
 #include <filesystem>
+#include <opencv2/calib3d.hpp>
 #include <random>
 
 #include "underloc/core/error.h"
@@ -202,6 +204,50 @@ HomographyOptions NonDefaultHomography() {
   o.restarts = 2;
   o.threads = 4;
   return o;
+}
+
+// The prediction against the corner errors of many least-squares fits to noisy correspondences
+// of a known H: points in the left third of a 640 x 480 image only, so the right corners are
+// extrapolated and uncertain.
+TEST(Homography, PredictedCornerErrorMatchesMonteCarlo) {
+  const int w = 640, h = 480;
+  std::mt19937_64 rng(11);
+  std::uniform_real_distribution<double> ux(0, 210), uy(0, 479);
+  std::normal_distribution<double> noise(0, 0.5);
+  double predicted = 0, actual = 0;
+  const int trials = 300;
+  for (int t = 0; t < trials; ++t) {
+    std::vector<cv::Point2d> p1, p2;
+    for (int i = 0; i < 60; ++i) {
+      const cv::Point2d p(ux(rng), uy(rng));
+      p1.push_back(p);
+      p2.push_back(ApplyHomography(kH, p) + cv::Point2d(noise(rng), noise(rng)));
+    }
+    const cv::Matx33d fit(cv::findHomography(p1, p2, 0));  // least squares, all points
+    predicted += PredictedCornerError(fit, p1, p2, {}, w, h);
+    actual += MeanCornerError(fit, kH, w, h);
+  }
+  predicted /= trials, actual /= trials;
+  std::printf("mean corner error %.4f px, predicted %.4f px\n", actual, predicted);
+  EXPECT_GT(actual, 0.5);  // the extrapolated corners are well off: something to predict
+  EXPECT_NEAR(predicted / actual, 1.0, 0.1);
+  // The same points spread over the whole image pin the corners down better.
+  std::uniform_real_distribution<double> wide(0, 639);
+  std::vector<cv::Point2d> p1, p2;
+  for (int i = 0; i < 60; ++i) {
+    const cv::Point2d p(wide(rng), uy(rng));
+    p1.push_back(p);
+    p2.push_back(ApplyHomography(kH, p) + cv::Point2d(noise(rng), noise(rng)));
+  }
+  const cv::Matx33d fit(cv::findHomography(p1, p2, 0));
+  EXPECT_LT(PredictedCornerError(fit, p1, p2, {}, w, h), 0.5 * predicted);
+  // Exact correspondences: nothing to be uncertain about. Masked out or too few: NaN.
+  std::vector<cv::Point2d> q2;
+  for (const auto& p : p1) q2.push_back(ApplyHomography(kH, p));
+  EXPECT_LT(PredictedCornerError(kH, p1, q2, {}, w, h), 1e-6);
+  std::vector<unsigned char> four(p1.size(), 0);
+  std::fill(four.begin(), four.begin() + 4, 1);
+  EXPECT_TRUE(std::isnan(PredictedCornerError(kH, p1, q2, four, w, h)));
 }
 
 TEST(HomographyJson, RoundTripsEveryField) {

@@ -1,6 +1,7 @@
 #include <gtest/gtest.h>
 #include <omp.h>
 
+#include <cstdio>
 #include <fstream>
 #include <numeric>
 #include <opencv2/core/utility.hpp>
@@ -50,6 +51,15 @@ TEST(Registration, RecoversKnownHomographyInOriginalPixels) {
   EXPECT_GT(r.num_inliers, 100);
   EXPECT_LT(r.error.bidirectional_px, 2.0);
   EXPECT_GE(r.error_all_matches_px, r.error.bidirectional_px);
+  // The inliers' predicted corner error (working pixels) is reported, and of the order of the
+  // actual one (which is in original pixels, 1.25x larger).
+  const double actual_working = MeanCornerError(
+      r.H_working, fb.frame.OriginalToWorking() * H_true * fa.frame.WorkingToOriginal(), 640, 480);
+  std::printf("corner error %.3f px (working), predicted %.3f px\n", actual_working,
+              r.predicted_corner_error_px);
+  EXPECT_GT(r.predicted_corner_error_px, 0.0);
+  EXPECT_LT(r.predicted_corner_error_px, 1.0);
+  EXPECT_EQ(r.ToJson()["predicted_corner_error_px"].get<double>(), r.predicted_corner_error_px);
 }
 
 TEST(Registration, InlierRatioGateRejectsASmallConsistentSubset) {
@@ -94,6 +104,7 @@ TEST(Registration, TexturelessAndUnrelatedPairsAreRejectedNotCrashes) {
   auto r = RegisterFeatures(ff, ff, *m, ro);
   EXPECT_FALSE(r.accepted);
   EXPECT_NE(r.reason.find("no keypoints"), std::string::npos);
+  EXPECT_TRUE(r.ToJson()["predicted_corner_error_px"].is_null());  // no homography
   const auto f1 = ex->Extract(Preprocess(View(RandomSeafloor(2), Similarity(0, 0, 0, 1)), {}));
   const auto f2 = ex->Extract(Preprocess(View(RandomSeafloor(3), Similarity(0, 0, 0, 1)), {}));
   r = RegisterFeatures(f1, f2, *m, ro);

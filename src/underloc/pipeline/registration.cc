@@ -231,6 +231,7 @@ nlohmann::json RegistrationResult::ToJson() const {
       {"reprojection_error_forward_px", error.count ? Num(error.forward_rmse_px) : nullptr},
       {"reprojection_error_backward_px", error.count ? Num(error.backward_rmse_px) : nullptr},
       {"reprojection_error_all_matches_px", has_homography ? Num(error_all_matches_px) : nullptr},
+      {"predicted_corner_error_px", Num(predicted_corner_error_px)},
       {"accepted", accepted}};
   j["H"] = has_homography ? HomographyToJson(H) : nlohmann::json(nullptr);
   j["H_working"] = has_homography ? HomographyToJson(H_working) : nlohmann::json(nullptr);
@@ -303,6 +304,9 @@ RegistrationResult RegisterFeatures(const LocalFeatures& a, const LocalFeatures&
   r.points_second = std::move(p2);
   r.inlier_mask = h.inlier_mask;
   SetHomography(h.H, a.frame, b.frame, opt, &r);
+  r.predicted_corner_error_px =
+      PredictedCornerError(r.H_working, r.points_first, r.points_second, r.inlier_mask,
+                           a.frame.work_width, a.frame.work_height);
   if (!(r.error.bidirectional_px <= opt.max_reprojection_error_px)) {
     r.reason = "reprojection error " + std::to_string(r.error.bidirectional_px) + " px > chi " +
                std::to_string(opt.max_reprojection_error_px) + " px";

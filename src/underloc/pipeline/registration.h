@@ -3,6 +3,7 @@
 // bidirectional reprojection error (paper §IV-B/C). H follows geometry/homography.h: it maps a
 // pixel of the FIRST image (the query) to the SECOND (the database image).
 #include <functional>
+#include <limits>
 #include <memory>
 #include <nlohmann/json.hpp>
 #include <string>
@@ -121,6 +122,11 @@ struct RegistrationResult {
   ReprojectionError error;
   std::string error_over;           // "inliers" or "matches"
   double error_all_matches_px = 0;  // over every match, working pixels
+  // What the feature estimate's mean corner error is expected to be (geometry/homography.h
+  // PredictedCornerError over the inliers; working pixels; NaN without a homography or with
+  // fewer than 5 inliers). Of the features' H: a photometric refinement kept after it is not
+  // predicted (docs/accuracy.md compares both with the truth).
+  double predicted_corner_error_px = std::numeric_limits<double>::quiet_NaN();
   bool accepted = false;
   std::string reason;           // why not accepted
   RefinementReport refinement;  // all false / zero unless RefineRegistration ran
