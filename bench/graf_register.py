@@ -6,7 +6,9 @@ their exact homographies H1toNp. Usage:
                            [-- extra register flags...]
 
 Prints one line per pair: accepted, inliers, mean corner error (px, 800x640 original pixels),
-what the final registration did and the time `register` reports. Needs only the standard library.
+the corner error the feature estimate's inliers predict (`predicted_corner_error_px`, given in
+working pixels, 600x480 with the default preprocessing, and printed scaled to original pixels by
+800/600), what the final registration did and the time `register` reports. Needs only the standard library.
 """
 import argparse
 import json
@@ -50,9 +52,12 @@ def main():
             err = corner_error(j["H"], T) if j["H"] else float("nan")
             r = j.get("refinement", {})
             t = j["timing_ms"]
-            print("graf1->graf%d: accepted=%s inliers=%d corner_error=%.3f px refined=%s "
+            pred = j.get("predicted_corner_error_px")
+            pred = float("nan") if pred is None else pred * 800 / 600
+            print("graf1->graf%d: accepted=%s inliers=%d corner_error=%.3f px predicted=%.3f px "
+                  "refined=%s "
                   "full_res=%s fallback=%s/%s extract=%.0f match=%.0f refine=%.0f ms %s" %
-                  (n, j["accepted"], j["num_inliers"], err, r.get("refined"),
+                  (n, j["accepted"], j["num_inliers"], err, pred, r.get("refined"),
                    r.get("full_resolution"), r.get("fallback_tried"), r.get("fallback_applied"),
                    t["extract_both"], t["match_and_verify"], t.get("refine", 0),
                    r.get("note", "")[:160]))

@@ -203,10 +203,10 @@ int main(int argc, char** argv) {
       std::printf("\n");
       // How lucky the first row was on the pairs made worse: its corner error over the one its
       // inliers predict (PredictedCornerError), median, against all compared pairs.
-      std::printf(
-          "    \"%s\" corner error / predicted, median: %.3f on the pairs made worse, %.3f "
-          "on all\n",
-          configs[0].name, Quantile(luck_worse, 0.5), Quantile(luck_all, 0.5));
+      std::printf("    \"%s\" corner error / predicted, median: ", configs[0].name);
+      if (!luck_worse.empty())
+        std::printf("%.3f on the pairs made worse, ", Quantile(luck_worse, 0.5));
+      std::printf("%.3f on all\n", Quantile(luck_all, 0.5));
     }
     std::fflush(stdout);
   }

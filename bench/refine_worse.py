@@ -13,7 +13,9 @@ gain of each floor would refuse, and on how many the inlier error grew; then the
 error over the one they predict (`predicted_first_px`, RegistrationResult::
 predicted_corner_error_px), median and quartiles, for both, and over all compared pairs how well
 the prediction ranks the features' errors (Spearman's rank correlation) with the median of that
-ratio: near 1, the prediction is calibrated.
+ratio: near 1, the prediction is calibrated. Last, for each shift floor k, what a guard that
+also refused refinements moving the corners by less than k x the predicted error would have given
+over all compared pairs: pairs made worse, median and p90 corner error.
 """
 import argparse
 import csv
@@ -52,9 +54,11 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("out", nargs="+", help="bench_refine output folders")
     ap.add_argument("--floors", default="0.0002,0.0005", help="NCC-gain floors to try")
+    ap.add_argument("--shift-floors", default="0.5,1", help="corner-shift floors (x predicted)")
     a = ap.parse_args()
     worse, other = [], []
     errors, predicted = [], []  # of the features, every compared pair
+    compared = []  # every compared pair: (features' error, predicted, final error, shift, refined)
     for d in a.out:
         with open(os.path.join(d, "pairs.csv"), newline="") as f:
             for r in csv.DictReader(f):
@@ -63,6 +67,8 @@ def main():
                 if math.isfinite(pred) and pred > 0:
                     errors.append(first)
                     predicted.append(pred)
+                    compared.append((first, pred, float(r["error_px"]), float(r["corner_shift_px"]),
+                                     r["refined"] == "1"))
                 if r["refined"] != "1":
                     continue
                 row = {"gain": float(r["ncc_after"]) - float(r["ncc_before"]),
@@ -87,6 +93,13 @@ def main():
         print(f"all {len(errors)} compared pairs: features' corner error / predicted, median "
               f"(quartiles) {quartiles(ratio)}; Spearman rank correlation of predicted and "
               f"actual {spearman(predicted, errors):.3f}")
+    for k in [float(x) for x in a.shift_floors.split(",") if x] if compared else []:
+        final = [e if refined and shift >= k * p else first
+                 for first, p, e, shift, refined in compared]
+        made_worse = sum(f > c[0] + 1e-3 for f, c in zip(final, compared))
+        q = statistics.quantiles(final, n=10)
+        print(f"refusing shifts < {k} x predicted: {made_worse} of {len(final)} pairs made worse, "
+              f"corner error median {statistics.median(final):.3f}, p90 {q[8]:.3f} px")
 
 
 if __name__ == "__main__":
