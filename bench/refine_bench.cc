@@ -20,10 +20,11 @@
 // increase: what "the refinement never makes a registration worse" is checked against; and the
 // median of the first row's corner error over its predicted one (RegistrationResult::
 // predicted_corner_error_px), on those pairs and on all: below 1, the features were luckier than
-// their inliers let one expect. Those
-// pairs are written to OUT/pairs.csv, one row per pair and configuration after the first (corner
-// errors of both rows, and the refinement's NCC and inlier errors before and after), for
-// bench/refine_worse.py.
+// their inliers let one expect. The compared pairs are written to OUT/pairs.csv, one row per pair
+// and configuration after the first (corner errors of both rows, the first row's predicted corner
+// error, and the refinement's NCC and inlier errors before and after), for bench/refine_worse.py.
+// The simulator's images are at the working size (640 x 480), so the corner errors (original
+// pixels) and the predictions (working pixels) are in the same pixels.
 #include <algorithm>
 #include <cmath>
 #include <cstdio>

@@ -59,9 +59,12 @@ def main():
     worse, other = [], []
     errors, predicted = [], []  # of the features, every compared pair
     compared = []  # every compared pair: (features' error, predicted, final error, shift, refined)
+    configs = set()
+    missing = 0  # compared pairs without a prediction (pairs.csv written before it existed)
     for d in a.out:
         with open(os.path.join(d, "pairs.csv"), newline="") as f:
             for r in csv.DictReader(f):
+                configs.add(r["config"])
                 first = float(r["error_first_px"])
                 pred = float(r.get("predicted_first_px") or "nan")
                 if math.isfinite(pred) and pred > 0:
@@ -69,6 +72,8 @@ def main():
                     predicted.append(pred)
                     compared.append((first, pred, float(r["error_px"]), float(r["corner_shift_px"]),
                                      r["refined"] == "1"))
+                else:
+                    missing += 1
                 if r["refined"] != "1":
                     continue
                 row = {"gain": float(r["ncc_after"]) - float(r["ncc_before"]),
@@ -76,6 +81,12 @@ def main():
                        "luck": first / pred if math.isfinite(pred) and pred > 0 else None}
                 bad = float(r["error_px"]) > first + 1e-3
                 (worse if bad else other).append(row)
+    if len(configs) > 1:
+        raise SystemExit(f"pairs.csv holds {len(configs)} configurations ({', '.join(sorted(configs))}): "
+                         "give bench_refine's JSON form, one configuration after the first")
+    if missing:
+        print(f"note: {missing} compared pairs have no predicted_first_px (older pairs.csv); "
+              "they are left out of the prediction's figures")
     if not worse or not other:
         raise SystemExit(f"{len(worse)} worse and {len(other)} other refined pairs: nothing to compare")
     for name, rows in (("worse", worse), ("other", other)):
@@ -93,8 +104,10 @@ def main():
         print(f"all {len(errors)} compared pairs: features' corner error / predicted, median "
               f"(quartiles) {quartiles(ratio)}; Spearman rank correlation of predicted and "
               f"actual {spearman(predicted, errors):.3f}")
-    for k in [float(x) for x in a.shift_floors.split(",") if x] if compared else []:
-        final = [e if refined and shift >= k * p else first
+    for k in [float(x) for x in a.shift_floors.split(",") if x] if len(compared) > 1 else []:
+        # Pairs not refined keep their final error; a refined one whose shift is below the floor
+        # falls back to the features alone.
+        final = [e if not refined or shift >= k * p else first
                  for first, p, e, shift, refined in compared]
         made_worse = sum(f > c[0] + 1e-3 for f, c in zip(final, compared))
         q = statistics.quantiles(final, n=10)

@@ -240,43 +240,76 @@ bool MapWithJacobian(const cv::Matx33d& H, double x, double y, cv::Point2d* q,
   (*J)(1, 6) = -x * Y / d, (*J)(1, 7) = -y * Y / d;
   return true;
 }
+
+// A similarity moving the centroid of the masked points to the origin and their mean distance from
+// it to sqrt(2) (Hartley's normalisation); sets *scale to its scale. False when they coincide.
+bool Normalising(const std::vector<cv::Point2d>& p, const std::vector<unsigned char>& mask,
+                 cv::Matx33d* T, double* scale) {
+  cv::Point2d c(0, 0);
+  int n = 0;
+  for (std::size_t i = 0; i < p.size(); ++i)
+    if (mask.empty() || mask[i]) c += p[i], ++n;
+  if (n == 0) return false;
+  c *= 1.0 / n;
+  double d = 0;
+  for (std::size_t i = 0; i < p.size(); ++i)
+    if (mask.empty() || mask[i]) d += cv::norm(p[i] - c);
+  d /= n;
+  if (!(d > 0)) return false;
+  *scale = std::sqrt(2.0) / d;
+  *T = {*scale, 0, -*scale * c.x, 0, *scale, -*scale * c.y, 0, 0, 1};
+  return true;
+}
 }  // namespace
 
 double PredictedCornerError(const cv::Matx33d& H0, const std::vector<cv::Point2d>& p1,
                             const std::vector<cv::Point2d>& p2,
                             const std::vector<unsigned char>& mask, int width, int height) {
   const double nan = std::numeric_limits<double>::quiet_NaN();
-  if (!(std::abs(H0(2, 2)) > 1e-12) || p1.size() != p2.size()) return nan;
-  const cv::Matx33d H = H0 * (1.0 / H0(2, 2));
+  if (p1.size() != p2.size() || (!mask.empty() && mask.size() != p1.size())) return nan;
+  // Made in normalised coordinates of both images: the normal matrix of pixel coordinates is
+  // conditioned like (x X)^2, which would lose precision on large images.
+  cv::Matx33d T1, T2;
+  double s1 = 0, s2 = 0;
+  if (!Normalising(p1, mask, &T1, &s1) || !Normalising(p2, mask, &T2, &s2)) return nan;
+  cv::Matx33d H = T2 * H0 * T1.inv();
+  if (!(std::abs(H(2, 2)) > 1e-12)) return nan;
+  H *= 1.0 / H(2, 2);
+  const auto apply = [](const cv::Matx33d& T, const cv::Point2d& p) {
+    return cv::Point2d(T(0, 0) * p.x + T(0, 2), T(1, 1) * p.y + T(1, 2));
+  };
   cv::Matx<double, 8, 8> JtJ = cv::Matx<double, 8, 8>::zeros();
   double sum_sq = 0;
   int n = 0;
   for (std::size_t i = 0; i < p1.size(); ++i) {
-    if (!mask.empty() && (i >= mask.size() || !mask[i])) continue;
+    if (!mask.empty() && !mask[i]) continue;
+    const cv::Point2d a = apply(T1, p1[i]);
     cv::Point2d q;
     cv::Matx<double, 2, 8> J;
-    if (!MapWithJacobian(H, p1[i].x, p1[i].y, &q, &J)) return nan;
+    if (!MapWithJacobian(H, a.x, a.y, &q, &J)) return nan;
     JtJ += J.t() * J;
-    const cv::Point2d r = q - p2[i];
+    const cv::Point2d r = q - apply(T2, p2[i]);
     sum_sq += r.dot(r);
     ++n;
   }
   if (n < 5) return nan;
-  const double sigma2 = sum_sq / (2.0 * n - 8);
-  cv::Matx<double, 8, 8> inv;
-  if (cv::invert(JtJ, inv, cv::DECOMP_SVD) == 0) return nan;
-  const cv::Matx<double, 8, 8> C = inv * sigma2;
+  // Collinear or coincident points leave a direction of H unconstrained.
+  cv::Mat w, u, vt;
+  cv::SVD::compute(cv::Mat(JtJ), w, u, vt);
+  if (!(w.at<double>(7) > 1e-12 * w.at<double>(0))) return nan;
+  const cv::Matx<double, 8, 8> C = JtJ.inv(cv::DECOMP_SVD) * (sum_sq / (2.0 * n - 8));
   const double cx[4] = {0, width - 1.0, width - 1.0, 0};
   const double cy[4] = {0, 0, height - 1.0, height - 1.0};
   double s = 0;
   for (int c = 0; c < 4; ++c) {
+    const cv::Point2d a = apply(T1, {cx[c], cy[c]});
     cv::Point2d q;
     cv::Matx<double, 2, 8> G;
-    if (!MapWithJacobian(H, cx[c], cy[c], &q, &G)) return nan;
-    const cv::Matx22d S = G * C * G.t();
-    // E|e| of a 2-D Gaussian displacement of per-axis variance v is sqrt(pi / 2 v) =
+    if (!MapWithJacobian(H, a.x, a.y, &q, &G)) return nan;
+    const cv::Matx22d S = G * C * G.t();  // normalised second-image units: / s2^2 in pixels
+    // E|e| of a 2-D Gaussian displacement of per-axis variance v is sqrt(pi v / 2) =
     // sqrt(pi) / 2 sqrt(trace).
-    s += std::sqrt(std::acos(-1.0)) / 2 * std::sqrt(std::max(0.0, S(0, 0) + S(1, 1)));
+    s += std::sqrt(std::acos(-1.0)) / 2 * std::sqrt(std::max(0.0, S(0, 0) + S(1, 1))) / s2;
   }
   return s / 4;
 }

@@ -87,13 +87,15 @@ double MeanCornerError(const cv::Matx33d& H_est, const cv::Matx33d& H_true, int 
 
 // The mean corner error (MeanCornerError against the truth) that H is expected to have when it is
 // the least-squares fit of the correspondences whose mask entry is non-zero (all when `mask` is
-// empty) and their points in the second image carry independent, isotropic noise: first-order
+// empty; a robust estimator's final fit over its inliers is close to that) and their points in
+// the second image carry independent, isotropic noise: first-order
 // error propagation, with the noise's variance estimated from the forward residuals (sum of
 // squares / (2n - 8)), the 8 parameters' covariance sigma^2 (J^T J)^-1, and each corner's
 // expected displacement 0.886 sqrt(trace of its 2x2 covariance) (exact for isotropic Gaussian
 // displacements). It says how well the correspondences pin the corners down: few or clustered
-// correspondences extrapolate to uncertain corners. NaN with fewer than 5 correspondences or a
-// singular fit. Pixels of the second image, as the correspondences.
+// correspondences extrapolate to uncertain corners. NaN with fewer than 5 correspondences, or
+// when they leave a direction of H unconstrained (collinear, coincident). Pixels of the second
+// image, as the correspondences.
 double PredictedCornerError(const cv::Matx33d& H, const std::vector<cv::Point2d>& p1,
                             const std::vector<cv::Point2d>& p2,
                             const std::vector<unsigned char>& mask, int width, int height);

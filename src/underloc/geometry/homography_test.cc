@@ -241,6 +241,23 @@ TEST(Homography, PredictedCornerErrorMatchesMonteCarlo) {
   }
   const cv::Matx33d fit(cv::findHomography(p1, p2, 0));
   EXPECT_LT(PredictedCornerError(fit, p1, p2, {}, w, h), 0.5 * predicted);
+  // Gross outliers masked out change nothing.
+  std::vector<cv::Point2d> o1 = p1, o2 = p2;
+  std::vector<unsigned char> inliers(p1.size(), 1);
+  for (int i = 0; i < 10; ++i) {
+    o1.emplace_back(30 * i, 40 * i);
+    o2.emplace_back(600 - 50 * i, 20 * i);
+    inliers.push_back(0);
+  }
+  EXPECT_NEAR(PredictedCornerError(fit, o1, o2, inliers, w, h),
+              PredictedCornerError(fit, p1, p2, {}, w, h), 1e-12);
+  // Collinear points leave the fit unconstrained.
+  std::vector<cv::Point2d> l1, l2;
+  for (int i = 0; i < 20; ++i) {
+    l1.emplace_back(10 + 30 * i, 50 + 20 * i);
+    l2.push_back(ApplyHomography(kH, l1.back()) + cv::Point2d(noise(rng), noise(rng)));
+  }
+  EXPECT_TRUE(std::isnan(PredictedCornerError(kH, l1, l2, {}, w, h)));
   // Exact correspondences: nothing to be uncertain about. Masked out or too few: NaN.
   std::vector<cv::Point2d> q2;
   for (const auto& p : p1) q2.push_back(ApplyHomography(kH, p));

@@ -403,7 +403,7 @@ cv::Mat ConsistentPixels(const cv::Mat& tmpl, const cv::Mat& input, const cv::Ma
 std::string EccOptions::Problem() const {
   if (levels < 1 || levels > 8) return "levels must be in [1, 8]";
   if (iterations < 1 || iterations > 1000) return "iterations must be in [1, 1000]";
-  if (!(epsilon >= 0)) return "epsilon must be >= 0";
+  if (!(epsilon >= 0 && std::isfinite(epsilon))) return "epsilon must be finite and >= 0";
   if (max_long_side < 64 || max_long_side > 16384) return "max_long_side must be in [64, 16384]";
   if (!(highpass_sigma >= 0 && highpass_sigma <= 1000))
     return "highpass_sigma must be in [0, 1000]";

@@ -31,8 +31,8 @@ struct EccOptions {
   double robust_sigma_px = 4.0;   // in [1, 50]
   double robust_ncc_ratio = 0.5;  // in [0, 1)
   // Empty when every field is in its range, else which is not ("levels must be in [1, 8]"):
-  // levels in [1, 8], iterations in [1, 1000], epsilon >= 0, max_long_side in [64, 16384],
-  // highpass_sigma in [0, 1000], robust_sigma_px in [1, 50], robust_ncc_ratio in [0, 1).
+  // levels in [1, 8], iterations in [1, 1000], epsilon finite and >= 0, max_long_side in [64,
+  // 16384], highpass_sigma in [0, 1000], robust_sigma_px in [1, 50], robust_ncc_ratio in [0, 1).
   std::string Problem() const;
   bool operator==(const EccOptions&) const = default;
 };

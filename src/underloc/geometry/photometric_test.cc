@@ -188,7 +188,8 @@ TEST(Photometric, RobustPassIsDiscardedWhenItKeepsTooLittleOrDoesNotConverge) {
     EXPECT_EQ(few.iterations, plain.iterations);
     EXPECT_EQ(few.ncc_before, plain.ncc_before);
     EXPECT_EQ(few.ncc_after, plain.ncc_after);
-    // A textured patch twice as wide keeps more than a quarter: the second pass runs and is kept.
+    // A textured patch 1.5 times as wide (2.25 times the area) keeps more than a quarter: the
+    // second pass runs and is kept.
     const cv::Rect wider(450, 350, 300, 225);
     plane(wider).copyTo(flat(wider));
     const EccResult kept =

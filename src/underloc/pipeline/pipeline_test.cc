@@ -57,8 +57,8 @@ TEST(Registration, RecoversKnownHomographyInOriginalPixels) {
       r.H_working, fb.frame.OriginalToWorking() * H_true * fa.frame.WorkingToOriginal(), 640, 480);
   std::printf("corner error %.3f px (working), predicted %.3f px\n", actual_working,
               r.predicted_corner_error_px);
-  EXPECT_GT(r.predicted_corner_error_px, 0.0);
-  EXPECT_LT(r.predicted_corner_error_px, 1.0);
+  EXPECT_GT(r.predicted_corner_error_px, 0.2 * actual_working);
+  EXPECT_LT(r.predicted_corner_error_px, 5 * actual_working);
   EXPECT_EQ(r.ToJson()["predicted_corner_error_px"].get<double>(), r.predicted_corner_error_px);
 }
 

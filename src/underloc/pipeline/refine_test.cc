@@ -344,7 +344,10 @@ TEST(Refine, OptionsRoundTripAndCheck) {
         nlohmann::json{{"full_resolution_keypoints", 3}},
         nlohmann::json{{"max_error_increase_ratio", -0.1}},
         nlohmann::json{{"ecc_highpass_sigma", -1}}, nlohmann::json{{"ecc_robust_sigma_px", 0}},
-        nlohmann::json{{"ecc_robust_ncc_ratio", 1}}}) {
+        nlohmann::json{{"ecc_robust_ncc_ratio", 1}},
+        // Allowed for RefineHomographyEcc (every iteration runs), not here: only a converged ECC
+        // is kept.
+        nlohmann::json{{"ecc_epsilon", 0}}}) {
     nlohmann::json jj = registration_defaults.ToJson();
     jj["refine"].update(bad);
     EXPECT_THROW(RegistrationOptions::FromJson(jj), OptionError) << bad.dump();

@@ -17,10 +17,10 @@ void RefineOptions::Check() const {
   if (photometric != "ecc" && photometric != "none")
     throw OptionError("registration.refine.photometric must be ecc or none, got '" + photometric +
                       "'");
-  if (const std::string problem = ecc.Problem(); !problem.empty())
-    throw OptionError("registration.refine.ecc_" + problem);
   // Only a converged ECC is kept, and with epsilon 0 it never is.
   if (!(ecc.epsilon > 0)) throw OptionError("registration.refine.ecc_epsilon must be > 0");
+  if (const std::string problem = ecc.Problem(); !problem.empty())
+    throw OptionError("registration.refine.ecc_" + problem);
   if (!(max_corner_shift_px > 0))
     throw OptionError("registration.refine.max_corner_shift_px must be > 0");
   if (!(max_error_increase_px > 0))
