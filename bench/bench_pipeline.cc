@@ -74,6 +74,19 @@ void BM_RegisterPair(benchmark::State& st, const char* method) {
 BENCHMARK_CAPTURE(BM_RegisterPair, magsac, "magsac")->Unit(benchmark::kMillisecond);
 BENCHMARK_CAPTURE(BM_RegisterPair, ransac, "ransac")->Unit(benchmark::kMillisecond);
 
+// The predicted corner error RegisterFeatures adds to every registration (part of
+// BM_RegisterPair), over the test pair's inliers.
+void BM_PredictedCornerError(benchmark::State& st) {
+  const auto& p = TestPair();
+  const auto m = CreateMatcher(MatcherOptions{});
+  const RegistrationResult r = RegisterFeatures(p.fa, p.fb, *m, RegistrationOptions{});
+  for (auto _ : st)
+    benchmark::DoNotOptimize(PredictedCornerError(r.H_working, r.points_first, r.points_second,
+                                                  r.inlier_mask, 640, 480));
+  st.counters["inliers"] = r.num_inliers;
+}
+BENCHMARK(BM_PredictedCornerError)->Unit(benchmark::kMicrosecond);
+
 void BM_VladEncode(benchmark::State& st) {
   const auto& p = TestPair();
   RowMatrixXf train(p.fa.size(), 128);

@@ -9,7 +9,8 @@ Reads OUT/pairs.csv of each `build/bench/bench_refine ... OUT '{...}'` run and p
 pairs (the same query and database image accepted by both rows, the refinement kept). A pair is
 worse when its corner error exceeds the features-only one by more than 0.001 px, as bench_refine
 counts. Prints, for worse and for the other pairs, the median NCC gain, how many a minimum NCC
-gain of each floor would refuse, and on how many the inlier error grew; then the features' corner
+gain of each floor would refuse, on how many the inlier error grew and their mean number of ECC
+iterations at the finest level (`ecc_iterations_made`); then the features' corner
 error over the one they predict (`predicted_first_px`, RegistrationResult::
 predicted_corner_error_px), median and quartiles, for both, and over all compared pairs how well
 the prediction ranks the features' errors (Spearman's rank correlation) with the median of that
@@ -57,7 +58,6 @@ def main():
     ap.add_argument("--shift-floors", default="0.5,1", help="corner-shift floors (x predicted)")
     a = ap.parse_args()
     worse, other = [], []
-    errors, predicted = [], []  # of the features, every compared pair
     compared = []  # every compared pair: (features' error, predicted, final error, shift, refined)
     configs = set()
     missing = 0  # compared pairs without a prediction (pairs.csv written before it existed)
@@ -68,8 +68,6 @@ def main():
                 first = float(r["error_first_px"])
                 pred = float(r.get("predicted_first_px") or "nan")
                 if math.isfinite(pred) and pred > 0:
-                    errors.append(first)
-                    predicted.append(pred)
                     compared.append((first, pred, float(r["error_px"]), float(r["corner_shift_px"]),
                                      r["refined"] == "1"))
                 else:
@@ -77,6 +75,7 @@ def main():
                 if r["refined"] != "1":
                     continue
                 row = {"gain": float(r["ncc_after"]) - float(r["ncc_before"]),
+                       "iterations": int(r["ecc_iterations_made"]),
                        "grew": float(r["inlier_error_after_px"]) > float(r["inlier_error_before_px"]),
                        "luck": first / pred if math.isfinite(pred) and pred > 0 else None}
                 bad = float(r["error_px"]) > first + 1e-3
@@ -94,12 +93,15 @@ def main():
                             for fl in a.floors.split(","))
         line = (f"{name}: {len(rows)} refined pairs, median NCC gain "
                 f"{statistics.median(r['gain'] for r in rows):.5f}, refused by {refused}; "
-                f"inlier error grew on {sum(r['grew'] for r in rows)}")
+                f"inlier error grew on {sum(r['grew'] for r in rows)}; mean ECC iterations "
+                f"{statistics.fmean(r['iterations'] for r in rows):.2f}")
         luck = [r["luck"] for r in rows if r["luck"] is not None]
         if luck:
             line += f"; features' corner error / predicted, median (quartiles) {quartiles(luck)}"
         print(line)
-    if len(errors) > 2:
+    if len(compared) > 2:
+        errors = [c[0] for c in compared]
+        predicted = [c[1] for c in compared]
         ratio = [e / p for e, p in zip(errors, predicted)]
         print(f"all {len(errors)} compared pairs: features' corner error / predicted, median "
               f"(quartiles) {quartiles(ratio)}; Spearman rank correlation of predicted and "

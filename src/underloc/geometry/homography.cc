@@ -4,6 +4,7 @@
 #include <cmath>
 #include <exception>
 #include <limits>
+#include <numbers>
 #include <opencv2/calib3d.hpp>
 #include <sstream>
 #include <stdexcept>
@@ -275,41 +276,42 @@ double PredictedCornerError(const cv::Matx33d& H0, const std::vector<cv::Point2d
   cv::Matx33d H = T2 * H0 * T1.inv();
   if (!(std::abs(H(2, 2)) > 1e-12)) return nan;
   H *= 1.0 / H(2, 2);
-  const auto apply = [](const cv::Matx33d& T, const cv::Point2d& p) {
-    return cv::Point2d(T(0, 0) * p.x + T(0, 2), T(1, 1) * p.y + T(1, 2));
-  };
   cv::Matx<double, 8, 8> JtJ = cv::Matx<double, 8, 8>::zeros();
   double sum_sq = 0;
   int n = 0;
   for (std::size_t i = 0; i < p1.size(); ++i) {
     if (!mask.empty() && !mask[i]) continue;
-    const cv::Point2d a = apply(T1, p1[i]);
+    const cv::Point2d a = ApplyHomography(T1, p1[i]);
     cv::Point2d q;
     cv::Matx<double, 2, 8> J;
     if (!MapWithJacobian(H, a.x, a.y, &q, &J)) return nan;
     JtJ += J.t() * J;
-    const cv::Point2d r = q - apply(T2, p2[i]);
+    const cv::Point2d r = q - ApplyHomography(T2, p2[i]);
     sum_sq += r.dot(r);
     ++n;
   }
   if (n < 5) return nan;
-  // Collinear or coincident points leave a direction of H unconstrained.
-  cv::Mat w, u, vt;
-  cv::SVD::compute(cv::Mat(JtJ), w, u, vt);
-  if (!(w.at<double>(7) > 1e-12 * w.at<double>(0))) return nan;
-  const cv::Matx<double, 8, 8> C = JtJ.inv(cv::DECOMP_SVD) * (sum_sq / (2.0 * n - 8));
+  // JtJ is symmetric: one eigendecomposition both checks it (collinear or coincident points leave
+  // a direction of H unconstrained) and inverts it.
+  cv::Vec<double, 8> lambda;
+  cv::Matx<double, 8, 8> V;  // rows: eigenvectors, eigenvalues descending
+  cv::eigen(JtJ, lambda, V);
+  if (!(lambda[7] > 1e-12 * lambda[0])) return nan;
+  cv::Matx<double, 8, 8> inv_lambda = cv::Matx<double, 8, 8>::zeros();
+  for (int k = 0; k < 8; ++k) inv_lambda(k, k) = 1 / lambda[k];
+  const cv::Matx<double, 8, 8> C = V.t() * inv_lambda * V * (sum_sq / (2.0 * n - 8));
   const double cx[4] = {0, width - 1.0, width - 1.0, 0};
   const double cy[4] = {0, 0, height - 1.0, height - 1.0};
   double s = 0;
   for (int c = 0; c < 4; ++c) {
-    const cv::Point2d a = apply(T1, {cx[c], cy[c]});
+    const cv::Point2d a = ApplyHomography(T1, {cx[c], cy[c]});
     cv::Point2d q;
     cv::Matx<double, 2, 8> G;
     if (!MapWithJacobian(H, a.x, a.y, &q, &G)) return nan;
     const cv::Matx22d S = G * C * G.t();  // normalised second-image units: / s2^2 in pixels
     // E|e| of a 2-D Gaussian displacement of per-axis variance v is sqrt(pi v / 2) =
     // sqrt(pi) / 2 sqrt(trace).
-    s += std::sqrt(std::acos(-1.0)) / 2 * std::sqrt(std::max(0.0, S(0, 0) + S(1, 1))) / s2;
+    s += std::sqrt(std::numbers::pi) / 2 * std::sqrt(std::max(0.0, S(0, 0) + S(1, 1))) / s2;
   }
   return s / 4;
 }

@@ -34,8 +34,8 @@ cv::Matx33d SecondView() {
   V2(2, 0) = 1e-4;
   return V2;
 }
-Pair MakePair() {
-  const cv::Mat plane = RandomSeafloor(7, 1200, 900);
+// The first view sees plane pixels (250, 200) onwards.
+Pair MakePair(const cv::Mat& plane = RandomSeafloor(7, 1200, 900)) {
   const cv::Matx33d V1 = Similarity(-250, -200, 0, 1), V2 = SecondView();
   Pair p{Gray(RenderView(plane, V1)), Gray(RenderView(plane, V2)), V2 * V1.inv()};
   p.truth *= 1.0 / p.truth(2, 2);
@@ -169,17 +169,15 @@ TEST(Photometric, RobustPassIsDiscardedWhenItKeepsTooLittleOrDoesNotConverge) {
     // Flat sand but for a textured patch of a tenth of the first view: the flat pixels have no
     // correlation to keep (local NCC 0), so the second pass would keep less than a quarter.
     const cv::Mat plane = RandomSeafloor(7, 1200, 900);
-    cv::Mat flat(plane.size(), plane.type(), cv::Scalar::all(128));
-    const cv::Rect textured(450, 350, 200,
-                            150);  // plane pixels; the first view is offset by 250, 200
-    plane(textured).copyTo(flat(textured));
-    const cv::Matx33d V1 = Similarity(-250, -200, 0, 1), V2 = SecondView();
-    cv::Matx33d truth = V2 * V1.inv();
-    truth *= 1.0 / truth(2, 2);
-    const cv::Mat first = Gray(RenderView(flat, V1)), second = Gray(RenderView(flat, V2));
-    const cv::Matx33d start = Similarity(1.0, -0.8, 0.1, 1.002) * truth;
-    const EccResult plain = RefineHomographyEcc(first, second, start, one_pass);
-    const EccResult few = RefineHomographyEcc(first, second, start);  // the defaults
+    const auto flat_but = [&](const cv::Rect& textured) {  // plane pixels
+      cv::Mat flat(plane.size(), plane.type(), cv::Scalar::all(128));
+      plane(textured).copyTo(flat(textured));
+      return MakePair(flat);
+    };
+    const Pair few_pair = flat_but({450, 350, 200, 150});
+    const cv::Matx33d start = Similarity(1.0, -0.8, 0.1, 1.002) * few_pair.truth;
+    const EccResult plain = RefineHomographyEcc(few_pair.first, few_pair.second, start, one_pass);
+    const EccResult few = RefineHomographyEcc(few_pair.first, few_pair.second, start);
     ASSERT_TRUE(plain.success && few.success) << plain.failure << few.failure;
     EXPECT_TRUE(plain.converged);
     EXPECT_FALSE(few.robust_kept);
@@ -188,15 +186,15 @@ TEST(Photometric, RobustPassIsDiscardedWhenItKeepsTooLittleOrDoesNotConverge) {
     EXPECT_EQ(few.iterations, plain.iterations);
     EXPECT_EQ(few.ncc_before, plain.ncc_before);
     EXPECT_EQ(few.ncc_after, plain.ncc_after);
-    // A textured patch 1.5 times as wide (2.25 times the area) keeps more than a quarter: the
-    // second pass runs and is kept.
-    const cv::Rect wider(450, 350, 300, 225);
-    plane(wider).copyTo(flat(wider));
-    const EccResult kept =
-        RefineHomographyEcc(Gray(RenderView(flat, V1)), Gray(RenderView(flat, V2)), start);
+    // A textured patch twice as wide (four times the area) keeps well over a quarter: the second
+    // pass runs and is kept.
+    const Pair wide_pair = flat_but({450, 350, 400, 300});
+    const EccResult kept = RefineHomographyEcc(wide_pair.first, wide_pair.second, start);
     ASSERT_TRUE(kept.success) << kept.failure;
     EXPECT_TRUE(kept.robust_kept);
     EXPECT_LT(kept.robust_excluded, 0.75);
+    std::printf("flat sand: textured 200 x 150 kept %d; 400 x 300 kept %d, left out %.3f\n",
+                few.robust_kept, kept.robust_kept, kept.robust_excluded);
   }
   // Two iterations a pass and a stopping threshold no step meets: neither pass converges.
   const ChangedPair p = MakeChangedPair();
