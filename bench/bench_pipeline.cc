@@ -108,14 +108,21 @@ void BM_RefineEcc(benchmark::State& st) {
   EccOptions o;
   o.levels = static_cast<int>(st.range(0));
   o.robust = st.range(1) != 0;
+  if (st.range(2) == 0) o.contrast_sigma_px = 0;
   EccResult e;
   for (auto _ : st) e = RefineHomographyEcc(p.a.gray, p.b.gray, r.H, o);
   st.counters["ncc_gain"] = e.ncc_after - e.ncc_before;
   st.counters["success"] = e.success;
   st.counters["iterations"] = e.iterations;
 }
-// Args: levels, robust pass (0/1).
-BENCHMARK(BM_RefineEcc)->Args({1, 0})->Args({2, 0})->Args({1, 1})->Unit(benchmark::kMillisecond);
+// Args: levels, robust pass (0/1), local contrast normalisation (0/1: the default sigma).
+BENCHMARK(BM_RefineEcc)
+    ->Args({1, 0, 1})
+    ->Args({2, 0, 1})
+    ->Args({1, 0, 0})
+    ->Args({1, 1, 1})
+    ->Args({1, 1, 0})
+    ->Unit(benchmark::kMillisecond);
 
 // Exact top-10 of one query against N database descriptors of 8192-d (VLAD 64 x 128).
 void BM_ExactTopK(benchmark::State& st) {

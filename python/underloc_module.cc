@@ -110,6 +110,7 @@ const std::vector<OptionKey> kRegistrationKeys = {
     {"ecc_iterations", "/registration/refine/ecc_iterations"},
     {"ecc_max_long_side", "/registration/refine/ecc_max_long_side"},
     {"ecc_highpass", "/registration/refine/ecc_highpass_sigma"},
+    {"ecc_local_contrast", "/registration/refine/ecc_contrast_sigma_px"},
     {"ecc_epsilon", "/registration/refine/ecc_epsilon"},
     {"ecc_robust", "/registration/refine/ecc_robust"},
     {"ecc_robust_ratio", "/registration/refine/ecc_robust_ncc_ratio"},
@@ -420,7 +421,8 @@ PYBIND11_MODULE(underloc, m) {
       "match_backend, matcher_models, homography, ransac_threshold, magsac_restarts, min_inliers,\n"
       "chi, min_inlier_ratio, reprojection_over, full_res, full_res_keypoints, refine, "
       "ecc_levels,\n"
-      "ecc_iterations, ecc_max_long_side, ecc_highpass, ecc_epsilon, ecc_robust, "
+      "ecc_iterations, ecc_max_long_side, ecc_highpass, ecc_local_contrast, ecc_epsilon, "
+      "ecc_robust, "
       "ecc_robust_ratio,\n"
       "refine_max_shift, "
       "refine_max_error_increase, refine_max_error_ratio, fallback,\n"
@@ -601,7 +603,8 @@ PYBIND11_MODULE(underloc, m) {
            "matcher_models, homography,\n"
            "ransac_threshold, magsac_restarts, min_inliers, chi, min_inlier_ratio,\n"
            "reprojection_over, full_res, full_res_keypoints, refine, ecc_levels, ecc_iterations,\n"
-           "ecc_max_long_side, ecc_highpass, ecc_epsilon, ecc_robust, ecc_robust_ratio,\n"
+           "ecc_max_long_side, ecc_highpass, ecc_local_contrast, ecc_epsilon, ecc_robust,\n"
+           "ecc_robust_ratio, "
            "refine_max_shift, "
            "refine_max_error_increase, "
            "refine_max_error_ratio, fallback,\n"

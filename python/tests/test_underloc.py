@@ -123,6 +123,12 @@ def test_final_registration_options_and_report():
     assert one.accepted, one.reason
     assert one.refinement["ecc_robust_excluded"] == 0 and not one.refinement["ecc_robust_kept"]
     assert r.refinement["ecc_robust_kept"] and r.refinement["ecc_robust_excluded"] > 0
+    # The local contrast normalisation is on by default; off, the ECC sees other images (its NCC
+    # differs) and still registers the pair.
+    flat = underloc.register(a, b, ecc_local_contrast=0)
+    assert flat.accepted and flat.refined, flat.refinement
+    assert flat.refinement["ncc_after"] != r.refinement["ncc_after"]
+    assert corner_error(flat.H, KNOWN_H) < 1.0 and corner_error(r.H, KNOWN_H) < 1.0
     off = underloc.register(a, b, refine="none", full_res=False, fallback="none", contrast="auto")
     assert off.accepted, off.reason
     assert not off.refined and off.refinement["refine_method"] == ""

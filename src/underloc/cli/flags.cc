@@ -124,6 +124,10 @@ void AddRegistrationFlags(CLI::App& app, RegistrationOptions& o) {
   app.add_option("--ecc-highpass", r.ecc.highpass_sigma,
                  "ECC on images minus their Gaussian blur of this sigma, px (0: off)")
       ->default_val(r.ecc.highpass_sigma);
+  app.add_option("--ecc-local-contrast", r.ecc.contrast_sigma_px,
+                 "ECC on high-passed images divided by their local RMS over this sigma, px "
+                 "(0: off)")
+      ->default_val(r.ecc.contrast_sigma_px);
   app.add_option("--ecc-epsilon", r.ecc.epsilon,
                  "ECC stops when the correlation coefficient gains less than this")
       ->default_val(r.ecc.epsilon);

@@ -32,12 +32,10 @@ cv::Mat OverlapMask(cv::Size first, cv::Size second, const cv::Matx33d& H, int m
   return mask;
 }
 
-// `m` as float minus its Gaussian blur of `sigma` px (none when sigma <= 0).
-cv::Mat HighPass(const cv::Mat& m, double sigma) {
-  cv::Mat f, blur;
-  m.convertTo(f, CV_32F);
-  if (sigma <= 0) return f;
-  // A wide blur is as well made on a copy shrunk to sigma 2 px and enlarged again (cheaper).
+// Gaussian blur of float image `f` by `sigma` px, borders reflected. A wide blur is as well made
+// on a copy shrunk to sigma 2 px and enlarged again (cheaper).
+cv::Mat WideBlur(const cv::Mat& f, double sigma) {
+  cv::Mat blur;
   const double shrink = std::min(1.0, 2.0 / sigma);
   if (shrink < 1 && std::min(f.cols, f.rows) * shrink >= 16) {
     cv::Mat small;
@@ -48,7 +46,24 @@ cv::Mat HighPass(const cv::Mat& m, double sigma) {
   } else {
     cv::GaussianBlur(f, blur, cv::Size(0, 0), sigma, sigma, cv::BORDER_REFLECT);
   }
-  return f - blur;
+  return blur;
+}
+
+// `m` as float minus its Gaussian blur of `sigma` px (none when sigma <= 0), then divided by its
+// local RMS over a Gaussian window of `contrast_sigma` px (none when <= 0), regularised: the
+// divisor is the square root of the local mean square plus a quarter of the image's, so that
+// flat, noise-only regions are not amplified to the contrast of textured ones.
+cv::Mat HighPass(const cv::Mat& m, double sigma, double contrast_sigma) {
+  cv::Mat f;
+  m.convertTo(f, CV_32F);
+  if (sigma <= 0) return f;
+  const cv::Mat high = f - WideBlur(f, sigma);
+  if (contrast_sigma <= 0) return high;
+  cv::Mat power = WideBlur(high.mul(high), contrast_sigma);
+  const double regulariser = 0.25 * cv::mean(power)[0];
+  if (!(regulariser > 0)) return high;  // a flat image: nothing to normalise
+  cv::sqrt(power + regulariser, power);
+  return high / power;
 }
 
 cv::Matx33d Translation(double x, double y) { return {1, 0, x, 0, 1, y, 0, 0, 1}; }
@@ -407,6 +422,8 @@ std::string EccOptions::Problem() const {
   if (max_long_side < 64 || max_long_side > 16384) return "max_long_side must be in [64, 16384]";
   if (!(highpass_sigma >= 0 && highpass_sigma <= 1000))
     return "highpass_sigma must be in [0, 1000]";
+  if (!(contrast_sigma_px >= 0 && contrast_sigma_px <= 1000))
+    return "contrast_sigma_px must be in [0, 1000]";
   if (!(robust_sigma_px >= 1 && robust_sigma_px <= 50)) return "robust_sigma_px must be in [1, 50]";
   if (!(robust_ncc_ratio >= 0 && robust_ncc_ratio < 1)) return "robust_ncc_ratio must be in [0, 1)";
   return "";
@@ -465,8 +482,9 @@ EccResult RefineHomographyEcc(const cv::Mat& first, const cv::Mat& second, const
     const double k = std::ldexp(1.0, -level);
     const double s1 = fine1 * k, s2 = fine2 * k;
     const double sigma = o.highpass_sigma > 0 ? std::max(1.0, o.highpass_sigma * k) : 0;
-    const cv::Mat f = HighPass(Resized(first, s1), sigma);
-    const cv::Mat s = HighPass(Resized(second, s2), sigma);
+    const double contrast = o.contrast_sigma_px > 0 ? std::max(1.0, o.contrast_sigma_px * k) : 0;
+    const cv::Mat f = HighPass(Resized(first, s1), sigma, contrast);
+    const cv::Mat s = HighPass(Resized(second, s2), sigma, contrast);
     if (std::min({f.cols, f.rows, s.cols, s.rows}) < 32) continue;  // too small to align
     // Per-axis factors as cv::resize made them.
     const double f1x = static_cast<double>(f.cols) / first.cols,
@@ -523,10 +541,21 @@ EccResult RefineHomographyEcc(const cv::Mat& first, const cv::Mat& second, const
       return r;
     }
     cv::Mat robust_mask;  // the pixels the robust pass kept (empty: it did not run)
-    // A second pass stops by epsilon only after two iterations.
-    if (level == 0 && o.robust && o.iterations >= 2) {
+    // A second pass stops by epsilon only after two iterations. A first pass that ran to its
+    // limit and left the correlation lower than the start's was diverging: the pixels that
+    // agree with where it ended would only hold the second pass there.
+    double ncc_end = -2;  // the first pass's, once computed
+    const auto first_pass_ncc = [&] {
+      if (ncc_end < -1) ncc_end = OverlapNcc(fc, sc, Hc);
+      return ncc_end;
+    };
+    const bool second_pass = level == 0 && o.robust && o.iterations >= 2;
+    if (second_pass && !converged && first_pass_ncc() <= OverlapNcc(fc, sc, Normalised(to_crop)))
+      r.robust_skipped_diverging = true;
+    if (second_pass && !r.robust_skipped_diverging) {
       // The second pass, from where the first stopped, without the pixels that disagree. It
-      // runs even when the first did not converge: changed seafloor can keep that one moving.
+      // runs even when the first did not converge but raised the correlation: changed seafloor
+      // can keep that one moving.
       double in_overlap = 0;
       const cv::Mat keep =
           ConsistentPixels(fc, sc, Hc, o.robust_sigma_px, o.robust_ncc_ratio, &in_overlap);
@@ -549,7 +578,8 @@ EccResult RefineHomographyEcc(const cv::Mat& first, const cv::Mat& second, const
         }
       }
     }
-    if (level == 0) r.ncc_after = OverlapNcc(fc, sc, Hc, robust_mask);
+    if (level == 0)
+      r.ncc_after = r.robust_kept ? OverlapNcc(fc, sc, Hc, robust_mask) : first_pass_ncc();
     const cv::Matx33d Hn =
         Normalised(Translation(crop2.x, crop2.y) * Hc * Translation(-crop1.x, -crop1.y));
     H = ScaleHomography(Hn, 1 / f1x, 1 / f1y, 1 / f2x, 1 / f2y);

@@ -19,6 +19,14 @@ struct EccOptions {
   // (1 px) keeps the texture's edges, which pin the geometry best, and drops the shading and
   // colour casts that differ between visits. 0 = off.
   double highpass_sigma = 1.0;
+  // The high-passed images are then divided by their local RMS (over a Gaussian window of this
+  // sigma, finest-level pixels, scaled with the level; regularised by a quarter of the image's
+  // mean square added to the local one): light
+  // that falls off across the view (lamps, attenuation with range, caustics) changes the
+  // texture's contrast from one region to another and differently in each visit, which one
+  // global gain cannot follow; normalised, every textured region weighs alike. 0 = off, and
+  // ignored without the high-pass.
+  double contrast_sigma_px = 8.0;
   // Robust second pass, at the finest level: once the alignment stops (converged or at the
   // iteration limit), the pixels whose neighbourhood does not correlate with the other image
   // (local NCC over a Gaussian window of σ robust_sigma_px finest-level pixels below
@@ -26,13 +34,16 @@ struct EccOptions {
   // (up to `iterations` more). Seafloor that changed between the visits (a
   // colony grown or gone, moved sediment) has strong gradients that do not correlate, and they pull
   // the least-squares optimum off the truth. The second pass is kept only when it converges and
-  // leaves at least a quarter of the overlap.
+  // leaves at least a quarter of the overlap. It does not run after a first pass that reached
+  // the iteration limit with the overlap's NCC at or below the start's: that one was diverging,
+  // and the pixels that agree with where it ended would hold the second pass there.
   bool robust = true;
   double robust_sigma_px = 4.0;   // in [1, 50]
   double robust_ncc_ratio = 0.5;  // in [0, 1)
   // Empty when every field is in its range, else which is not ("levels must be in [1, 8]"):
   // levels in [1, 8], iterations in [1, 1000], epsilon finite and >= 0, max_long_side in [64,
-  // 16384], highpass_sigma in [0, 1000], robust_sigma_px in [1, 50], robust_ncc_ratio in [0, 1).
+  // 16384], highpass_sigma in [0, 1000], contrast_sigma_px in [0, 1000], robust_sigma_px in [1,
+  // 50], robust_ncc_ratio in [0, 1).
   std::string Problem() const;
   bool operator==(const EccOptions&) const = default;
 };
@@ -53,6 +64,9 @@ struct EccResult {
   // robust_excluded is the share of the finest level's overlap it left out (else 0).
   bool robust_kept = false;
   double robust_excluded = 0;
+  // The robust pass did not run because the first reached the iteration limit with the overlap's
+  // NCC at or below where the finest level started (it was diverging).
+  bool robust_skipped_diverging = false;
 };
 
 // Maximises the enhanced correlation coefficient between `first` and `second` warped by H,

@@ -3,6 +3,7 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <cstdint>
 #include <cstdio>
 #include <opencv2/imgproc.hpp>
 #include <opencv2/video/tracking.hpp>
@@ -228,6 +229,48 @@ TEST(Photometric, RobustPassWorksAfterCoarseLevels) {
   EXPECT_LT(e_robust, e_plain);
 }
 
+// Light that falls off across the view, differently in each (a lamp's cone centred in one, a
+// gradient across the other, as lamps and attenuation with range make it): one global gain
+// cannot follow it, and the brighter regions of each pull the least-squares optimum towards
+// their own frame. Divided by the local RMS, every textured region weighs alike.
+TEST(Photometric, LocalContrastFollowsLightThatFallsOffAcrossTheView) {
+  const Pair p = MakePair();
+  const auto lit = [](const cv::Mat& grey, auto gain) {
+    cv::Mat out(grey.size(), CV_8U);
+    for (int y = 0; y < grey.rows; ++y)
+      for (int x = 0; x < grey.cols; ++x)
+        out.at<std::uint8_t>(y, x) = cv::saturate_cast<std::uint8_t>(
+            gain(static_cast<double>(x) / grey.cols, static_cast<double>(y) / grey.rows) *
+            grey.at<std::uint8_t>(y, x));
+    return out;
+  };
+  const cv::Mat first = lit(p.first, [](double u, double v) {
+    return 0.3 + 0.9 * std::exp(-((u - 0.3) * (u - 0.3) + (v - 0.4) * (v - 0.4)) / 0.05);
+  });
+  const cv::Mat second = lit(p.second, [](double u, double v) { return 0.3 + 0.9 * u * v; });
+  const cv::Matx33d start = Similarity(1.0, -0.8, 0.1, 1.002) * p.truth;
+  EccOptions global_gain;
+  global_gain.contrast_sigma_px = 0;
+  const EccResult plain = RefineHomographyEcc(first, second, start, global_gain);
+  const EccResult local = RefineHomographyEcc(first, second, start);  // the defaults
+  ASSERT_TRUE(plain.success && local.success) << plain.failure << local.failure;
+  const double e_plain = MeanCornerError(plain.H, p.truth, 640, 480);
+  const double e_local = MeanCornerError(local.H, p.truth, 640, 480);
+  std::printf("light falling off: global gain %.4f px, local contrast %.4f px\n", e_plain, e_local);
+  EXPECT_LT(e_local, 0.5 * e_plain);
+  EXPECT_LT(e_local, 0.1);
+  EXPECT_FALSE(local.robust_skipped_diverging);
+  // Evenly lit views: the normalisation loses nothing against one global gain.
+  const EccResult even = RefineHomographyEcc(p.first, p.second, start);
+  const EccResult even_global = RefineHomographyEcc(p.first, p.second, start, global_gain);
+  ASSERT_TRUE(even.success && even_global.success) << even.failure << even_global.failure;
+  const double e_even = MeanCornerError(even.H, p.truth, 640, 480);
+  const double e_even_global = MeanCornerError(even_global.H, p.truth, 640, 480);
+  std::printf("evenly lit: global gain %.4f px, local contrast %.4f px\n", e_even_global, e_even);
+  EXPECT_LT(e_even, e_even_global + 0.01);
+  EXPECT_LT(e_even, 0.05);
+}
+
 TEST(Photometric, OptionsOutOfRangeAreRefusedByName) {
   const Pair p = MakePair();
   EccOptions o;
@@ -243,6 +286,9 @@ TEST(Photometric, OptionsOutOfRangeAreRefusedByName) {
   o = {};
   o.epsilon = -1;
   EXPECT_NE(o.Problem().find("epsilon"), std::string::npos);
+  o = {};
+  o.contrast_sigma_px = -1;
+  EXPECT_NE(o.Problem().find("contrast_sigma_px"), std::string::npos);
 }
 
 TEST(Photometric, NccIsHighestAtTheTruth) {

@@ -207,15 +207,32 @@ TEST(RefineGraf, FullResolutionAndEccImproveOrKeepTheFeatureEstimate) {
     std::cout << "graf1->graf" << n << ": working " << e0 << ", full resolution " << e1
               << ", + ECC " << e2 << " px\n";
     EXPECT_TRUE(full.detail.refinement.full_resolution) << name;
-    // Never worse on graf2 and graf3. On graf4 (the widest viewpoint change, no change of the
-    // scene) the converged photometric optimum lies a little further from H1to4p than the
-    // full-resolution features, and the guard cannot tell: the one graf pair the refinement makes
-    // worse (docs/accuracy.md "Robust second pass"). This bound holds it to a tenth of a pixel.
-    EXPECT_LE(e2, e1 + (n == 4 ? 0.1 : 1e-9))
-        << name << ": " << fine.detail.refinement.ToJson().dump();
+    EXPECT_LE(e2, e1 + 1e-9) << name << ": " << fine.detail.refinement.ToJson().dump();
     // The accuracy targets: graf1->graf2 and graf1->graf3 under 1 px, graf1->graf4 under 1.5 px
     // (the measured values are in docs/accuracy.md).
     EXPECT_LT(e2, n == 4 ? 1.5 : 1.0) << name;
+  }
+  // graf5 and graf6 (wide baseline) are registered by the affine-covariant fallback only. On
+  // graf6 the ECC from the fallback's estimate diverges (the correlation falls while it runs to
+  // its limit); neither its result nor a robust pass from where it ended may be kept.
+  RegisterOptions fallback = defaults;
+  fallback.registration.refine.fallback = "asift";
+  RegisterOptions fallback_only = fallback;
+  fallback_only.registration.refine.photometric = "none";
+  for (int n : {5, 6}) {
+    const std::string name = "img" + std::to_string(n) + ".png";
+    const cv::Mat second = cv::imread((g / name).string());
+    const cv::Matx33d truth = ReadHomographyFile(g / ("H1to" + std::to_string(n) + "p"));
+    const Registration features = RegisterImages(first, second, fallback_only);
+    const Registration fine = RegisterImages(first, second, fallback);
+    ASSERT_TRUE(features.accepted && fine.accepted) << name;
+    const double e1 = MeanCornerError(features.H, truth, 800, 640);
+    const double e2 = MeanCornerError(fine.H, truth, 800, 640);
+    std::cout << "graf1->graf" << n << ": fallback " << e1 << ", + ECC " << e2 << " px\n";
+    EXPECT_LE(e2, e1 + 1e-9) << name << ": " << fine.detail.refinement.ToJson().dump();
+    if (n == 6) {
+      EXPECT_TRUE(fine.detail.refinement.ecc_diverged);
+    }
   }
 }
 
@@ -325,6 +342,7 @@ TEST(Refine, OptionsRoundTripAndCheck) {
   o.refine.ecc.iterations = 12;
   o.refine.ecc.max_long_side = 512;
   o.refine.ecc.highpass_sigma = 2;
+  o.refine.ecc.contrast_sigma_px = 12;
   o.refine.max_corner_shift_px = 1.5;
   o.refine.fallback = "none";
   o.refine.fallback_below_inliers = 7;
@@ -343,8 +361,8 @@ TEST(Refine, OptionsRoundTripAndCheck) {
         nlohmann::json{{"fallback", "sift"}}, nlohmann::json{{"max_corner_shift_px", 0}},
         nlohmann::json{{"full_resolution_keypoints", 3}},
         nlohmann::json{{"max_error_increase_ratio", -0.1}},
-        nlohmann::json{{"ecc_highpass_sigma", -1}}, nlohmann::json{{"ecc_robust_sigma_px", 0}},
-        nlohmann::json{{"ecc_robust_ncc_ratio", 1}},
+        nlohmann::json{{"ecc_highpass_sigma", -1}}, nlohmann::json{{"ecc_contrast_sigma_px", -1}},
+        nlohmann::json{{"ecc_robust_sigma_px", 0}}, nlohmann::json{{"ecc_robust_ncc_ratio", 1}},
         // Allowed for RefineHomographyEcc (every iteration runs), not here: only a converged ECC
         // is kept.
         nlohmann::json{{"ecc_epsilon", 0}}}) {

@@ -44,6 +44,7 @@ nlohmann::json RefineOptions::ToJson() const {
           {"ecc_epsilon", ecc.epsilon},
           {"ecc_max_long_side", ecc.max_long_side},
           {"ecc_highpass_sigma", ecc.highpass_sigma},
+          {"ecc_contrast_sigma_px", ecc.contrast_sigma_px},
           {"ecc_robust", ecc.robust},
           {"ecc_robust_sigma_px", ecc.robust_sigma_px},
           {"ecc_robust_ncc_ratio", ecc.robust_ncc_ratio},
@@ -66,6 +67,7 @@ RefineOptions RefineOptions::FromJson(const nlohmann::json& j) {
   f.Get("ecc_epsilon", o.ecc.epsilon);
   f.Get("ecc_max_long_side", o.ecc.max_long_side);
   f.Get("ecc_highpass_sigma", o.ecc.highpass_sigma);
+  f.Get("ecc_contrast_sigma_px", o.ecc.contrast_sigma_px);
   f.Get("ecc_robust", o.ecc.robust);
   f.Get("ecc_robust_sigma_px", o.ecc.robust_sigma_px);
   f.Get("ecc_robust_ncc_ratio", o.ecc.robust_ncc_ratio);
@@ -213,7 +215,8 @@ nlohmann::json RefinementReport::ToJson() const {
           {"ecc_iterations_made", ecc_iterations_made},
           {"ecc_converged", ecc_converged},
           {"ecc_robust_kept", ecc_robust_kept},
-          {"ecc_robust_excluded", Num(ecc_robust_excluded)}};
+          {"ecc_robust_excluded", Num(ecc_robust_excluded)},
+          {"ecc_diverged", ecc_diverged}};
 }
 
 void RegistrationResult::DropPoints() {
@@ -446,6 +449,7 @@ void RefineRegistration(const RefineImage& first, const RefineImage& second,
     rep.ecc_converged = e.converged;
     rep.ecc_robust_kept = e.robust_kept;
     rep.ecc_robust_excluded = e.robust_excluded;
+    rep.ecc_diverged = e.robust_skipped_diverging;
     if (!e.success) {
       AddNote(&rep, e.failure);
     } else {
