@@ -7,6 +7,8 @@
 #include <opencv2/core/utility.hpp>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
+#include <sstream>
+#include <string>
 
 #include "underloc/core/error.h"
 #include "underloc/core/fs.h"
@@ -190,9 +192,28 @@ TEST(Pipeline, IndexQueryFindsTheRightPlace) {
   const std::string csv = ReadFileToString(out / "matches.csv");
   EXPECT_EQ(csv.substr(0, csv.find('\n')),
             "query,rank,db,global_score,num_inliers,reprojection_error_px,accepted,is_best,"
-            "num_matches,reason");
+            "num_matches,reason,predicted_corner_error_px");
   const auto hj = ReadJsonFile(out / "homographies.json");
   EXPECT_EQ(hj["pairs"].size(), 3u);
+  // Every accepted best match says how far off its inliers predict it to be: the same figure in
+  // homographies.json and in its matches.csv row (the last field).
+  for (const auto& pair : hj["pairs"]) {
+    ASSERT_TRUE(pair["predicted_corner_error_px"].is_number()) << pair.dump();
+    const double predicted = pair["predicted_corner_error_px"].get<double>();
+    EXPECT_GT(predicted, 0.0);
+    EXPECT_LT(predicted, 10.0);
+    bool found = false;
+    std::istringstream rows(csv);
+    for (std::string row; std::getline(rows, row);) {
+      if (row.rfind(pair["query"].get<std::string>() + ",", 0) != 0) continue;
+      if (row.find("," + pair["db"].get<std::string>() + ",") == std::string::npos) continue;
+      const std::string last = row.substr(row.rfind(',') + 1);
+      ASSERT_FALSE(last.empty()) << row;
+      EXPECT_NEAR(std::stod(last), predicted, 1e-5 * predicted) << row;
+      found = true;
+    }
+    EXPECT_TRUE(found) << pair.dump();
+  }
   const auto sj = ReadJsonFile(out / "summary.json");
   EXPECT_EQ(sj["accepted"], 3);
 }

@@ -400,7 +400,7 @@ void WriteQueryOutputs(const Index& index, const QueryRun& run, const QueryOptio
   fs::create_directories(out);
   std::ostringstream csv;
   csv << "query,rank,db,global_score,num_inliers,reprojection_error_px,accepted,is_best,"
-         "num_matches,reason\n";
+         "num_matches,reason,predicted_corner_error_px\n";
   nlohmann::json pairs = nlohmann::json::array();
   nlohmann::json errors = nlohmann::json::array();
   nlohmann::json warnings = run.warnings;
@@ -428,7 +428,10 @@ void WriteQueryOutputs(const Index& index, const QueryRun& run, const QueryOptio
           << Fmt(cr.global_score) << ',' << reg.num_inliers << ','
           << (reg.has_homography ? Fmt(reg.error.bidirectional_px) : "") << ','
           << (reg.accepted ? 1 : 0) << ',' << (static_cast<int>(c) == r.best ? 1 : 0) << ','
-          << reg.num_matches << ',' << CsvEscape(reg.accepted ? "" : reg.reason) << '\n';
+          << reg.num_matches << ',' << CsvEscape(reg.accepted ? "" : reg.reason) << ','
+          << (std::isfinite(reg.predicted_corner_error_px) ? Fmt(reg.predicted_corner_error_px)
+                                                           : "")
+          << '\n';
     }
     if (r.accepted()) {
       ++accepted;
@@ -439,6 +442,10 @@ void WriteQueryOutputs(const Index& index, const QueryRun& run, const QueryOptio
                        {"H_working", HomographyToJson(b.registration.H_working)},
                        {"num_inliers", b.registration.num_inliers},
                        {"reprojection_error_px", b.registration.error.bidirectional_px},
+                       {"predicted_corner_error_px",
+                        std::isfinite(b.registration.predicted_corner_error_px)
+                            ? nlohmann::json(b.registration.predicted_corner_error_px)
+                            : nlohmann::json()},
                        {"refined", b.registration.refinement.refined},
                        {"refinement", b.registration.refinement.ToJson()}});
     }
