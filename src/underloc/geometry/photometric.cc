@@ -4,6 +4,7 @@
 #include <array>
 #include <cmath>
 #include <opencv2/imgproc.hpp>
+#include <optional>
 #include <vector>
 
 #include "underloc/core/parallel_for.h"
@@ -544,15 +545,15 @@ EccResult RefineHomographyEcc(const cv::Mat& first, const cv::Mat& second, const
     // A second pass stops by epsilon only after two iterations. A first pass that ran to its
     // limit and left the correlation lower than the start's was diverging: the pixels that
     // agree with where it ended would only hold the second pass there.
-    double ncc_end = -2;  // the first pass's, once computed
-    const auto first_pass_ncc = [&] {
-      if (ncc_end < -1) ncc_end = OverlapNcc(fc, sc, Hc);
-      return ncc_end;
+    std::optional<double> first_pass_ncc;  // at the first pass's end, computed once
+    const cv::Matx33d first_pass_end = Hc;
+    const auto FirstPassNcc = [&] {
+      if (!first_pass_ncc) first_pass_ncc = OverlapNcc(fc, sc, first_pass_end);
+      return *first_pass_ncc;
     };
-    const bool second_pass = level == 0 && o.robust && o.iterations >= 2;
-    if (second_pass && !converged && first_pass_ncc() <= OverlapNcc(fc, sc, Normalised(to_crop)))
-      r.robust_skipped_diverging = true;
-    if (second_pass && !r.robust_skipped_diverging) {
+    if (level == 0 && !converged && FirstPassNcc() <= OverlapNcc(fc, sc, Normalised(to_crop)))
+      r.diverged = true;
+    if (level == 0 && o.robust && o.iterations >= 2 && !r.diverged) {
       // The second pass, from where the first stopped, without the pixels that disagree. It
       // runs even when the first did not converge but raised the correlation: changed seafloor
       // can keep that one moving.
@@ -579,7 +580,7 @@ EccResult RefineHomographyEcc(const cv::Mat& first, const cv::Mat& second, const
       }
     }
     if (level == 0)
-      r.ncc_after = r.robust_kept ? OverlapNcc(fc, sc, Hc, robust_mask) : first_pass_ncc();
+      r.ncc_after = r.robust_kept ? OverlapNcc(fc, sc, Hc, robust_mask) : FirstPassNcc();
     const cv::Matx33d Hn =
         Normalised(Translation(crop2.x, crop2.y) * Hc * Translation(-crop1.x, -crop1.y));
     H = ScaleHomography(Hn, 1 / f1x, 1 / f1y, 1 / f2x, 1 / f2y);

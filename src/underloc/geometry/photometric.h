@@ -52,7 +52,8 @@ struct EccResult {
   bool success = false;
   std::string failure;  // why not, when !success
   cv::Matx33d H = cv::Matx33d::eye();
-  // Overlap NCC (OverlapNcc) of the high-passed finest level with the initial H (0 on failure).
+  // Overlap NCC (OverlapNcc) of the finest level, high-passed and contrast-normalised as the
+  // ECC sees it, with the initial H (0 on failure).
   double ncc_before = 0;
   double ncc_after = 0;  // the same with the refined H
   int iterations = 0;    // made at the finest level (both passes when the second was kept)
@@ -64,9 +65,9 @@ struct EccResult {
   // robust_excluded is the share of the finest level's overlap it left out (else 0).
   bool robust_kept = false;
   double robust_excluded = 0;
-  // The robust pass did not run because the first reached the iteration limit with the overlap's
-  // NCC at or below where the finest level started (it was diverging).
-  bool robust_skipped_diverging = false;
+  // The finest level's first pass reached the iteration limit with the overlap's NCC at or below
+  // where it started: it was diverging, and no robust pass ran after it.
+  bool diverged = false;
 };
 
 // Maximises the enhanced correlation coefficient between `first` and `second` warped by H,

@@ -259,7 +259,7 @@ TEST(Photometric, LocalContrastFollowsLightThatFallsOffAcrossTheView) {
   std::printf("light falling off: global gain %.4f px, local contrast %.4f px\n", e_plain, e_local);
   EXPECT_LT(e_local, 0.5 * e_plain);
   EXPECT_LT(e_local, 0.1);
-  EXPECT_FALSE(local.robust_skipped_diverging);
+  EXPECT_FALSE(local.diverged);
   // Evenly lit views: the normalisation loses nothing against one global gain.
   const EccResult even = RefineHomographyEcc(p.first, p.second, start);
   const EccResult even_global = RefineHomographyEcc(p.first, p.second, start, global_gain);

@@ -449,7 +449,7 @@ void RefineRegistration(const RefineImage& first, const RefineImage& second,
     rep.ecc_converged = e.converged;
     rep.ecc_robust_kept = e.robust_kept;
     rep.ecc_robust_excluded = e.robust_excluded;
-    rep.ecc_diverged = e.robust_skipped_diverging;
+    rep.ecc_diverged = e.diverged;
     if (!e.success) {
       AddNote(&rep, e.failure);
     } else {

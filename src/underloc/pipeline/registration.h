@@ -31,8 +31,8 @@ struct RefineOptions {
   std::string photometric = "ecc";
   // The ECC settings (geometry/photometric.h, with their reasons and ranges, EccOptions::Problem);
   // in JSON as ecc_<field> (ecc_levels, ecc_iterations, ...); epsilon > 0 here, since only a
-  // converged ECC is kept. Options stored without ecc_robust or ecc_contrast_sigma_px read back
-  // with the defaults (on; 8 px), which a homography refined before they existed did not use.
+  // converged ECC is kept. A stored configuration without ecc_robust or ecc_contrast_sigma_px
+  // reads back today's defaults (on; 8 px), which may not be what it ran with.
   EccOptions ecc;
   // The photometric result is kept only when the ECC converged, the normalised
   // cross-correlation of the overlap (less what the robust pass left out) increases, the image
@@ -82,7 +82,7 @@ struct RefinementReport {
   bool ecc_converged = false;
   bool ecc_robust_kept = false;    // the robust pass's result was kept (EccResult::robust_kept)
   double ecc_robust_excluded = 0;  // share of the overlap it left out (0 when not kept)
-  // The first pass was diverging, so no robust pass ran (EccResult::robust_skipped_diverging).
+  // The ECC's first pass was diverging; no robust pass ran after it (EccResult::diverged).
   bool ecc_diverged = false;
   double ms = 0;                  // time spent in RefineRegistration
   nlohmann::json ToJson() const;  // every field but the time (outputs compare across runs)
