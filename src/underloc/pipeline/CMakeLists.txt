@@ -8,7 +8,7 @@ underloc_add_library(pipeline
 underloc_add_library(testsupport SOURCES synthetic_views.cc PUBLIC_DEPS ${OpenCV_LIBS})
 
 underloc_add_test(pipeline/pipeline_test COST 150 SOURCES pipeline_test.cc
-  DEPS underloc_pipeline underloc_testsupport OpenMP::OpenMP_CXX)
+  DEPS underloc_pipeline underloc_testsupport underloc_datasets OpenMP::OpenMP_CXX)
 underloc_add_test(pipeline/shard_test COST 75 SOURCES shard_test.cc
   DEPS underloc_pipeline underloc_testsupport)
 underloc_add_test(pipeline/refine_test COST 95 SOURCES refine_test.cc

@@ -7,11 +7,11 @@
 #include <opencv2/core/utility.hpp>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
-#include <sstream>
 #include <string>
 
 #include "underloc/core/error.h"
 #include "underloc/core/fs.h"
+#include "underloc/datasets/csv.h"
 #include "underloc/pipeline/index.h"
 #include "underloc/pipeline/query.h"
 #include "underloc/pipeline/synthetic_views.h"
@@ -196,23 +196,25 @@ TEST(Pipeline, IndexQueryFindsTheRightPlace) {
   const auto hj = ReadJsonFile(out / "homographies.json");
   EXPECT_EQ(hj["pairs"].size(), 3u);
   // Every accepted best match says how far off its inliers predict it to be: the same figure in
-  // homographies.json and in its matches.csv row (the last field).
+  // homographies.json and in its matches.csv row.
+  const datasets::CsvTable table = datasets::ParseCsv(csv, out / "matches.csv");
+  const int query_col = table.RequireColumn("query"), db_col = table.RequireColumn("db");
+  const int predicted_col = table.RequireColumn("predicted_corner_error_px");
   for (const auto& pair : hj["pairs"]) {
     ASSERT_TRUE(pair["predicted_corner_error_px"].is_number()) << pair.dump();
     const double predicted = pair["predicted_corner_error_px"].get<double>();
     EXPECT_GT(predicted, 0.0);
     EXPECT_LT(predicted, 10.0);
-    bool found = false;
-    std::istringstream rows(csv);
-    for (std::string row; std::getline(rows, row);) {
-      if (row.rfind(pair["query"].get<std::string>() + ",", 0) != 0) continue;
-      if (row.find("," + pair["db"].get<std::string>() + ",") == std::string::npos) continue;
-      const std::string last = row.substr(row.rfind(',') + 1);
-      ASSERT_FALSE(last.empty()) << row;
-      EXPECT_NEAR(std::stod(last), predicted, 1e-5 * predicted) << row;
-      found = true;
+    int found = 0;
+    for (const auto& row : table.rows) {
+      if (table.Field(row, query_col) != pair["query"] || table.Field(row, db_col) != pair["db"])
+        continue;
+      const auto in_csv = datasets::ParseFiniteDouble(table.Field(row, predicted_col));
+      ASSERT_TRUE(in_csv.has_value()) << table.Where(row);
+      EXPECT_NEAR(*in_csv, predicted, 1e-5 * predicted) << table.Where(row);
+      ++found;
     }
-    EXPECT_TRUE(found) << pair.dump();
+    EXPECT_EQ(found, 1) << pair.dump();
   }
   const auto sj = ReadJsonFile(out / "summary.json");
   EXPECT_EQ(sj["accepted"], 3);
